@@ -1,0 +1,66 @@
+# kbref — one-command set-up, tests, tables and benchmarks.
+#   make tables   reproduce the paper's tables and figures into results/ (QUICK=1: reduced sweep)
+#   make test     run the test suite
+# Both run `setup` first: Debian packages, the .venv (Debian's numpy/scipy/mrcal) and the
+# C++ OpenCV harness are installed once, guarded by a stamp file.
+
+SHELL       := /bin/bash
+VENV        := .venv
+PY          := $(VENV)/bin/python
+STAMP       := $(VENV)/.kbref-setup-done
+HARNESS     := build/kbref_ocv_harness
+APT_PKGS    := python3-venv python3-mrcal python3-numpy python3-scipy python3-matplotlib \
+               octave libopencv-dev g++ cmake pkg-config
+CONSTRAINTS := $(VENV)/constraints.txt
+QUICK       ?= 0
+PYTEST_ARGS ?=
+
+.PHONY: setup test tables bench conformance parity clean
+
+setup: $(STAMP) $(HARNESS)
+
+$(STAMP): pyproject.toml Makefile
+	@echo "== kbref setup: Debian packages"
+	@missing=$$(for p in $(APT_PKGS); do dpkg-query -W -f='$${Status}\n' $$p 2>/dev/null | grep -q 'install ok installed' || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  echo "   installing:" $$missing; \
+	  SUDO=; [ "$$(id -u)" = 0 ] || SUDO=sudo; \
+	  $$SUDO apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $$missing >/dev/null || \
+	  { echo "setup: apt-get install failed for: $$missing" >&2; exit 2; }; \
+	else echo "   all present"; fi
+	@echo "== kbref setup: .venv from Debian's /usr/bin/python3 (system site packages)"
+	@[ -x $(PY) ] || /usr/bin/python3 -m venv --system-site-packages $(VENV)
+	@/usr/bin/python3 -c "import numpy, scipy; print('numpy==' + numpy.__version__); print('scipy==' + scipy.__version__)" > $(CONSTRAINTS)
+	@echo "   pip constraints (Debian's versions, never upgraded):" $$(cat $(CONSTRAINTS))
+	@PIP_CONSTRAINT=$(CONSTRAINTS) $(PY) -m pip install -q --disable-pip-version-check -e '.[test]'
+	@$(PY) -c "import numpy, scipy, cv2, mrcal, matplotlib; \
+	  import sys; exp = open('$(CONSTRAINTS)').read().split()[0].split('==')[1]; \
+	  assert numpy.__version__ == exp, f'numpy {numpy.__version__} in .venv, expected Debian {exp}'; \
+	  print('   numpy', numpy.__version__, '| scipy', scipy.__version__, '| opencv', cv2.__version__, '| mrcal ok | matplotlib', matplotlib.__version__)"
+	@touch $@
+
+$(HARNESS): compare/cpp/fisheye_harness.cpp $(STAMP)
+	@echo "== kbref setup: C++ harness against Debian's libopencv-dev ($$(pkg-config --modversion opencv4))"
+	@mkdir -p build
+	@g++ -O2 -std=c++17 -o $@ $< $$(pkg-config --cflags --libs opencv4)
+
+test: setup
+	$(PY) -m pytest -q $(PYTEST_ARGS)
+
+tables: setup
+	$(PY) -m compare.tables --quick $(QUICK)
+
+bench: setup
+	$(PY) -m compare.bench
+
+conformance: setup
+	$(PY) -m reference.vectors --write fixtures/conformance
+
+# Runs the authors' own toolbox functions on the conformance vectors (users who have it).
+parity: setup
+	@[ -n "$(TOOLBOX)" ] || { echo "usage: make parity TOOLBOX=/path/to/toolbox" >&2; exit 2; }
+	$(PY) -m compare.octave_toolbox --toolbox "$(TOOLBOX)"
+
+clean:
+	rm -rf $(VENV) build results .pytest_cache .hypothesis

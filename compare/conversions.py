@@ -1,0 +1,100 @@
+"""Every unit, layout and convention change between kbref and its peers, in one place.
+
+kbref (paper) conventions: docs/conventions.md. Pixel (0, 0) is the centre of the top-left
+pixel (as in OpenCV and mrcal). The authors' MATLAB toolbox puts that centre at (1, 1).
+
+Peers covered here:
+- the authors' toolbox (Kannala's "Camera Calibration Toolbox for Generic Lenses"): its
+  parameter vector order and letters (fixtures/golden/kannala_toolbox/README.md);
+- OpenCV ``cv::fisheye`` (KB4): θ_d = θ(1 + k1θ² + k2θ⁴ + k3θ⁶ + k4θ⁸), u = fx·x' + cx, …
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from reference import params as P
+from reference.errors import InputError
+
+# ---------------------------------------------------------------------------------------
+# The authors' toolbox
+# ---------------------------------------------------------------------------------------
+#: Pixel-origin offset: toolbox pixel = kbref pixel + TOOLBOX_PIXEL_OFFSET.
+TOOLBOX_PIXEL_OFFSET = 1.0
+
+# toolbox p(1..23) letters → paper names. The toolbox's (i, l) describe the TANGENTIAL term
+# (paper m, j) and its (j, m) the RADIAL term (paper l, i): see the golden README.
+TOOLBOX_ORDER = ("k1", "k2", "mu", "mv", "u0", "v0", "k3", "k4", "k5",
+                 "m1", "m2", "m3",            # toolbox i1..i3: θ-polynomial of Δt
+                 "l1", "l2", "l3",            # toolbox j1..j3: θ-polynomial of Δr
+                 "j1", "j2", "j3", "j4",      # toolbox l1..l4: Fourier factor of Δt
+                 "i1", "i2", "i3", "i4")      # toolbox m1..m4: Fourier factor of Δr
+
+
+def params_from_toolbox(p_tb) -> P.Params:
+    """A toolbox parameter vector (length 6, 9 or 23; toolbox pixel origin) → kbref Params."""
+    p_tb = np.asarray(p_tb, dtype=float).ravel()
+    if p_tb.size not in (6, 9, 23):
+        raise InputError(f"toolbox parameter vector has {p_tb.size} entries, expected 6, 9 or 23")
+    d = {name: float(v) for name, v in zip(TOOLBOX_ORDER, p_tb)}
+    d["u0"] -= TOOLBOX_PIXEL_OFFSET
+    d["v0"] -= TOOLBOX_PIXEL_OFFSET
+    return P.Params.from_named(**d)
+
+
+def params_to_toolbox(p: P.Params, length: int = 23) -> np.ndarray:
+    """kbref Params → toolbox vector of ``length`` (6, 9 or 23; toolbox pixel origin)."""
+    d = p.to_dict()
+    d["u0"] += TOOLBOX_PIXEL_OFFSET
+    d["v0"] += TOOLBOX_PIXEL_OFFSET
+    v = np.array([d[n] for n in TOOLBOX_ORDER[:length]])
+    dropped = [n for n in TOOLBOX_ORDER[length:] if d[n] != 0]
+    if dropped:
+        raise InputError(f"toolbox vector of length {length} cannot hold non-zero {dropped}")
+    return v
+
+
+def pixels_from_toolbox(m_tb):
+    return np.asarray(m_tb, dtype=float) - TOOLBOX_PIXEL_OFFSET
+
+
+def pixels_to_toolbox(m):
+    return np.asarray(m, dtype=float) + TOOLBOX_PIXEL_OFFSET
+
+
+# ---------------------------------------------------------------------------------------
+# OpenCV cv::fisheye (KB4)
+# ---------------------------------------------------------------------------------------
+#: What cannot be converted to cv::fisheye, stated once.
+OPENCV_FISHEYE_LIMITS = (
+    "asymmetric terms (l, i, m, j) have no counterpart: only p6/p9 convert",
+    "rays at or beyond 90° (Z <= 0): OpenCV computes θ = atan(r) from x = X/Z, y = Y/Z, "
+    "so it cannot represent them (Z < 0 folds to θ < 90°, Z = 0 divides by zero)",
+    "OpenCV's skew α is fixed to 0 (the paper's model has no skew)",
+)
+
+
+def p9_to_opencv_fisheye(p: P.Params):
+    """p6/p9 → OpenCV fisheye (K 3×3, D (4,)): fx = mu·k1, fy = mv·k1, cx = u0, cy = v0,
+    D_n = k_{n+1}/k1 (n = 1..4), zero skew. Raises InputError for asymmetric terms."""
+    if p.has_asymmetric:
+        raise InputError("cv::fisheye has no asymmetric distortion: only p6/p9 models convert "
+                         "(" + OPENCV_FISHEYE_LIMITS[0] + ")")
+    k = p.k
+    K = np.array([[p.mu * k[0], 0.0, p.u0], [0.0, p.mv * k[0], p.v0], [0.0, 0.0, 1.0]])
+    D = k[1:] / k[0]
+    return K, D
+
+
+def opencv_fisheye_to_p9(K, D) -> P.Params:
+    """OpenCV fisheye (K, D) → p9 with the gauge k1 = 1 (so mu = fx, mv = fy).
+
+    Raises InputError for a non-zero skew (K[0, 1]), which the paper's model lacks.
+    """
+    K = np.asarray(K, float)
+    D = np.asarray(D, float).ravel()
+    if D.size != 4:
+        raise InputError(f"OpenCV fisheye D has {D.size} entries, expected 4")
+    if abs(K[0, 1]) > 1e-12 * abs(K[0, 0]):
+        raise InputError(f"OpenCV fisheye K has skew K[0,1] = {K[0, 1]}; the paper's model has none")
+    return P.Params.from_named(k1=1.0, k2=D[0], k3=D[1], k4=D[2], k5=D[3],
+                               mu=K[0, 0], mv=K[1, 1], u0=K[0, 2], v0=K[1, 2])

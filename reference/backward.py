@@ -1,0 +1,191 @@
+"""The backward model Φ = P_c⁻¹(m) of Eqs. (13)–(16), exact inverse, and its error.
+
+Paper: Section 2.3. P_c⁻¹ = F⁻¹ ∘ D⁻¹ ∘ A⁻¹. A⁻¹ and F⁻¹ are direct; D⁻¹ (remove the
+asymmetric shift s from x_d) is approximated by a first-order Taylor expansion (Eq. 16).
+
+A remark that shapes the code: Eq. (16) is exactly one Newton step, started at x = x_d, for
+the equation G(x) = x + S(F⁻¹(x)) − x_d = 0, whose Jacobian is
+I + (∂S/∂Φ)(∂F/∂Φ)⁻¹ — the matrix of Eq. (15). kbref's exact inverse (NOT IN PAPER) simply
+continues the same Newton iteration to convergence, so both share one implementation.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import params as P
+from . import radial
+from .errors import DomainError
+from .forward import affine_inverse, as_params, project_directions, shift, shift_partials, unit_vectors
+
+
+def F_inverse(x, k, theta_max: float, method: str = "newton", check: bool = True):
+    """Φ = F⁻¹(x): (θ, φ) from ideal sensor-plane coordinates x = r(θ)(cos φ, sin φ).
+
+    x : (..., 2) → theta, phi : (...) arrays; φ ∈ (−π, π], φ = 0 at x = 0.
+
+    Paper: Eq. (7) inverted, Section 2.1: r = |x|, φ = atan2(y, x), θ = the root of r(θ) = r
+    in [0, θmax]. ``method="roots"`` is the paper's polynomial root finder,
+    ``method="newton"`` (default) the safeguarded Newton iteration of ``radial.theta_of_r``.
+
+    Deviations from the paper: φ is returned in (−π, π] (the authors' toolbox uses [0, 2π)).
+    """
+    x = np.asarray(x, dtype=float)
+    r = np.hypot(x[..., 0], x[..., 1])
+    phi = np.arctan2(x[..., 1], x[..., 0])
+    if method == "roots":
+        theta = radial.theta_of_r_roots(r, k, theta_max)
+    elif method == "newton":
+        theta = radial.theta_of_r(r, k, theta_max, check=check)
+    else:
+        raise ValueError(f"unknown method {method!r}")
+    return theta, phi
+
+
+def taylor_matrix(theta, phi, p):
+    """M = (∂S/∂Φ)(∂F/∂Φ)⁻¹ at Φ, the matrix of Eq. (15) less the identity: (...) → (..., 2, 2).
+
+    Paper: Eq. (15). With ∂F/∂Φ = [r' u_r, r u_φ] (columns ∂/∂θ, ∂/∂φ),
+    (∂F/∂Φ)⁻¹ has rows u_rᵀ/r' and u_φᵀ/r, so M = (∂S/∂θ) u_rᵀ / r' + (∂S/∂φ / θ)(θ/r) u_φᵀ.
+
+    Deviations from the paper: written in the quotient form above so that it is finite at
+    θ = 0, where ∂F/∂Φ itself is singular.
+    """
+    p = as_params(p)
+    ur, uphi = unit_vectors(phi)
+    dS_dtheta, dS_dphi_over_theta = shift_partials(theta, phi, p)
+    d1 = radial.dr_dtheta(theta, p.k)[..., None, None]
+    rt = radial.r_over_theta(theta, p.k)[..., None, None]
+    return (dS_dtheta[..., :, None] * ur[..., None, :] / d1
+            + dS_dphi_over_theta[..., :, None] * uphi[..., None, :] / rt)
+
+
+def _newton_step(x, x_d, p, theta_max):
+    """One step of Newton for G(x) = x + S(F⁻¹(x)) − x_d: returns the new x and |step|."""
+    theta, phi = F_inverse(x, p.k, theta_max, check=False)
+    G = x + shift(theta, phi, p) - x_d
+    Mx = taylor_matrix(theta, phi, p)
+    A = np.eye(2) + Mx
+    step = np.linalg.solve(A, G[..., None])[..., 0]
+    return x - step, np.hypot(step[..., 0], step[..., 1])
+
+
+def D_inverse_taylor(x_d, p, theta_max: float):
+    """x ≈ D⁻¹(x_d) by the first-order Taylor expansion of the shift.
+
+    x_d : (..., 2) → x : (..., 2).
+
+    Paper: Eqs. (15)–(16):
+      D⁻¹(x_d) ≈ x_d − (I + (∂S/∂Φ ∘ F⁻¹)(x_d) ((∂F/∂Φ ∘ F⁻¹)(x_d))⁻¹)⁻¹ (S ∘ F⁻¹)(x_d).
+
+    Deviations from the paper: None (it is one Newton step from x = x_d, see module doc).
+    """
+    p = as_params(p)
+    x_d = np.asarray(x_d, dtype=float)
+    x, _ = _newton_step(x_d, x_d, p, theta_max)
+    return x
+
+
+def D_inverse_exact(x_d, p, theta_max: float, tol: float = 1e-15, max_iter: int = 50):
+    """x = D⁻¹(x_d) to machine precision: Newton's method continued from Eq. (16).
+
+    x_d : (..., 2) → x : (..., 2).
+
+    Paper: Section 2.3 (D⁻¹, which the paper approximates by Eq. 16).
+
+    Deviations from the paper: NOT IN PAPER — the iteration of Eq. (16) is repeated until the
+    step is below ``tol`` (relative to |x_d|, absolute near 0), so that the result reprojects
+    to within 1e-10 px (tests/test_backward.py). Raises DomainError if it does not converge.
+    """
+    p = as_params(p)
+    x_d = np.asarray(x_d, dtype=float)
+    x = x_d.copy()
+    scale = np.maximum(np.hypot(x_d[..., 0], x_d[..., 1]), 1e-300)
+    for _ in range(max_iter):
+        x, step = _newton_step(x, x_d, p, theta_max)
+        if np.all(step <= tol * np.maximum(scale, 1.0)):
+            # one more step after convergence costs little and removes the last rounding
+            x, _ = _newton_step(x, x_d, p, theta_max)
+            return x
+    raise DomainError("exact backward model did not converge: the distorted mapping may not be "
+                      "invertible at these pixels (asymmetric terms too large?)")
+
+
+def backproject(m, p, theta_max: float, exact: bool = False, method: str = "newton"):
+    """Φ = P_c⁻¹(m): ray directions (θ, φ) of pixels.
+
+    m : (..., 2) pixels → theta, phi : (...) radians.
+
+    Paper: Eq. (13), computed as F⁻¹ ∘ D⁻¹ ∘ A⁻¹ (Section 2.3), D⁻¹ by Eq. (16) or, with
+    ``exact=True``, by ``D_inverse_exact``.
+
+    Deviations from the paper: ``exact=True`` is NOT IN PAPER. Pixels whose ideal radius
+    exceeds r(θmax) (outside the image of the field of view) raise DomainError, as does a
+    model whose r(θ) is not monotonic on [0, θmax].
+    """
+    p = as_params(p)
+    radial.check_monotonic(p.k, theta_max)
+    x_d = affine_inverse(m, p)
+    if p.has_asymmetric:
+        x = D_inverse_exact(x_d, p, theta_max) if exact else D_inverse_taylor(x_d, p, theta_max)
+    else:
+        x = x_d
+    return F_inverse(x, p.k, theta_max, method=method)
+
+
+def ray(theta, phi):
+    """Unit ray (cos φ sin θ, sin φ sin θ, cos θ) of a direction Φ: (...) → (..., 3).
+
+    Paper: Step 2 of Section 4.1 writes (sin φ sin θ, cos φ sin θ, cos θ); that swaps x and y
+    relative to Eq. (7) and would mirror every ray about x = y (docs/errata.md, E1).
+    Deviations from the paper: kbref follows Eq. (7), as the authors' toolbox does.
+    """
+    st = np.sin(theta)
+    return np.stack([np.cos(phi) * st, np.sin(phi) * st, np.cos(theta)], -1)
+
+
+def pixel_grid(image_size):
+    """Every pixel centre (u, v) of a W×H image, pixel (0, 0) at the top-left centre: (H·W, 2)."""
+    W, H = int(image_size[0]), int(image_size[1])
+    u, v = np.meshgrid(np.arange(W, dtype=float), np.arange(H, dtype=float))
+    return np.stack([u.ravel(), v.ravel()], -1)
+
+
+def backward_model_error(p, theta_max: float, image_size, exact: bool = False, chunk: int = 200_000):
+    """Reprojection error of the backward model over every pixel of an image.
+
+    Returns a dict with ``max_px`` (the paper's "maximum displacement"), ``rms_px``,
+    ``n_pixels`` (pixels inside the field of view that were tested) and ``argmax`` (u, v).
+
+    Paper: Sections 5.1 and 5.2: "back-projecting each pixel and then reprojecting the rays.
+    The maximum displacement in the reprojection was …". For circular-image fisheyes the
+    paper uses the pixels "within the circular images".
+
+    Deviations from the paper: a pixel counts as inside the field of view when its
+    undistorted radius |D⁻¹(A⁻¹(m))| ≤ r(θmax); NOT IN PAPER, which does not define the
+    boundary. Pixels within a relative 1e-9 of that boundary are left out.
+    """
+    p = as_params(p)
+    radial.check_monotonic(p.k, theta_max)
+    grid = pixel_grid(image_size)
+    rmax = radial.r_of_theta(theta_max, p.k)
+    errs, kept = [], []
+    for a in range(0, len(grid), chunk):
+        m = grid[a:a + chunk]
+        x_d = affine_inverse(m, p)
+        if p.has_asymmetric:
+            x = D_inverse_exact(x_d, p, theta_max) if exact else D_inverse_taylor(x_d, p, theta_max)
+        else:
+            x = x_d
+        inside = np.hypot(x[:, 0], x[:, 1]) <= rmax * (1 - 1e-9)
+        th, ph = F_inverse(x[inside], p.k, theta_max)
+        back = project_directions(th, ph, p)
+        errs.append(np.hypot(*(back - m[inside]).T))
+        kept.append(m[inside])
+    errs, pts = np.concatenate(errs), np.concatenate(kept)
+    i = int(np.argmax(errs)) if len(errs) else -1
+    return {
+        "max_px": float(errs.max()) if len(errs) else float("nan"),
+        "rms_px": float(np.sqrt(np.mean(errs ** 2))) if len(errs) else float("nan"),
+        "n_pixels": int(len(pts)),
+        "argmax": [float(pts[i, 0]), float(pts[i, 1])] if i >= 0 else None,
+    }

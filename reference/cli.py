@@ -1,0 +1,124 @@
+"""The ``kbref`` command line. NOT IN PAPER (kbref's own interface).
+
+  kbref project MODEL.json POINTS.csv             → u,v
+  kbref backproject MODEL.json PIXELS.csv [--exact] → theta,phi,x,y,z
+  kbref check VECTORS.json THEIR_OUTPUT.csv [--what pixels|backward_taylor|backward_exact]
+
+Any bad input exits with status 2 and one line on stderr naming the file, field or line and
+what was expected; no traceback. Output goes to stdout (or ``--out FILE``, written atomically).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from .errors import KbrefError
+
+
+def _emit(text: str, out: str | None) -> None:
+    if out:
+        from .io import atomic_write_text
+        atomic_write_text(out, text)
+    else:
+        sys.stdout.write(text)
+
+
+def cmd_project(a) -> int:
+    from . import forward
+    from .io import format_csv, load_model, read_csv
+    p, tm, _, _ = load_model(a.model)
+    X = read_csv(a.points, ("X", "Y", "Z"))
+    if len(X) == 0:
+        raise KbrefError(f"{a.points}: no points (expected at least one row after the header)")
+    zero = np.flatnonzero(np.all(X == 0, axis=1))
+    if zero.size:
+        raise KbrefError(f"{a.points}: line {zero[0] + 2}: the point (0,0,0) is the camera centre and has no direction")
+    try:
+        uv = forward.project(X, p, theta_max=tm)
+    except KbrefError as e:
+        theta, _ = forward.directions(X)
+        bad = np.flatnonzero(theta > tm * (1 + 1e-15))
+        line = f"line {bad[0] + 2}: " if bad.size else ""
+        raise KbrefError(f"{a.points}: {line}{e}") from None
+    _emit(format_csv(("u", "v"), uv), a.out)
+    return 0
+
+
+def cmd_backproject(a) -> int:
+    from . import backward, forward, radial
+    from .io import format_csv, load_model, read_csv
+    p, tm, _, size = load_model(a.model)
+    uv = read_csv(a.pixels, ("u", "v"))
+    if len(uv) == 0:
+        raise KbrefError(f"{a.pixels}: no pixels (expected at least one row after the header)")
+    if size is not None:
+        out = np.flatnonzero((uv[:, 0] < -0.5) | (uv[:, 1] < -0.5)
+                             | (uv[:, 0] > size[0] - 0.5) | (uv[:, 1] > size[1] - 0.5))
+        if out.size:
+            i = out[0]
+            raise KbrefError(f"{a.pixels}: line {i + 2}: pixel ({uv[i, 0]:g}, {uv[i, 1]:g}) is outside "
+                             f"the {size[0]}x{size[1]} image of {a.model}")
+    # pixels outside the image of the field of view: name the first one
+    x_d = forward.affine_inverse(uv, p)
+    rmax = radial.r_of_theta(tm, p.k)
+    try:
+        theta, phi = backward.backproject(uv, p, tm, exact=a.exact)
+    except KbrefError as e:
+        far = np.flatnonzero(np.hypot(x_d[:, 0], x_d[:, 1]) > rmax * 0.999)
+        where = f"line {far[0] + 2}: pixel ({uv[far[0], 0]:g}, {uv[far[0], 1]:g}) is outside the field of view " \
+                f"(θmax = {np.degrees(tm):g}°): " if far.size else ""
+        raise KbrefError(f"{a.pixels}: {where}{e}") from None
+    rays = backward.ray(theta, phi)
+    _emit(format_csv(("theta", "phi", "x", "y", "z"), np.column_stack([theta, phi, rays])), a.out)
+    return 0
+
+
+def cmd_check(a) -> int:
+    from .check import run_check
+    return run_check(a.vectors, a.output, a.what)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="kbref", description="Kannala–Brandt generic camera model (TPAMI 2006), reference implementation.")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    sp = sub.add_parser("project", help="project camera-frame points (CSV X,Y,Z) to pixels (u,v)")
+    sp.add_argument("model", help="MODEL.json with 'model' and 'params' (docs/formats.md)")
+    sp.add_argument("points", help="CSV with header X,Y,Z")
+    sp.add_argument("--out", help="write here (atomically) instead of stdout")
+    sp.set_defaults(func=cmd_project)
+
+    sp = sub.add_parser("backproject", help="back-project pixels (CSV u,v) to rays (theta,phi,x,y,z)")
+    sp.add_argument("model")
+    sp.add_argument("pixels", help="CSV with header u,v")
+    sp.add_argument("--exact", action="store_true",
+                    help="exact inverse of the asymmetric distortion (default: the paper's Eq. 16)")
+    sp.add_argument("--out")
+    sp.set_defaults(func=cmd_backproject)
+
+    sp = sub.add_parser("check", help="check another implementation's outputs against a conformance file")
+    sp.add_argument("vectors", help="a kbref-conformance-1 JSON file")
+    sp.add_argument("output", help="your outputs as CSV: u,v for pixels; theta,phi for backward")
+    sp.add_argument("--what", choices=("pixels", "backward_taylor", "backward_exact"), default="pixels")
+    sp.set_defaults(func=cmd_check)
+
+    return ap
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    a = ap.parse_args(argv)
+    try:
+        return a.func(a)
+    except KbrefError as e:
+        msg = " ".join(str(e).split())
+        print(f"kbref {a.cmd}: error: {msg}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

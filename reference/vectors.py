@@ -1,0 +1,196 @@
+"""Conformance vectors: language-neutral inputs and expected outputs of the model.
+
+NOT IN PAPER — the oracle kbref offers other implementations. ``make conformance`` runs
+``python -m reference.vectors --write fixtures/conformance``; ``--check`` (used by the
+tests) recomputes every file and fails on any difference beyond the file's tolerance.
+The lenses below are made-up but realistic; docs/conformance.md describes the format.
+
+Each lens is given as p23; its p9 and p6 variants are restrictions of the same vector
+(``Params.restricted``), with θmax re-derived so r(θ) stays monotonic.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import backward, forward, params as P, radial
+from .io import atomic_write_json, load_json
+
+FORMAT = "kbref-conformance-1"
+TOLERANCE = {"pixels": 1e-9, "angles": 1e-12}
+
+# name → (description, theta_max_deg, p23 parameters)
+LENSES = {
+    "conventional": (
+        "conventional lens: 6 mm on 4.8 um pixels, 1280x1024, theta <= 40 deg (r close to f tan theta)",
+        40.0,
+        dict(k1=6.02, k2=1.35, k3=0.42, k4=-0.25, k5=0.06,
+             l1=0.004, l2=-0.002, l3=0.0006, i1=0.8, i2=-0.5, i3=0.3, i4=0.2,
+             m1=-0.003, m2=0.0015, m3=-0.0004, j1=-0.6, j2=0.4, j3=0.35, j4=-0.25,
+             mu=208.3, mv=208.1, u0=641.3, v0=509.8)),
+    "wideangle": (
+        "wide-angle lens: 3.8 mm, 1280x960, theta <= 70 deg (between stereographic and equidistance)",
+        70.0,
+        dict(k1=3.8, k2=0.21, k3=-0.012, k4=0.0031, k5=-0.0004,
+             l1=0.006, l2=-0.003, l3=0.0005, i1=0.5, i2=0.7, i3=-0.3, i4=0.25,
+             m1=0.004, m2=-0.002, m3=0.0003, j1=0.45, j2=-0.6, j3=0.2, j4=0.3,
+             mu=178.6, mv=178.9, u0=639.2, v0=478.6)),
+    "fisheye180": (
+        "equidistance-like fisheye, 180 deg field of view, 1280x960, theta <= 90 deg",
+        90.0,
+        dict(k1=1.0, k2=-0.02, k3=0.003, k4=-0.0004, k5=2e-05,
+             l1=0.003, l2=-0.0008, l3=0.0001, i1=0.6, i2=-0.4, i3=0.3, i4=0.2,
+             m1=-0.002, m2=0.0005, m3=-5e-05, j1=-0.5, j2=0.7, j3=0.25, j4=-0.15,
+             mu=330.0, mv=331.5, u0=640.5, v0=480.25)),
+    "fisheye190": (
+        "ORIFL190-like fisheye, 190 deg field of view (rays behind the camera), 1024x768, theta <= 95 deg",
+        95.0,
+        dict(k1=1.0, k2=-0.035, k3=-0.004, k4=0.0009, k5=-6e-05,
+             l1=0.004, l2=-0.001, l3=0.0002, i1=-0.5, i2=0.45, i3=0.35, i4=-0.2,
+             m1=0.003, m2=-0.0007, m3=0.0001, j1=0.4, j2=0.5, j3=-0.3, j4=0.25,
+             mu=236.0, mv=235.2, u0=511.7, v0=383.4)),
+}
+MODEL_NAMES = ("p6", "p9", "p23")
+
+
+def lens_params(lens: str, model: str) -> tuple[P.Params, float]:
+    """The lens's parameters restricted to ``model``, and its θmax (radians)."""
+    _, tmax_deg, values = LENSES[lens]
+    p = P.Params.from_named(**values).restricted(model)
+    tm = np.radians(tmax_deg)
+    radial.check_monotonic(p.k, tm, where=f"{lens}/{model}")
+    return p, tm
+
+
+def sample_points(theta_max: float, seed: int):
+    """Camera-frame points: θ = 0, a ladder up to θmax·(1 − 1e-9) × 16 azimuths (all
+    quadrants), plus 120 random directions, at ranges 0.1 … 10."""
+    rng = np.random.default_rng(seed)
+    ladder = np.concatenate([np.linspace(0, theta_max, 31)[1:-1],
+                             theta_max * np.array([0.999, 1 - 1e-9]), [1e-7]])
+    az = np.radians(np.arange(16) * 22.5 + 7.5)
+    T, A = np.meshgrid(ladder, az, indexing="ij")
+    theta = np.concatenate([[0.0], T.ravel(), rng.uniform(0, theta_max, 120)])
+    phi = np.concatenate([[0.0], A.ravel(), rng.uniform(-np.pi, np.pi, 120)])
+    rng_ = rng.uniform(0.1, 10.0, theta.size)
+    X = backward.ray(theta, phi) * rng_[:, None]
+    X[0] = [0.0, 0.0, 2.5]                     # exactly on the optical axis
+    return X
+
+
+def sample_query_pixels(p: P.Params, theta_max: float, X, pixels, seed: int):
+    """Query pixels: the forward pixels of rays up to 0.998·θmax (beyond that the Taylor
+    inverse of Eq. 16 can land just outside r's range), the principal point, and 200 random
+    pixels whose undistorted radius lies inside 0.98·r(θmax)."""
+    rng = np.random.default_rng(seed + 1)
+    rmax = radial.r_of_theta(theta_max, p.k)
+    rad = 0.98 * rmax * np.sqrt(rng.uniform(0, 1, 200))
+    ang = rng.uniform(-np.pi, np.pi, 200)
+    th = radial.theta_of_r(rad, p.k, theta_max)
+    rand = forward.project_directions(th, ang, p)
+    theta, _ = forward.directions(X)
+    return np.concatenate([pixels[theta <= 0.998 * theta_max], [[p.u0, p.v0]], rand])
+
+
+def outputs(p: P.Params, theta_max: float, points, query_pixels) -> dict:
+    """The expected outputs for given inputs: forward pixels, Taylor and exact backward."""
+    m = forward.project(np.asarray(points, float), p, theta_max=theta_max)
+    q = np.asarray(query_pixels, float)
+    tt, pt = backward.backproject(q, p, theta_max, exact=False)
+    te, pe = backward.backproject(q, p, theta_max, exact=True)
+    return {"pixels": m, "backward_taylor": np.stack([tt, pt], -1),
+            "backward_exact": np.stack([te, pe], -1)}
+
+
+def make_case(lens: str, model: str) -> dict:
+    desc, _, _ = LENSES[lens]
+    p, tm = lens_params(lens, model)
+    seed = sorted(LENSES).index(lens) * 10 + MODEL_NAMES.index(model)
+    X = sample_points(tm, seed)
+    m = forward.project(X, p)
+    q = sample_query_pixels(p, tm, X, m, seed)
+    out = outputs(p, tm, X, q)
+    return {
+        "format": FORMAT,
+        "description": f"{desc}; model {model}",
+        "model": model,
+        "params": p.to_dict(),
+        "theta_max": float(tm),
+        "points": X.tolist(),
+        "pixels": out["pixels"].tolist(),
+        "query_pixels": q.tolist(),
+        "backward_taylor": out["backward_taylor"].tolist(),
+        "backward_exact": out["backward_exact"].tolist(),
+        "tolerance": dict(TOLERANCE),
+    }
+
+
+def all_cases():
+    for lens in LENSES:
+        for model in MODEL_NAMES:
+            yield f"{lens}_{model}", lens, model
+
+
+def ray_angle(tp_a, tp_b):
+    """Angle (rad) between the rays of two (θ, φ) arrays (..., 2): immune to φ's wrap and to
+    φ's arbitrariness on the axis."""
+    a = backward.ray(tp_a[..., 0], tp_a[..., 1])
+    b = backward.ray(tp_b[..., 0], tp_b[..., 1])
+    cross = np.linalg.norm(np.cross(a, b), axis=-1)
+    return np.arctan2(cross, np.sum(a * b, -1))
+
+
+def check_case(case: dict) -> list[str]:
+    """Recompute a conformance file's outputs from its own inputs with this code; list every
+    difference beyond the file's tolerance (pixels: max |Δ| in px; rays: max angle in rad)."""
+    p = P.Params.from_dict(case["params"], case["model"])
+    got = outputs(p, case["theta_max"], case["points"], case["query_pixels"])
+    return compare_outputs(case, got)
+
+
+def compare_outputs(expected: dict, got: dict, what=("pixels", "backward_taylor", "backward_exact")):
+    problems = []
+    tol = expected["tolerance"]
+    for key in what:
+        e, g = np.asarray(expected[key], float), np.asarray(got[key], float)
+        if e.shape != g.shape:
+            problems.append(f"{key}: shape {g.shape}, expected {e.shape}")
+            continue
+        if key == "pixels":
+            err = np.nanmax(np.hypot(*(e - g).T)) if len(e) else 0.0
+            if not (err <= tol["pixels"] and np.all(np.isfinite(g))):
+                problems.append(f"pixels: max error {err:.3g} px > {tol['pixels']}")
+        else:
+            err = np.max(ray_angle(e, g)) if len(e) else 0.0
+            if not (err <= tol["angles"] and np.all(np.isfinite(g))):
+                problems.append(f"{key}: max ray angle {err:.3g} rad > {tol['angles']}")
+    return problems
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m reference.vectors", description=__doc__.split("\n")[0])
+    ap.add_argument("--write", metavar="DIR", help="(re)generate the conformance files into DIR")
+    ap.add_argument("--check", metavar="DIR", help="recompute and compare with the files in DIR")
+    a = ap.parse_args(argv)
+    if not (a.write or a.check):
+        ap.error("give --write DIR or --check DIR")
+    status = 0
+    for name, lens, model in all_cases():
+        if a.write:
+            case = make_case(lens, model)
+            path = Path(a.write) / f"{name}.json"
+            atomic_write_json(path, case)
+            print(f"wrote {path} ({len(case['points'])} points, {len(case['query_pixels'])} query pixels)")
+        if a.check:
+            path = Path(a.check) / f"{name}.json"
+            problems = check_case(load_json(path)) if path.exists() else ["missing file"]
+            print(f"{path}: {'ok' if not problems else '; '.join(problems)}")
+            status |= bool(problems)
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,78 @@
+"""Analytic Jacobians ∂m/∂X and ∂m/∂p against central differences; the gauges (params.py)."""
+import numpy as np
+import pytest
+
+from reference import forward, params as P, vectors
+
+
+def _points(tm, n=300, seed=3):
+    rng = np.random.default_rng(seed)
+    th = rng.uniform(0.02, tm * 0.999, n)
+    ph = rng.uniform(-np.pi, np.pi, n)
+    X = np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)], -1)
+    return X * rng.uniform(0.5, 5.0, n)[:, None]
+
+
+def test_duv_dX_central_differences(lens):
+    p, tm = lens
+    X = _points(tm)
+    _, dX, _ = forward.project(X, p, jacobians=True)
+    h = 1e-6
+    for c in range(3):
+        e = np.zeros(3)
+        e[c] = h
+        fd = (forward.project(X + e, p) - forward.project(X - e, p)) / (2 * h)
+        scale = np.abs(dX).max()
+        np.testing.assert_allclose(dX[..., c], fd, rtol=0, atol=2e-7 * scale)
+
+
+def test_duv_dX_annihilates_the_ray(lens):
+    # a central camera: moving a point along its own ray does not move its image
+    p, tm = lens
+    X = _points(tm)
+    _, dX, _ = forward.project(X, p, jacobians=True)
+    resid = np.einsum("nij,nj->ni", dX, X)
+    assert np.abs(resid).max() <= 1e-9 * np.abs(dX).max() * np.abs(X).max()
+
+
+def test_duv_dp_central_differences(lens):
+    p, tm = lens
+    X = _points(tm)
+    _, _, dp = forward.project(X, p, jacobians=True)
+    # m is affine in each single parameter (Eqs. 6–11 are linear in each k, l, i, m, j, mu, u0
+    # taken alone), so a central difference with a large step is exact up to rounding.
+    for c in range(P.N_PARAMS):
+        h = 1e-3 * max(1.0, abs(p.vector[c]))
+        v1, v2 = p.vector.copy(), p.vector.copy()
+        v1[c] += h
+        v2[c] -= h
+        fd = (forward.project(X, P.Params(v1)) - forward.project(X, P.Params(v2))) / (2 * h)
+        np.testing.assert_allclose(dp[..., c], fd, rtol=1e-9, atol=1e-9 * max(1, np.abs(fd).max()),
+                                   err_msg=P.NAMES[c])
+
+
+def test_on_axis_jacobian_is_the_limit():
+    # symmetric model near the axis: x_d ≈ k1 (X, Y)/Z, so ∂u/∂X = mu·k1/Z, ∂v/∂Y = mv·k1/Z
+    p, _ = vectors.lens_params("fisheye180", "p9")
+    _, dX, _ = forward.project(np.array([[0.0, 0.0, 2.0]]), p, jacobians=True)
+    np.testing.assert_allclose(dX[0], [[p.mu * p.k[0] / 2, 0, 0], [0, p.mv * p.k[0] / 2, 0]], atol=1e-12)
+
+
+@pytest.mark.parametrize("model,rank", [("p6", 5), ("p9", 8), ("p23", 20)])
+def test_gauge_rank(model, rank):
+    # params.py: the scale gauge k ↔ (mu, mv) and, for p23, the two factor-scale gauges
+    # (l ↔ i, m ↔ j) leave rank(∂m/∂p) = #params − #gauges; fixing GAUGE_FIXED removes them.
+    p, tm = vectors.lens_params("fisheye180", model)
+    X = _points(tm, 400)
+    _, _, dp = forward.project(X, p, jacobians=True)
+    mask = P.MODELS[model].copy()
+    Jm = dp.reshape(-1, P.N_PARAMS)[:, mask]
+    s = np.linalg.svd(Jm / np.linalg.norm(Jm, axis=0), compute_uv=False)
+    assert int(np.sum(s > 1e-9 * s[0])) == rank
+    assert mask.sum() - rank == (3 if model == "p23" else 1)
+    free = mask.copy()
+    for g in P.GAUGE_FIXED:
+        free[P.INDEX[g]] = False
+    Jf = dp.reshape(-1, P.N_PARAMS)[:, free]
+    s = np.linalg.svd(Jf / np.linalg.norm(Jf, axis=0), compute_uv=False)
+    assert free.sum() == rank and s[-1] > 1e-9 * s[0]
