@@ -54,7 +54,16 @@ def dfourier_basis_dphi(phi):
 
 def fourier(phi, a):
     """a1 cos φ + a2 sin φ + a3 cos 2φ + a4 sin 2φ. Paper: Eqs. (8)–(9)."""
-    return fourier_basis(phi) @ np.asarray(a, dtype=float)
+    p = np.asarray(phi, dtype=float)
+    return fourier_cs(np.cos(p), np.sin(p), a)
+
+
+def fourier_cs(c, s, a):
+    """``fourier`` from c = cos φ and s = sin φ (cos 2φ = c² − s², sin 2φ = 2cs).
+
+    Paper: Eqs. (8)–(9). Deviations from the paper: None (double-angle identities).
+    """
+    return a[0] * c + a[1] * s + a[2] * (c * c - s * s) + a[3] * (2 * c * s)
 
 
 def dfourier_dphi(phi, a):

@@ -144,7 +144,9 @@ def ray(theta, phi):
 
 
 def pixel_grid(image_size):
-    """Every pixel centre (u, v) of a W×H image, pixel (0, 0) at the top-left centre: (H·W, 2)."""
+    """Every pixel centre (u, v) of a W×H image, pixel (0, 0) at the top-left centre: (H·W, 2).
+
+    NOT IN PAPER (the pixel convention is kbref's, docs/conventions.md)."""
     W, H = int(image_size[0]), int(image_size[1])
     u, v = np.meshgrid(np.arange(W, dtype=float), np.arange(H, dtype=float))
     return np.stack([u.ravel(), v.ravel()], -1)

@@ -25,6 +25,7 @@ from .errors import DomainError, InputError
 
 
 def as_params(p) -> P.Params:
+    """NOT IN PAPER: accept a Params or a flat 23-vector."""
     return p if isinstance(p, P.Params) else P.Params(p)
 
 
@@ -110,7 +111,14 @@ def distorted(theta, phi, p):
     theta, phi : (...) → x_d : (..., 2). Paper: Eq. (10). Deviations from the paper: None.
     """
     p = as_params(p)
-    return F(theta, phi, p.k) + shift(theta, phi, p)
+    c, s = np.cos(phi), np.sin(phi)
+    rad = radial.r_of_theta(theta, p.k)
+    if p.has_asymmetric:                # p6/p9 have s = 0: skip its evaluation
+        dr = asym.poly(theta, p.l) * asym.fourier_cs(c, s, p.i)
+        dt = asym.poly(theta, p.m) * asym.fourier_cs(c, s, p.j)
+        # x_d = (r + Δr) u_r + Δt u_φ with u_r = (c, s), u_φ = (−s, c)
+        return np.stack([(rad + dr) * c - dt * s, (rad + dr) * s + dt * c], -1)
+    return np.stack([rad * c, rad * s], -1)
 
 
 def affine(x_d, p):

@@ -158,7 +158,12 @@ class Params:
     @classmethod
     def from_named(cls, **values: float) -> "Params":
         """Params(k1=…, mu=…, …); absent names are 0."""
-        return cls.from_dict(values, "p23")
+        full = {n: 0.0 for n in NAMES}
+        unknown = sorted(set(values) - set(NAMES))
+        if unknown:
+            raise InputError(f"unknown parameter(s) {unknown}")
+        full.update(values)
+        return cls.from_dict(full, "p23")
 
     def to_dict(self) -> dict[str, float]:
         return {n: float(x) for n, x in zip(NAMES, self.vector)}

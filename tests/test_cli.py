@@ -1,0 +1,132 @@
+"""The kbref command line: results against the conformance files, and the bad-input corpus."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from reference.io import format_csv
+from tests.conftest import CONFORMANCE, ROOT
+
+BAD = Path(__file__).parent / "bad_inputs"
+
+
+def kbref(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "reference.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd or ROOT)
+
+
+def _case_files(tmp_path, name):
+    case = json.loads((CONFORMANCE / f"{name}.json").read_text())
+    model = tmp_path / "model.json"
+    model.write_text(json.dumps({k: case[k] for k in ("model", "params", "theta_max")}))
+    pts = tmp_path / "points.csv"
+    pts.write_text(format_csv(("X", "Y", "Z"), case["points"]))
+    pix = tmp_path / "pixels.csv"
+    pix.write_text(format_csv(("u", "v"), case["query_pixels"]))
+    return case, model, pts, pix
+
+
+def _parse(stdout):
+    lines = stdout.strip().splitlines()
+    return lines[0].split(","), np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
+
+
+@pytest.mark.parametrize("name", ["fisheye190_p23", "conventional_p6"])
+def test_project_and_backproject_match_the_conformance_files(tmp_path, name):
+    case, model, pts, pix = _case_files(tmp_path, name)
+    r = kbref("project", model, pts)
+    assert r.returncode == 0, r.stderr
+    header, uv = _parse(r.stdout)
+    assert header == ["u", "v"]
+    assert np.abs(uv - np.array(case["pixels"])).max() <= case["tolerance"]["pixels"]
+    for flag, key in (([], "backward_taylor"), (["--exact"], "backward_exact")):
+        r = kbref("backproject", model, pix, *flag)
+        assert r.returncode == 0, r.stderr
+        header, out = _parse(r.stdout)
+        assert header == ["theta", "phi", "x", "y", "z"]
+        from reference.vectors import ray_angle
+        assert ray_angle(out[:, :2], np.array(case[key])).max() <= case["tolerance"]["angles"]
+        np.testing.assert_allclose(np.linalg.norm(out[:, 2:], axis=1), 1.0, atol=1e-15)
+
+
+def test_check_passes_on_correct_output_and_fails_on_wrong(tmp_path):
+    case, *_ = _case_files(tmp_path, "fisheye180_p9")
+    good = tmp_path / "good.csv"
+    good.write_text(format_csv(("u", "v"), case["pixels"]))
+    r = kbref("check", CONFORMANCE / "fisheye180_p9.json", good)
+    assert r.returncode == 0 and "PASS" in r.stdout
+    bad = np.array(case["pixels"])
+    bad[7] += [1e-6, 0]                                     # 1e-6 px > the 1e-9 px tolerance
+    wrong = tmp_path / "wrong.csv"
+    wrong.write_text(format_csv(("u", "v"), bad))
+    r = kbref("check", CONFORMANCE / "fisheye180_p9.json", wrong)
+    assert r.returncode == 1 and "FAIL" in r.stdout and "row 8" in r.stdout
+    back = tmp_path / "back.csv"
+    tp = np.array(case["backward_exact"])
+    tp[:, 1] = np.mod(tp[:, 1], 2 * np.pi)                  # φ in [0, 2π) is accepted
+    back.write_text(format_csv(("theta", "phi"), tp))
+    r = kbref("check", CONFORMANCE / "fisheye180_p9.json", back, "--what", "backward_exact")
+    assert r.returncode == 0, r.stdout
+
+
+OK_MODEL, OK_PTS, OK_PIX = BAD / "model_ok.json", BAD / "points_ok.csv", BAD / "pixels_ok.csv"
+
+BAD_CASES = [
+    (("project", BAD / "model_truncated.json", OK_PTS), "not valid JSON"),
+    (("project", BAD / "model_missing_k5.json", OK_PTS), "missing parameter 'k5'"),
+    (("project", BAD / "model_wrong_type.json", OK_PTS), "params.k1: expected a number"),
+    (("project", BAD / "model_nan.json", OK_PTS), "non-standard JSON constant NaN"),
+    (("project", BAD / "model_unknown_model.json", OK_PTS), "field 'model' is 'p7'"),
+    (("project", BAD / "model_no_model_key.json", OK_PTS), "missing field 'model'"),
+    (("project", BAD / "model_non_monotonic.json", OK_PTS), "stops increasing"),
+    (("project", BAD / "model_negative_mu.json", OK_PTS), "params.mu: expected > 0"),
+    (("project", BAD / "model_not_object.json", OK_PTS), "expected a JSON object"),
+    (("project", BAD / "no_such_model.json", OK_PTS), "no such file"),
+    (("project", OK_MODEL, BAD / "points_two_columns.csv"), "header is 'X,Y', expected 'X,Y,Z'"),
+    (("project", OK_MODEL, BAD / "points_short_row.csv"), "line 3: 2 columns, expected 3"),
+    (("project", OK_MODEL, BAD / "points_nan.csv"), "line 2, column Y: nan is not finite"),
+    (("project", OK_MODEL, BAD / "points_text.csv"), "'abc' is not a number"),
+    (("project", OK_MODEL, BAD / "points_empty.csv"), "no points"),
+    (("project", OK_MODEL, BAD / "points_origin.csv"), "line 3: the point (0,0,0) is the camera centre"),
+    (("project", OK_MODEL, BAD / "points_behind.csv"), "line 2: a point lies at θ"),
+    (("backproject", OK_MODEL, BAD / "pixels_outside_image.csv"), "line 3: pixel (5000, 500) is outside the 1280x960 image"),
+    (("backproject", OK_MODEL, BAD / "pixels_outside_fov.csv"), "line 3: pixel (0, 0) is outside the field of view"),
+    (("backproject", OK_MODEL, BAD / "pixels_wrong_header.csv"), "expected 'u,v'"),
+    (("backproject", OK_MODEL, BAD / "pixels_inf.csv"), "inf is not finite"),
+    (("check", OK_MODEL, OK_PIX), "field 'format'"),
+    (("check", CONFORMANCE / "fisheye180_p9.json", OK_PIX), "2 rows, expected"),
+    (("project",), "usage"),
+]
+
+
+@pytest.mark.parametrize("args,message", BAD_CASES, ids=[f"{a[0]}-{Path(str(a[-1])).name}" for a, _ in BAD_CASES])
+def test_bad_input_exits_2_with_one_line(tmp_path, args, message):
+    out = tmp_path / "out.csv"
+    r = kbref(*args, *(["--out", out] if len(args) == 3 and args[0] != "check" else []))
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr
+    assert message in r.stderr, r.stderr
+    if args[0] != "project" or len(args) == 3:
+        assert not out.exists()                               # nothing half-written
+    if len(args) == 3:
+        assert len(r.stderr.strip().splitlines()) == 1
+        assert str(args[1]).split("/")[-1] in r.stderr or str(args[2]).split("/")[-1] in r.stderr
+
+
+def test_huge_but_valid_values_project(tmp_path):
+    # 1e308 is a valid coordinate: the ray is at θ just under 90°, inside θmax = 90°
+    r = kbref("project", OK_MODEL, BAD / "points_huge.csv")
+    assert r.returncode == 0, r.stderr
+    _, uv = _parse(r.stdout)
+    assert np.all(np.isfinite(uv))
+
+
+def test_out_file_written_atomically(tmp_path):
+    out = tmp_path / "uv.csv"
+    r = kbref("project", OK_MODEL, OK_PTS, "--out", out)
+    assert r.returncode == 0 and r.stdout == ""
+    assert out.read_text().startswith("u,v\n")
+    assert not list(tmp_path.glob(".*.tmp"))

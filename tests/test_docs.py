@@ -1,0 +1,83 @@
+"""docs/equations.md is the index of the paper's equations; this test checks it both ways:
+every function it names exists and cites that equation in its ``Paper:`` line, and every
+function in reference/ that cites an equation is named in that equation's row."""
+import importlib
+import inspect
+import re
+
+import pytest
+
+from tests.conftest import ROOT
+
+PAPER_MODULES = ["projections", "radial", "asymmetric", "forward", "backward", "fits",
+                 "geometry", "initialization", "calibration", "centroid", "delta8", "synthetic"]
+ROW = re.compile(r"^\|\s*\((\d+)\)\s*\|(.*?)\|(.*?)\|(.*?)\|\s*$")
+CITE = re.compile(r"\((\d+)\)(?:\s*[–-]\s*\((\d+)\))?")
+
+
+def paper_paragraph(doc: str) -> str:
+    m = re.search(r"Paper:(.*?)(?:\n\s*\n|Deviations from the paper|$)", doc or "", re.S)
+    return m.group(1) if m else ""
+
+
+def cited(doc: str) -> set[int]:
+    out = set()
+    for a, b in CITE.findall(paper_paragraph(doc)):
+        out.update(range(int(a), int(b or a) + 1))
+    return out
+
+
+def modules():
+    for name in PAPER_MODULES:
+        try:
+            yield importlib.import_module(f"reference.{name}")
+        except ModuleNotFoundError:
+            continue
+
+
+def functions():
+    for mod in modules():
+        for name, fn in inspect.getmembers(mod, inspect.isfunction):
+            if fn.__module__ == mod.__name__ and not name.startswith("_"):
+                yield f"{mod.__name__}.{name}", fn
+
+
+def index():
+    rows = {}
+    for line in (ROOT / "docs" / "equations.md").read_text().splitlines():
+        m = ROW.match(line)
+        if m:
+            eq = int(m.group(1))
+            funcs = re.findall(r"`(reference\.[\w.]+)`", m.group(3))
+            tests = re.findall(r"`(tests/[\w/]+\.py::\w+)`", m.group(4))
+            rows[eq] = (funcs, tests)
+    return rows
+
+
+def test_every_public_function_has_a_paper_line():
+    missing = [n for n, f in functions()
+               if "Paper:" not in (f.__doc__ or "") and "NOT IN PAPER" not in (f.__doc__ or "")]
+    assert not missing, f"functions with neither a Paper: line nor NOT IN PAPER: {missing}"
+
+
+def test_index_rows_point_to_functions_that_cite_them():
+    rows = index()
+    assert set(range(1, 17)) <= set(rows), f"equations missing from the index: {set(range(1, 17)) - set(rows)}"
+    for eq, (funcs, tests) in rows.items():
+        assert funcs, f"({eq}) names no function"
+        for dotted in funcs:
+            mod, name = dotted.rsplit(".", 1)
+            fn = getattr(importlib.import_module(mod), name)
+            assert eq in cited(fn.__doc__), f"{dotted} is listed under ({eq}) but its Paper: line cites {sorted(cited(fn.__doc__))}"
+        assert tests, f"({eq}) names no test"
+        for t in tests:
+            path, func = t.split("::")
+            assert (ROOT / path).exists(), t
+            assert re.search(rf"^def {func}\(", (ROOT / path).read_text(), re.M), t
+
+
+def test_every_citing_function_is_in_the_index():
+    rows = index()
+    for dotted, fn in functions():
+        for eq in cited(fn.__doc__):
+            assert eq in rows and dotted in rows[eq][0], f"{dotted} cites ({eq}) but docs/equations.md does not list it there"
