@@ -1,0 +1,66 @@
+"""results/REPORT.md: the paper's tables and figures in order, ours beside the paper's."""
+from __future__ import annotations
+
+import datetime
+import subprocess
+from pathlib import Path
+
+from reference.io import atomic_write_text
+
+
+def versions() -> dict:
+    import cv2
+    import numpy
+    import scipy
+    import reference
+    v = {"kbref": reference.__version__, "numpy": numpy.__version__, "scipy": scipy.__version__,
+         "OpenCV (Python wheel)": cv2.__version__}
+    try:
+        from compare.opencv_fisheye import OpenCVFisheyeCpp
+        v["OpenCV (C++, Debian)"] = OpenCVFisheyeCpp.version()
+    except Exception as e:  # noqa: BLE001 - reported, not hidden
+        v["OpenCV (C++, Debian)"] = f"unavailable ({e})"
+    try:
+        out = subprocess.run(["dpkg-query", "-W", "-f=${Version}", "python3-mrcal"],
+                             capture_output=True, text=True)
+        v["mrcal"] = out.stdout.strip() or "unknown"
+    except OSError:
+        v["mrcal"] = "unknown"
+    try:
+        out = subprocess.run(["octave-cli", "--version"], capture_output=True, text=True)
+        v["GNU Octave"] = out.stdout.splitlines()[0].replace("GNU Octave, version ", "") if out.stdout else "unknown"
+    except OSError:
+        v["GNU Octave"] = "not installed"
+    try:
+        v["git commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                         text=True).stdout.strip() or "unknown"
+    except OSError:
+        pass
+    return v
+
+
+def _include(results: Path, name: str) -> list[str]:
+    path = results / name
+    if not path.exists():
+        return [f"*{name} was not produced in this run.*"]
+    lines = path.read_text().splitlines()
+    if lines and lines[0].startswith("# "):
+        lines[0] = "#" + lines[0]             # demote the part's title one level
+    return lines
+
+
+def write(results: Path, timings: dict, summaries: dict, total_s: float, quick: bool) -> None:
+    v = versions()
+    out = ["# kbref report — Kannala & Brandt (TPAMI 2006) reproduced", "",
+           f"- date: {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M UTC}",
+           "- versions: " + "; ".join(f"{k} {val}" for k, val in v.items()),
+           "- wall time: " + "; ".join(f"{k} {t:.1f} s" for k, t in timings.items()) + f"; total {total_s:.1f} s",
+           f"- mode: {'QUICK (reduced sweeps: not the paper in full)' if quick else 'full'}",
+           "- made by: `make tables` (python -m compare.tables)", ""]
+    if "table1" in timings:
+        out += ["## Section 3 — Table 1 and Figs. 1–2", "",
+                "Command: `make tables` (part `table1`; code `reference/fits.py`, tabulated by "
+                "`compare/table1.py`). Fixture: none (the projections are analytic).", ""]
+        out += _include(results, "table1.md")
+        out += ["", "![Fig. 1(a)](figures/fig1a.png)", "", "![Fig. 2](figures/fig2.png)", ""]
+    atomic_write_text(results / "REPORT.md", "\n".join(out) + "\n")
