@@ -3,6 +3,10 @@
   kbref project MODEL.json POINTS.csv             → u,v
   kbref backproject MODEL.json PIXELS.csv [--exact] → theta,phi,x,y,z
   kbref check VECTORS.json THEIR_OUTPUT.csv [--what pixels|backward_taylor|backward_exact]
+  kbref calibrate OBS.json --model p6|p9|p23|delta8 [--no-centroid-correction] --out RESULT.json
+
+Exit status: 0 success; 1 ``check`` found outputs beyond tolerance; 2 bad input or
+degenerate data; 3 a calibration that did not converge (its result says NOT CONVERGED).
 
 Any bad input exits with status 2 and one line on stderr naming the file, field or line and
 what was expected; no traceback. Output goes to stdout (or ``--out FILE``, written atomically).
@@ -75,6 +79,31 @@ def cmd_backproject(a) -> int:
     return 0
 
 
+def cmd_calibrate(a) -> int:
+    import json
+    from . import calibration, observations
+    from .io import atomic_write_json
+    obs = observations.load(a.observations)
+    cc = None if not a.no_centroid_correction else False
+    if obs.target_type == "chessboard" and cc is None:
+        cc = False
+    log = (lambda s: print(s, file=sys.stderr)) if a.verbose else None
+    try:
+        cal = calibration.calibrate(obs, a.model, centroid_correction=cc, progress=log, max_nfev=a.max_nfev)
+    except KbrefError as e:
+        raise KbrefError(f"{a.observations}: {e}") from None
+    out = cal.to_json()
+    out["observations"] = str(a.observations)
+    if a.out:
+        atomic_write_json(a.out, out)
+    else:
+        print(json.dumps(out, indent=1))
+    status = "converged" if cal.converged else "NOT CONVERGED"
+    print(f"kbref calibrate: {a.model} on {a.observations}: RMS {cal.rms_px:.6f} px over {cal.n_points} points "
+          f"in {cal.n_views} view(s), {status} ({cal.termination}), {cal.wall_s:.2f} s", file=sys.stderr)
+    return 0 if cal.converged else 3
+
+
 def cmd_check(a) -> int:
     from .check import run_check
     return run_check(a.vectors, a.output, a.what)
@@ -97,6 +126,16 @@ def build_parser() -> argparse.ArgumentParser:
                     help="exact inverse of the asymmetric distortion (default: the paper's Eq. 16)")
     sp.add_argument("--out")
     sp.set_defaults(func=cmd_backproject)
+
+    sp = sub.add_parser("calibrate", help="calibrate a camera from kbref-observations-1 JSON (Section 4)")
+    sp.add_argument("observations", help="OBS.json (docs/formats.md)")
+    sp.add_argument("--model", required=True, choices=("p6", "p9", "p23", "delta8"))
+    sp.add_argument("--no-centroid-correction", action="store_true",
+                    help="fit projected circle centres instead of centroids (Section 4.2 off)")
+    sp.add_argument("--out", help="RESULT.json (written atomically); default stdout")
+    sp.add_argument("--max-nfev", type=int, default=None, help="evaluation limit per stage")
+    sp.add_argument("--verbose", action="store_true", help="one line per stage on stderr")
+    sp.set_defaults(func=cmd_calibrate)
 
     sp = sub.add_parser("check", help="check another implementation's outputs against a conformance file")
     sp.add_argument("vectors", help="a kbref-conformance-1 JSON file")

@@ -62,7 +62,7 @@ def test_every_public_function_has_a_paper_line():
 
 def test_index_rows_point_to_functions_that_cite_them():
     rows = index()
-    assert set(range(1, 17)) <= set(rows), f"equations missing from the index: {set(range(1, 17)) - set(rows)}"
+    assert set(range(1, 20)) <= set(rows), f"equations missing from the index: {set(range(1, 20)) - set(rows)}"
     for eq, (funcs, tests) in rows.items():
         assert funcs, f"({eq}) names no function"
         for dotted in funcs:

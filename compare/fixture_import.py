@@ -1,0 +1,79 @@
+"""Convert the real fixtures (fixtures/real/*, copied from their sources with PROVENANCE.md)
+into kbref-observations-1 files under fixtures/observations/.
+
+``python -m compare.fixture_import`` rewrites them; tests/test_fixtures.py checks that the
+committed files equal a fresh conversion. Nominal values (focal length, field of view) come
+from each PROVENANCE.md; the conversions' choices are documented in fixtures/observations/README.md.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+from reference.io import atomic_write_json
+from reference.observations import FORMAT
+
+ROOT = Path(__file__).resolve().parent.parent
+REAL = ROOT / "fixtures" / "real"
+OUT = ROOT / "fixtures" / "observations"
+
+
+def _obs(name, size, target, radius, projection, f_px, tmax_deg, views):
+    out = []
+    for vid, X, m, *rest in views:
+        d = {"id": vid, "object_points": np.asarray(X, float).tolist(),
+             "image_points": np.asarray(m, float).tolist()}
+        if rest and rest[0] is not None:
+            d["object_normals"] = np.asarray(rest[0], float).tolist()
+        out.append(d)
+    return {"format": FORMAT, "name": name, "image_size": list(size),
+            "target": {"type": target, "circle_radius": radius},
+            "nominal": {"projection": projection, "focal_length_px": f_px, "theta_max_deg": tmax_deg},
+            "views": out}
+
+
+def heikkila() -> dict:
+    """cademo.mat: 'cosmicar' (data3d, two planes, one view, r = 5 mm, 768×576, f = 8.5 mm on a
+    6.2031 × 4.6515 mm CCD) and 'pulnix' (data1..3, planar, r = 15 mm, 512×512, f = 16 mm on
+    4.3569 × 4.2496 mm). Pixel coordinates are taken as given (Heikkilä's origin at the top-left;
+    a half-pixel offset would only shift u0, v0)."""
+    import scipy.io as sio
+    m = sio.loadmat(REAL / "heikkila-cademo" / "cademo.mat")
+    d = m["data3d"]
+    fx = 8.5 / (6.2031 / 768)
+    half_diag = math.hypot(6.2031, 4.6515) / 2
+    cos = _obs("heikkila-cosmicar", (768, 576), "circles", 5.0, "perspective", fx,
+               round(math.degrees(math.atan(half_diag / 8.5)) + 5, 1), [("data3d", d[:, :3], d[:, 3:5], m["snorm"])])
+    fp = 16 / (4.3569 / 512)
+    half_diag = math.hypot(4.3569, 4.2496) / 2
+    pul = _obs("heikkila-pulnix", (512, 512), "circles", 15.0, "perspective", fp,
+               round(math.degrees(math.atan(half_diag / 16)) + 5, 1),
+               [(f"data{i}", m[f"data{i}"][:, :3], m[f"data{i}"][:, 3:5]) for i in (1, 2, 3)])
+    return {"heikkila-cosmicar": cos, "heikkila-pulnix": pul}
+
+
+CONVERTERS = [heikkila]
+
+
+def convert_all() -> dict:
+    out = {}
+    for fn in CONVERTERS:
+        out.update(fn())
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m compare.fixture_import")
+    ap.parse_args(argv)
+    for name, obs in convert_all().items():
+        path = OUT / f"{name}.json"
+        atomic_write_json(path, obs)
+        print(f"wrote {path}: {len(obs['views'])} view(s), {sum(len(v['image_points']) for v in obs['views'])} points")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,303 @@
+"""Step 4 of Section 4.1 (and Section 4.2): minimise the reprojection error, Eq. (18).
+
+Paper: Section 4.1, Step 4: with the initial internal and external parameters, "the camera
+parameters are refined by minimizing the sum of squared distances between the measured and
+modeled control point projections"
+
+  Σ_j Σ_i d(m_j^i, m̂_j^i)²                                                           (18)
+
+"using the Levenberg–Marquardt algorithm", with m̂_j^i = P_j(X^i) from Eqs. (17), (7) or (10),
+and (11). For circular control points m̂_j^i is the centroid of the projected circle, Eq. (19)
+(Section 4.2).
+
+kbref's Step 4:
+- MINPACK's Levenberg–Marquardt (scipy ``least_squares(method="lm")``) with the analytic
+  Jacobian, assembled block by block (each view's pose touches only its own residuals) and
+  scaled by MINPACK's column norms (``x_scale="jac"``).
+- Staged as the paper describes: p6 first, then p9 (k3…k5 from 0), then p23 (asymmetric
+  terms from 0), each stage starting from the previous one. The gauges of
+  ``params.GAUGE_FIXED`` are held fixed (docs/errata.md E2).
+- δ8 (Heikkilä's model, ``reference.delta8``) by the same machinery, its poses initialised by
+  Steps 1–3 of the generic model.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from . import centroid as C
+from . import delta8, forward, geometry, initialization, params as P
+from .errors import DegenerateError, InputError, KbrefError
+from .observations import Observations
+
+MODELS = ("p6", "p9", "p23", "delta8")
+STAGES = {"p6": ("p6",), "p9": ("p6", "p9"), "p23": ("p6", "p9", "p23"), "delta8": ("delta8",)}
+BOUNDARY_SAMPLES = 64      # K of the Green form of Eq. (19); see tests/test_centroid.py
+
+
+@dataclass
+class ModelSpec:
+    """The camera model as the optimiser sees it. NOT IN PAPER (interface)."""
+    name: str
+    names: tuple[str, ...]
+    free: np.ndarray                       # bool mask over the parameter vector
+    project_jac: object                    # (Xc, v, jacobians) -> m[, duv_dX, duv_dp]
+
+
+def kb_spec(model: str) -> ModelSpec:
+    """p6/p9/p23 with the gauges fixed (params.GAUGE_FIXED). NOT IN PAPER (interface)."""
+    free = P.MODELS[model].copy()
+    for g in P.GAUGE_FIXED:
+        free[P.INDEX[g]] = False
+
+    def pj(Xc, v, jacobians=False):
+        return forward.project(Xc, P.Params(v), jacobians=jacobians)
+    return ModelSpec(model, P.NAMES, free, pj)
+
+
+def delta8_spec() -> ModelSpec:
+    """δ8 (all 8 parameters free). NOT IN PAPER (interface)."""
+    return ModelSpec("delta8", delta8.NAMES, np.ones(8, bool),
+                     lambda Xc, v, jacobians=False: delta8.project(Xc, v, jacobians=jacobians))
+
+
+@dataclass
+class Problem:
+    """Data of Eq. (18): per view, target points and measured pixels."""
+    X: list                      # per view (N_j, 3)
+    m: list                      # per view (N_j, 2)
+    radius: float | None         # circle radius (centroid correction) or None (points)
+    normals: list | None = None  # per view (N_j, 3) circle-plane normals, or None (planar views)
+    K: int = BOUNDARY_SAMPLES
+    _Xb: list = field(default_factory=list, repr=False)
+
+    def __post_init__(self):
+        if self.radius is None:
+            return
+        for j, X in enumerate(self.X):
+            n = self.normals[j] if self.normals else None
+            if n is None:
+                frame = initialization.plane_frame(X)
+                if frame is None:
+                    raise InputError(f"view {j}: circles on a non-planar target need object_normals "
+                                     "(the plane of each circle) for the centroid correction")
+                n = np.tile(frame[0][:, 2], (len(X), 1))
+            self._Xb.append(C.boundary_points_3d(X, n, self.radius, self.K))
+
+
+def predict(spec: ModelSpec, v, poses, prob: Problem, jacobians: bool = False):
+    """m̂_j^i for every view: projected points (Eqs. 17, 10–11) or, with circles, projected
+    circle centroids (Eq. 19, Green form). With ``jacobians``, also per view
+    (dm/dv (N, 2, n_params), dm/dpose (N, 2, 6)).
+
+    Paper: Eqs. (17), (18), (19). Deviations from the paper: the centroid uses the boundary
+    (Green) form of Eq. (19) with K samples (``centroid.green_centroid``) — NOT IN PAPER.
+    """
+    out = []
+    D = C.spectral_derivative_matrix(prob.K) if prob.radius is not None else None
+    for j, (w, t) in enumerate(poses):
+        R = geometry.rotation_matrix(w)
+        if prob.radius is None:
+            Xt = prob.X[j]
+        else:
+            Xt = prob._Xb[j].reshape(-1, 3)
+        Xc = Xt @ R.T + t
+        if not jacobians:
+            m = spec.project_jac(Xc, v)
+            if prob.radius is not None:
+                m = C.green_centroid(m.reshape(-1, prob.K, 2), D)
+            out.append(m)
+            continue
+        m, dX, dp = spec.project_jac(Xc, v, jacobians=True)
+        dpose = np.concatenate([np.einsum("nij,njk->nik", dX, geometry.drotated_dw(w, Xt)), dX], -1)
+        if prob.radius is not None:
+            N = len(prob.X[j])
+            c, dc = C.green_centroid(m.reshape(N, prob.K, 2), D, jacobian=True)
+            dp = np.einsum("nakb,nkbp->nap", dc, dp.reshape(N, prob.K, 2, -1))
+            dpose = np.einsum("nakb,nkbp->nap", dc, dpose.reshape(N, prob.K, 2, 6))
+            m = c
+        out.append((m, dp, dpose))
+    return out
+
+
+@dataclass
+class StageResult:
+    model: str
+    v: np.ndarray
+    poses: list
+    rms_px: float
+    nfev: int
+    status: int
+    message: str
+    success: bool
+
+
+def _rms(pred, prob):
+    d2 = np.concatenate([np.sum((p - m) ** 2, axis=1) for p, m in zip(pred, prob.m)])
+    return float(np.sqrt(np.mean(d2)))
+
+
+def optimise(spec: ModelSpec, v0, poses0, prob: Problem, max_nfev: int | None = None) -> StageResult:
+    """One Levenberg–Marquardt run of Eq. (18) over spec.free and all poses.
+
+    Paper: Section 4.1, Step 4 (Eq. 18, Levenberg–Marquardt). Deviations from the paper:
+    None in the cost; the solver is MINPACK's LM with an analytic Jacobian and column scaling.
+    """
+    free = np.flatnonzero(spec.free)
+    nv, nviews = len(free), len(poses0)
+    n_res = 2 * sum(len(m) for m in prob.m)
+    n_state = nv + 6 * nviews
+    if n_res < n_state:
+        raise DegenerateError(f"{n_res // 2} points give {n_res} equations, fewer than the "
+                              f"{n_state} unknowns of model {spec.name} with {nviews} view(s)")
+    offsets = np.cumsum([0] + [2 * len(m) for m in prob.m])
+    v_base = np.array(v0, float)
+
+    def unpack(x):
+        v = v_base.copy()
+        v[free] = x[:nv]
+        poses = [(x[nv + 6 * j: nv + 6 * j + 3], x[nv + 6 * j + 3: nv + 6 * j + 6]) for j in range(nviews)]
+        return v, poses
+
+    def resid(x):
+        v, poses = unpack(x)
+        pred = predict(spec, v, poses, prob)
+        return np.concatenate([(p - m).ravel() for p, m in zip(pred, prob.m)])
+
+    def jac(x):
+        v, poses = unpack(x)
+        Jm = np.zeros((n_res, n_state))
+        for j, (_, dp, dpose) in enumerate(predict(spec, v, poses, prob, jacobians=True)):
+            rows = slice(offsets[j], offsets[j + 1])
+            Jm[rows, :nv] = dp[..., free].reshape(-1, nv)
+            Jm[rows, nv + 6 * j: nv + 6 * j + 6] = dpose.reshape(-1, 6)
+        return Jm
+
+    x0 = np.concatenate([v_base[free]] + [np.concatenate([w, t]) for w, t in poses0])
+    try:
+        sol = least_squares(resid, x0, jac=jac, method="lm", x_scale="jac", ftol=1e-15, xtol=1e-15,
+                            gtol=1e-15, max_nfev=max_nfev or 100 * (n_state + 1))
+    except KbrefError:
+        raise
+    except ValueError as e:            # non-finite residuals (a ray left the model's domain)
+        raise DegenerateError(f"model {spec.name}: the optimiser met non-finite residuals ({e})") from None
+    v, poses = unpack(sol.x)
+    pred = predict(spec, v, poses, prob)
+    # MINPACK status 1–4: converged (ftol/xtol/gtol); 0: evaluation limit
+    return StageResult(spec.name, v, poses, _rms(pred, prob), int(sol.nfev), int(sol.status),
+                       str(sol.message), bool(sol.status > 0))
+
+
+@dataclass
+class Calibration:
+    model: str
+    params: dict
+    theta_max: float | None
+    rms_px: float
+    n_views: int
+    n_points: int
+    poses: list
+    centroid_correction: bool
+    iterations: int
+    termination: str
+    converged: bool
+    wall_s: float
+    stages: list
+
+    def to_json(self) -> dict:
+        return {"model": self.model, "params": self.params, "theta_max": self.theta_max,
+                "rms_px": self.rms_px, "n_views": self.n_views, "n_points": self.n_points,
+                "poses": self.poses, "centroid_correction": self.centroid_correction,
+                "iterations": self.iterations, "termination": self.termination,
+                "converged": self.converged, "wall_s": self.wall_s, "stages": self.stages}
+
+
+def problem_from(obs: Observations, centroid_correction: bool) -> Problem:
+    """NOT IN PAPER: the data of Eq. (18) from observations."""
+    return Problem([v.object_points for v in obs.views], [v.image_points for v in obs.views],
+                   obs.circle_radius if centroid_correction else None,
+                   [v.normals for v in obs.views])
+
+
+def initial_parameters(obs: Observations):
+    """Steps 1–3: (p6 Params, θmax, poses). Paper: Section 4.1, Steps 1–3.
+
+    Deviations from the paper: see ``initialization.initial_pose`` (non-planar targets).
+    """
+    p0, tmax = initialization.initial_internal(obs)
+    poses = [initialization.initial_pose(v, p0, tmax) for v in obs.views]
+    return p0, tmax, poses
+
+
+def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | None = None,
+              progress=None, max_nfev: int | None = None) -> Calibration:
+    """The calibration of Section 4: Steps 1–4, staged p6 → p9 → p23, or δ8.
+
+    ``centroid_correction`` defaults to True for circle targets (Section 4.2) and must be
+    False for chessboards. Returns a ``Calibration``; ``converged`` is False (and
+    ``termination`` says why) when the optimiser stopped on its evaluation limit.
+
+    Paper: Section 4.1 Steps 1–4 (Eq. 18), Section 4.2 (Eq. 19), Section 5.1 (δ8).
+    Deviations from the paper: see the module docstring, ``initialization`` and errata E2.
+    """
+    t0 = time.perf_counter()
+    if model not in MODELS:
+        raise InputError(f"unknown model {model!r}, expected one of {list(MODELS)}")
+    if centroid_correction is None:
+        centroid_correction = obs.target_type == "circles"
+    if centroid_correction and obs.circle_radius is None:
+        raise InputError("the centroid correction needs target.circle_radius")
+    say = progress or (lambda s: None)
+    spec_final = delta8_spec() if model == "delta8" else kb_spec(model)
+    n_unknown = int(spec_final.free.sum()) + 6 * len(obs.views)
+    if 2 * obs.n_points < n_unknown:
+        smaller = {"p23": "p9 or p6", "p9": "p6"}.get(model)
+        raise DegenerateError(f"{obs.n_points} points give {2 * obs.n_points} equations, fewer than the "
+                              f"{n_unknown} unknowns of model {model} with {len(obs.views)} view(s)"
+                              + (f"; add points or use the reduced model {smaller}" if smaller else ""))
+    p0, tmax, poses = initial_parameters(obs)
+    prob = problem_from(obs, centroid_correction)
+    stages = []
+    total_nfev = 0
+    if model == "delta8":
+        f0 = obs.nominal.focal_length_px
+        v = np.array([f0, f0, p0.u0, p0.v0, 0, 0, 0, 0], float)
+        chain = [(delta8_spec(), v)]
+    else:
+        chain = [(kb_spec(s), None) for s in STAGES[model]]
+        v = p0.vector.copy()
+    result = None
+    for spec, v_init in chain:
+        if v_init is not None:
+            v = v_init
+        if spec.name == "p23":
+            v = v.copy()
+            v[P.INDEX["l1"]] = 1.0            # gauge: Δr = l1·(…)·Fourier(i), i starts at 0
+            v[P.INDEX["m1"]] = 1.0
+        result = optimise(spec, v, poses, prob, max_nfev=max_nfev)
+        total_nfev += result.nfev
+        stages.append({"model": spec.name, "rms_px": result.rms_px, "nfev": result.nfev,
+                       "status": result.status, "message": result.message})
+        say(f"    stage {spec.name}: RMS {result.rms_px:.6f} px after {result.nfev} evaluations ({result.message})")
+        v, poses = result.v, result.poses
+        if not result.success:
+            break
+    names = delta8.NAMES if model == "delta8" else P.NAMES
+    params = {n: float(x) for n, x in zip(names, v)}
+    theta_max = None
+    if model != "delta8":
+        from . import radial
+        try:
+            theta_max = float(min(np.radians(obs.nominal.theta_max_deg) * 1.2,
+                                  radial.stationary_theta(P.Params(v).k)))
+        except KbrefError:
+            theta_max = None
+    pose_list = [{"id": vw.id, "rotation_vector": w.tolist(), "translation": t.tolist()}
+                 for vw, (w, t) in zip(obs.views, poses)]
+    return Calibration(model, params, theta_max, result.rms_px, len(obs.views), obs.n_points, pose_list,
+                       bool(centroid_correction), total_nfev,
+                       "converged: " + result.message if result.success else "NOT CONVERGED: " + result.message,
+                       result.success, time.perf_counter() - t0, stages)

@@ -1,0 +1,183 @@
+"""Calibration observations: the ``kbref-observations-1`` format (docs/formats.md).
+
+NOT IN PAPER (kbref's file format). Section 4.1's notation: M control points X^i observed
+in N views as m_j^i; here each view carries its own list of target points and pixels.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .io import load_json
+from .projections import PROJECTIONS
+
+FORMAT = "kbref-observations-1"
+
+
+@dataclass
+class View:
+    id: str
+    object_points: np.ndarray      # (N, 3) target frame
+    image_points: np.ndarray       # (N, 2) pixels, (0, 0) = centre of the top-left pixel
+    normals: np.ndarray | None = None   # (N, 3) unit normals of the target surface (circles on non-planar targets)
+
+
+@dataclass
+class Nominal:
+    projection: str
+    focal_length_px: float
+    theta_max_deg: float
+    image_circle: dict | None = None     # optional {"u0", "v0", "a", "b"} (pixels): Step 1's ellipse
+
+
+@dataclass
+class Observations:
+    name: str
+    image_size: tuple[int, int]
+    target_type: str
+    circle_radius: float | None
+    nominal: Nominal
+    views: list[View] = field(default_factory=list)
+
+    @property
+    def n_points(self) -> int:
+        return sum(len(v.image_points) for v in self.views)
+
+    def to_json(self) -> dict:
+        nom = {"projection": self.nominal.projection, "focal_length_px": self.nominal.focal_length_px,
+               "theta_max_deg": self.nominal.theta_max_deg}
+        if self.nominal.image_circle:
+            nom["image_circle"] = self.nominal.image_circle
+        views = []
+        for v in self.views:
+            d = {"id": v.id, "object_points": v.object_points.tolist(), "image_points": v.image_points.tolist()}
+            if v.normals is not None:
+                d["object_normals"] = v.normals.tolist()
+            views.append(d)
+        return {"format": FORMAT, "name": self.name, "image_size": list(self.image_size),
+                "target": {"type": self.target_type, "circle_radius": self.circle_radius},
+                "nominal": nom, "views": views}
+
+    def subset(self, view_ids) -> "Observations":
+        keep = [v for v in self.views if v.id in set(view_ids)]
+        return Observations(self.name, self.image_size, self.target_type, self.circle_radius,
+                            self.nominal, keep)
+
+
+def _num(x, where):
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+        raise InputError(f"{where}: expected a finite number, got {x!r}")
+    return float(x)
+
+
+def _array(x, cols, where):
+    if not isinstance(x, list):
+        raise InputError(f"{where}: expected a list of [{', '.join(cols)}] rows, got {type(x).__name__}")
+    for i, row in enumerate(x):
+        if not isinstance(row, list) or len(row) != len(cols):
+            raise InputError(f"{where}[{i}]: expected {len(cols)} numbers [{', '.join(cols)}], got {row!r}")
+        for c, val in enumerate(row):
+            if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+                raise InputError(f"{where}[{i}]: {cols[c]} = {val!r} is not a finite number")
+    return np.array(x, dtype=float).reshape(-1, len(cols))
+
+
+def parse(d, path="observations") -> Observations:
+    """Validate a decoded kbref-observations-1 object; every error names the field."""
+    if not isinstance(d, dict):
+        raise InputError(f"{path}: expected a JSON object ({FORMAT})")
+    if d.get("format") != FORMAT:
+        raise InputError(f"{path}: field 'format' is {d.get('format')!r}, expected {FORMAT!r}")
+    for key in ("name", "image_size", "target", "nominal", "views"):
+        if key not in d:
+            raise InputError(f"{path}: missing field {key!r}")
+    size = d["image_size"]
+    if (not isinstance(size, list) or len(size) != 2
+            or not all(isinstance(s, int) and not isinstance(s, bool) and s > 0 for s in size)):
+        raise InputError(f"{path}: image_size must be [W, H], two positive integers; got {size!r}")
+    tg = d["target"]
+    if not isinstance(tg, dict) or tg.get("type") not in ("chessboard", "circles"):
+        raise InputError(f"{path}: target.type must be 'chessboard' or 'circles', got {tg!r}")
+    radius = tg.get("circle_radius")
+    if tg["type"] == "circles":
+        if radius is None:
+            raise InputError(f"{path}: target.circle_radius is missing; circle targets need the "
+                             f"radius (same unit as object_points) for the centroid correction")
+        radius = _num(radius, f"{path}: target.circle_radius")
+        if radius <= 0:
+            raise InputError(f"{path}: target.circle_radius must be > 0, got {radius}")
+    elif radius is not None:
+        radius = _num(radius, f"{path}: target.circle_radius")
+    nom = d["nominal"]
+    if not isinstance(nom, dict):
+        raise InputError(f"{path}: nominal must be an object")
+    for key in ("projection", "focal_length_px", "theta_max_deg"):
+        if key not in nom:
+            raise InputError(f"{path}: missing field nominal.{key}")
+    if nom["projection"] not in PROJECTIONS:
+        raise InputError(f"{path}: nominal.projection is {nom['projection']!r}, expected one of {list(PROJECTIONS)}")
+    f = _num(nom["focal_length_px"], f"{path}: nominal.focal_length_px")
+    tmax = _num(nom["theta_max_deg"], f"{path}: nominal.theta_max_deg")
+    if f <= 0:
+        raise InputError(f"{path}: nominal.focal_length_px must be > 0, got {f}")
+    if not 0 < tmax <= 180:
+        raise InputError(f"{path}: nominal.theta_max_deg must be in (0, 180], got {tmax}")
+    circle = nom.get("image_circle")
+    if circle is not None:
+        if not isinstance(circle, dict) or set(circle) != {"u0", "v0", "a", "b"}:
+            raise InputError(f"{path}: nominal.image_circle must be {{\"u0\", \"v0\", \"a\", \"b\"}}, got {circle!r}")
+        circle = {k: _num(circle[k], f"{path}: nominal.image_circle.{k}") for k in ("u0", "v0", "a", "b")}
+    views = d["views"]
+    if not isinstance(views, list) or not views:
+        raise InputError(f"{path}: views must be a non-empty list")
+    out = []
+    seen = set()
+    for j, v in enumerate(views):
+        where = f"{path}: views[{j}]"
+        if not isinstance(v, dict):
+            raise InputError(f"{where}: expected an object with id, object_points, image_points")
+        for key in ("id", "object_points", "image_points"):
+            if key not in v:
+                raise InputError(f"{where}: missing field {key!r}")
+        vid = str(v["id"])
+        where = f"{path}: view {vid!r}"
+        if vid in seen:
+            raise InputError(f"{where}: duplicate view id")
+        seen.add(vid)
+        X = _array(v["object_points"], ("X", "Y", "Z"), f"{where}.object_points")
+        m = _array(v["image_points"], ("u", "v"), f"{where}.image_points")
+        if len(X) != len(m):
+            raise InputError(f"{where}: {len(X)} object_points but {len(m)} image_points (expected equal counts)")
+        if len(X) == 0:
+            raise InputError(f"{where}: no points")
+        _, first = np.unique(X, axis=0, return_index=True)
+        if len(first) != len(X):
+            dup = sorted(set(range(len(X))) - set(first))[0]
+            raise InputError(f"{where}: object_points[{dup}] repeats an earlier point {X[dup].tolist()}")
+        W, H = size
+        outside = np.flatnonzero((m[:, 0] < -0.5) | (m[:, 1] < -0.5) | (m[:, 0] > W - 0.5) | (m[:, 1] > H - 0.5))
+        if outside.size:
+            i = outside[0]
+            raise InputError(f"{where}.image_points[{i}] = ({m[i, 0]:g}, {m[i, 1]:g}) is outside the "
+                             f"{W}x{H} image")
+        normals = None
+        if v.get("object_normals") is not None:
+            normals = _array(v["object_normals"], ("nX", "nY", "nZ"), f"{where}.object_normals")
+            if len(normals) != len(X):
+                raise InputError(f"{where}: {len(normals)} object_normals but {len(X)} object_points")
+            norm = np.linalg.norm(normals, axis=1)
+            if np.any(np.abs(norm - 1) > 1e-6):
+                i = int(np.argmax(np.abs(norm - 1)))
+                raise InputError(f"{where}.object_normals[{i}] has length {norm[i]:.6g}, expected a unit vector")
+        out.append(View(vid, X, m, normals))
+    return Observations(str(d["name"]), (size[0], size[1]), tg["type"], radius,
+                        Nominal(nom["projection"], f, tmax, circle), out)
+
+
+def load(path) -> Observations:
+    path = Path(path)
+    return parse(load_json(path, "observations"), str(path))
