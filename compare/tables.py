@@ -29,6 +29,12 @@ def _table1(results, quick, log):
     return table1.write(results, log)
 
 
+@part("table2", "Section 5.1: Table 2 on Heikkilä's data (Cosmicar), Fig. 3")
+def _table2(results, quick, log):
+    from compare import table2
+    return table2.write(results, log, quick)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m compare.tables")
     ap.add_argument("--quick", type=int, default=0, help="1: reduced sweeps")

@@ -301,3 +301,34 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
                        bool(centroid_correction), total_nfev,
                        "converged: " + result.message if result.success else "NOT CONVERGED: " + result.message,
                        result.success, time.perf_counter() - t0, stages)
+
+
+def fit_to_directions(theta, phi, m_target, p_init: P.Params, model: str) -> P.Params:
+    """The ``model`` (p6/p9/p23) camera closest, in pixels, to given pixels of given rays.
+
+    theta, phi (N,), m_target (N, 2) → Params. NOT IN PAPER: used to show the part of a p23
+    calibration that a radially symmetric model cannot absorb (Figs. 3 and 5: the aspect
+    ratio mu/mv trades almost freely with the cos 2φ / sin 2φ terms of Eqs. 8–9, see
+    docs/errata.md E7) and to convert models for export. Gauges fixed as in calibration.
+    """
+    spec = kb_spec(model)
+    free = np.flatnonzero(spec.free)
+    X = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], -1)
+    v0 = p_init.restricted(model).vector.copy()
+    if model == "p23":
+        v0[P.INDEX["l1"]] = v0[P.INDEX["l1"]] or 1.0
+        v0[P.INDEX["m1"]] = v0[P.INDEX["m1"]] or 1.0
+
+    def unpack(x):
+        v = v0.copy()
+        v[free] = x
+        return v
+
+    def resid(x):
+        return (forward.project(X, P.Params(unpack(x))) - m_target).ravel()
+
+    def jac(x):
+        _, _, dp = forward.project(X, P.Params(unpack(x)), jacobians=True)
+        return dp[..., free].reshape(-1, len(free))
+    sol = least_squares(resid, v0[free], jac=jac, method="lm", x_scale="jac", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    return P.Params(unpack(sol.x))

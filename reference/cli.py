@@ -109,8 +109,16 @@ def cmd_check(a) -> int:
     return run_check(a.vectors, a.output, a.what)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit status 2), like every other kbref error."""
+
+    def error(self, message):
+        print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
+        sys.exit(2)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="kbref", description="Kannala–Brandt generic camera model (TPAMI 2006), reference implementation.")
+    ap = _Parser(prog="kbref", description="Kannala–Brandt generic camera model (TPAMI 2006), reference implementation.")
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     sp = sub.add_parser("project", help="project camera-frame points (CSV X,Y,Z) to pixels (u,v)")

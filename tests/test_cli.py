@@ -98,20 +98,30 @@ BAD_CASES = [
     (("backproject", OK_MODEL, BAD / "pixels_inf.csv"), "inf is not finite"),
     (("check", OK_MODEL, OK_PIX), "field 'format'"),
     (("check", CONFORMANCE / "fisheye180_p9.json", OK_PIX), "2 rows, expected"),
-    (("project",), "usage"),
+    (("project",), "the following arguments are required"),
+    (("calibrate", BAD / "obs_nan.json", "--model", "p9"), "non-standard JSON constant NaN"),
+    (("calibrate", BAD / "obs_mismatched.json", "--model", "p9"), "object_points but"),
+    (("calibrate", BAD / "obs_too_few.json", "--model", "p23"), "fewer than the"),
+    (("calibrate", BAD / "obs_collinear.json", "--model", "p9"), "collinear"),
+    (("calibrate", BAD / "obs_no_radius.json", "--model", "p9"), "circle_radius is missing"),
+    (("calibrate", BAD / "obs_empty_view.json", "--model", "p9"), "no points"),
+    (("calibrate", BAD / "obs_duplicate.json", "--model", "p9"), "repeats an earlier point"),
+    (("calibrate", BAD / "obs_outside.json", "--model", "p9"), "outside the 1024x768 image"),
+    (("calibrate", BAD / "obs_truncated.json", "--model", "p9"), "not valid JSON"),
+    (("calibrate", BAD / "obs_wrong_format.json", "--model", "p9"), "field 'format'"),
+    (("calibrate", BAD / "obs_ok.json", "--model", "p12"), "invalid choice"),
 ]
 
 
 @pytest.mark.parametrize("args,message", BAD_CASES, ids=[f"{a[0]}-{Path(str(a[-1])).name}" for a, _ in BAD_CASES])
 def test_bad_input_exits_2_with_one_line(tmp_path, args, message):
     out = tmp_path / "out.csv"
-    r = kbref(*args, *(["--out", out] if len(args) == 3 and args[0] != "check" else []))
+    r = kbref(*args, *(["--out", out] if (len(args) == 3 and args[0] != "check") or args[0] == "calibrate" else []))
     assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
     assert "Traceback" not in r.stderr
     assert message in r.stderr, r.stderr
-    if args[0] != "project" or len(args) == 3:
-        assert not out.exists()                               # nothing half-written
-    if len(args) == 3:
+    assert not out.exists()
+    if len(args) == 3 or args[0] == "calibrate":
         assert len(r.stderr.strip().splitlines()) == 1
         assert str(args[1]).split("/")[-1] in r.stderr or str(args[2]).split("/")[-1] in r.stderr
 
@@ -130,3 +140,22 @@ def test_out_file_written_atomically(tmp_path):
     assert r.returncode == 0 and r.stdout == ""
     assert out.read_text().startswith("u,v\n")
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_calibrate_writes_the_documented_result(tmp_path):
+    out = tmp_path / "r.json"
+    r = kbref("calibrate", BAD / "obs_ok.json", "--model", "p9", "--out", out)
+    assert r.returncode == 0, r.stderr
+    d = json.loads(out.read_text())
+    for key in ("model", "params", "rms_px", "n_views", "n_points", "poses", "centroid_correction",
+                "iterations", "termination", "wall_s"):
+        assert key in d
+    assert d["model"] == "p9" and len(d["params"]) == 23 and d["rms_px"] < 1e-6
+
+
+def test_calibrate_that_does_not_converge_says_so(tmp_path):
+    out = tmp_path / "r.json"
+    r = kbref("calibrate", BAD / "obs_ok.json", "--model", "p9", "--max-nfev", "2", "--out", out)
+    assert r.returncode == 3 and "NOT CONVERGED" in r.stderr
+    d = json.loads(out.read_text())
+    assert d["converged"] is False and d["termination"].startswith("NOT CONVERGED")

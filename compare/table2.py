@@ -1,0 +1,147 @@
+"""Table 2 (Section 5.1) on Heikkilä's data: δ8, p6, p9, p23 with and without the centroid
+correction; the p23 backward-model error; Fig. 3. Only runs reference/ and tabulates.
+
+Writes results/calibrations/<fixture>/<model>[_no_centroid_correction].json,
+results/table2.csv (camera,model,centroid_correction,rms_px,paper_rms_px), results/table2.md,
+results/backward_error.csv and results/figures/fig3.png.
+"""
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+import numpy as np
+
+from reference import backward, calibration, forward, geometry, observations, params as P
+from reference.io import atomic_write_json, atomic_write_text
+
+ROOT = Path(__file__).resolve().parent.parent
+OBS = ROOT / "fixtures" / "observations"
+MODELS = ("delta8", "p6", "p9", "p23")
+#: Table 2 of the paper (RMS residual, px). Cosmicar is Heikkilä's data3d; Sony is not available.
+PAPER = {"Cosmicar": {"delta8": "0.061", "p6": "0.107", "p9": "0.055", "p23": "0.052"},
+         "Sony": {"delta8": "0.124", "p6": "0.234", "p9": "0.092", "p23": "0.057"}}
+#: Section 5.1: p23 backward-model error (maximum displacement, px)
+PAPER_BACKWARD = {"Cosmicar": "2.1e-5", "Sony": "4.6e-4"}
+CAMERAS = [("Cosmicar", "heikkila-cosmicar"), ("Pulnix (Heikkilä's planar set; not in the paper)", "heikkila-pulnix")]
+
+
+def calibrate_fixture(results: Path, fixture: str, models, log, corrections=(True, False)):
+    obs = observations.load(OBS / f"{fixture}.json")
+    out = {}
+    for model in models:
+        for cc in corrections:
+            if cc and obs.target_type != "circles":
+                continue
+            cal = calibration.calibrate(obs, model, centroid_correction=cc)
+            name = model if cc or obs.target_type != "circles" else f"{model}_no_centroid_correction"
+            d = cal.to_json()
+            d["observations"] = f"fixtures/observations/{fixture}.json"
+            atomic_write_json(results / "calibrations" / fixture / f"{name}.json", d)
+            out[(model, cc)] = cal
+            log(f"  {fixture:<18} {model:<6} centroid correction {'on ' if cc else 'off'}: "
+                f"RMS {cal.rms_px:.4f} px ({'converged' if cal.converged else 'NOT CONVERGED'}, {cal.wall_s:.1f} s)")
+    return obs, out
+
+
+def params_of(cal) -> P.Params:
+    return P.Params(np.array([cal.params[n] for n in P.NAMES]))
+
+
+def write(results: Path, log=print, quick=False) -> dict:
+    rows, cals = [], {}
+    for label, fixture in CAMERAS:
+        obs, out = calibrate_fixture(results, fixture, MODELS, log)
+        cals[label] = (obs, out)
+        short = label.split(" ")[0]
+        for (model, cc), cal in out.items():
+            rows.append({"camera": short, "model": model, "centroid_correction": cc,
+                         "rms_px": f"{cal.rms_px:.6f}",
+                         "paper_rms_px": PAPER.get(short, {}).get(model, "") if cc else ""})
+    for model in MODELS:
+        rows.append({"camera": "Sony", "model": model, "centroid_correction": True, "rms_px": "",
+                     "paper_rms_px": PAPER["Sony"][model]})
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(results / "table2.csv", buf.getvalue())
+
+    # backward-model error of p23 over every pixel (Section 5.1)
+    back = []
+    for label, (obs, out) in cals.items():
+        cal = out[("p23", True)]
+        e = backward.backward_model_error(params_of(cal), cal.theta_max, obs.image_size)
+        back.append((label.split(" ")[0], e))
+    buf = io.StringIO()
+    buf.write("camera,max_displacement_px,rms_displacement_px,n_pixels,paper_max_displacement_px\n")
+    for cam, e in back:
+        buf.write(f"{cam},{e['max_px']:.3e},{e['rms_px']:.3e},{e['n_pixels']},{PAPER_BACKWARD.get(cam, '')}\n")
+    atomic_write_text(results / "backward_error_table2.csv", buf.getvalue())
+
+    md = ["# Table 2 — RMS residual error (px), conventional lenses", "",
+          "RMS = √(mean of squared pixel distances), per point, recomputed by kbref. Each cell: "
+          "**ours with the centroid correction** (ours without) / paper.", "",
+          "| camera | δ8 | p6 | p9 | p23 |", "|---|---|---|---|---|"]
+    for label, (obs, out) in cals.items():
+        short = label.split(" ")[0]
+        cells = []
+        for model in MODELS:
+            a, b = out[(model, True)].rms_px, out[(model, False)].rms_px
+            paper = PAPER.get(short, {}).get(model)
+            cells.append(f"**{a:.3f}** ({b:.3f})" + (f" / {paper}" if paper else ""))
+        md.append(f"| {label} | " + " | ".join(cells) + " |")
+    md.append("| Sony DFW-VL500 + wide-angle converter | not available / 0.124 | not available / 0.234 | "
+              "not available / 0.092 | not available / 0.057 |")
+    md += ["", "p23 backward-model error (Section 5.1: back-project every pixel with Eq. (16), reproject):", ""]
+    md += [f"- {cam}: max {e['max_px']:.2e} px over {e['n_pixels']} pixels"
+           + (f" (paper {PAPER_BACKWARD[cam]} px)" if cam in PAPER_BACKWARD else "") for cam, e in back]
+    atomic_write_text(results / "table2.md", "\n".join(md) + "\n")
+    fig3(results, *cals["Cosmicar"])
+    return {"cosmicar": {m: cals["Cosmicar"][1][(m, True)].rms_px for m in MODELS}}
+
+
+def residuals(obs, cal):
+    """Per-point residual vectors (measured − modelled) of a calibration, in pixels."""
+    spec = calibration.delta8_spec() if cal.model == "delta8" else calibration.kb_spec(cal.model)
+    names = spec.names
+    v = np.array([cal.params[n] for n in names])
+    poses = [(np.array(p["rotation_vector"]), np.array(p["translation"])) for p in cal.poses]
+    prob = calibration.problem_from(obs, cal.centroid_correction)
+    pred = calibration.predict(spec, v, poses, prob)
+    return [m - p for m, p in zip(prob.m, pred)], pred
+
+
+def fig3(results: Path, obs, out) -> None:
+    """Fig. 3: (a) the estimated asymmetric distortion Δr u_r + Δt u_φ of p23, (b) residuals, ×150."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from compare.plotting import save_figure
+    cal = out[("p23", True)]
+    p = params_of(cal)
+    W, H = obs.image_size
+    uu, vv = np.meshgrid(np.linspace(20, W - 20, 25), np.linspace(20, H - 20, 19))
+    uv = np.stack([uu.ravel(), vv.ravel()], -1)
+    th, ph = backward.backproject(uv, p, cal.theta_max, exact=True)
+    # the asymmetric part that no radially symmetric model absorbs: p23 minus its best p9
+    # approximation over the image (the raw Δr u_r + Δt u_φ is dominated by a near-gauge, errata E7)
+    p9 = calibration.fit_to_directions(th, ph, uv, p, "p9")
+    s = uv - forward.project_directions(th, ph, p9)
+    res, pred = residuals(obs, cal)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
+    axes[0].quiver(uv[:, 0], uv[:, 1], 150 * s[:, 0], 150 * s[:, 1], angles="xy", scale_units="xy", scale=1, width=0.002)
+    axes[0].set_title(f"(a) asymmetric distortion of p23 beyond its best p9 fit (max {np.abs(s).max():.3f} px), ×150")
+    m = np.concatenate(pred)
+    r = np.concatenate(res)
+    axes[1].quiver(m[:, 0], m[:, 1], 150 * r[:, 0], 150 * r[:, 1], angles="xy", scale_units="xy", scale=1, width=0.002)
+    axes[1].set_title(f"(b) residuals (p23, RMS {cal.rms_px:.3f} px), ×150")
+    for ax in axes:
+        ax.set_xlim(0, W)
+        ax.set_ylim(H, 0)
+        ax.set_aspect("equal")
+        ax.set_xlabel("u (px)")
+    axes[0].set_ylabel("v (px)")
+    fig.suptitle("Fig. 3: Heikkilä's calibration data (Cosmicar)")
+    save_figure(fig, results / "figures" / "fig3.png")

@@ -1,0 +1,47 @@
+"""Table 2's Cosmicar row (Section 5.1) on Heikkilä's own data, against the paper's figures and
+claims, and the fixture conversion."""
+import json
+
+import numpy as np
+import pytest
+
+from compare import fixture_import
+from reference import calibration, observations
+from tests.conftest import ROOT
+
+OBS = ROOT / "fixtures" / "observations"
+
+
+def test_committed_observations_equal_a_fresh_conversion():
+    for name, obs in fixture_import.convert_all().items():
+        committed = json.loads((OBS / f"{name}.json").read_text())
+        assert committed == json.loads(json.dumps(obs)), name
+        observations.parse(committed, name)                      # and they are valid
+
+
+@pytest.fixture(scope="module")
+def cosmicar():
+    obs = observations.load(OBS / "heikkila-cosmicar.json")
+    return {(m, cc): calibration.calibrate(obs, m, centroid_correction=cc)
+            for m in ("delta8", "p6", "p9", "p23") for cc in (True, False)}
+
+
+@pytest.mark.slow
+def test_cosmicar_row_against_the_paper(cosmicar):
+    # Table 2 (paper): δ8 0.061, p6 0.107, p9 0.055, p23 0.052 px. kbref reproduces δ8 and p6
+    # within 0.005 px; p9 and p23 stay ≤ 0.007 px above (docs/section5.md explains).
+    paper = {"delta8": 0.061, "p6": 0.107, "p9": 0.055, "p23": 0.052}
+    for m, value in paper.items():
+        c = cosmicar[(m, True)]
+        assert c.converged
+        tol = 0.005 if m in ("delta8", "p6") else 0.007
+        assert abs(c.rms_px - value) <= tol, (m, c.rms_px, value)
+
+
+@pytest.mark.slow
+def test_cosmicar_claims_of_section_5_1(cosmicar):
+    rms = {m: cosmicar[(m, True)].rms_px for m in ("delta8", "p6", "p9", "p23")}
+    assert rms["p23"] == min(rms.values())          # "The full model p23 gave the smallest residuals"
+    assert rms["p9"] < rms["p6"] and rms["delta8"] < rms["p6"]
+    for m in rms:                                   # Section 4.2: the correction matters
+        assert cosmicar[(m, True)].rms_px < cosmicar[(m, False)].rms_px
