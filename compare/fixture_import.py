@@ -55,7 +55,29 @@ def heikkila() -> dict:
     return {"heikkila-cosmicar": cos, "heikkila-pulnix": pul}
 
 
-CONVERTERS = [heikkila]
+def _opencv_xml(path, cols):
+    import re
+    text = Path(path).read_text()
+    return {k: np.array(body.split(), float).reshape(-1, cols)
+            for k, body in re.findall(r"<(image_\d+)>(.*?)</\1>", text, re.S)}
+
+
+def opencv_jy() -> dict:
+    """OpenCV's fisheye test data "calib-3_stereo_from_JY": 1280×800, 34 chessboard views per
+    camera (8×6 corners, 24.4 mm; object points in metres). The lens is undocumented: the
+    nominal values (equidistance, f = 500 px, θmax = 90°) are a rough guess, which Step 1 only
+    needs to start from (tests/test_initialisation.py varies them)."""
+    obj = _opencv_xml(REAL / "opencv-fisheye-jy" / "object.xml", 3)
+    out = {}
+    for side in ("left", "right"):
+        img = _opencv_xml(REAL / "opencv-fisheye-jy" / f"{side}.xml", 2)
+        keys = sorted(img, key=lambda k: int(k.split("_")[1]))
+        out[f"opencv-jy-{side}"] = _obs(f"opencv-jy-{side}", (1280, 800), "chessboard", None, "equidistance",
+                                        500.0, 90.0, [(k, obj[k], img[k]) for k in keys])
+    return out
+
+
+CONVERTERS = [heikkila, opencv_jy]
 
 
 def convert_all() -> dict:

@@ -1,0 +1,97 @@
+"""Adapter: mrcal (Debian python3-mrcal 2.2).
+
+Same contract as compare/opencv_fisheye.py: ``name``, ``version()``, ``supports``,
+``project``, ``calibrate``. mrcal has no Kannala–Brandt model; δ8 is exactly
+``LENSMODEL_OPENCV4`` (fx, fy, cx, cy, k1, k2, p1, p2). Calibrations use mrcal's
+*point* observations with every target point fixed and one camera pose per view (the
+structure-from-motion form of ``mrcal.optimize``), so any target — partial boards,
+Heikkilä's two planes — is accepted. The RMS reported is recomputed here, per point, from
+the returned parameters (mrcal's own figure counts its range penalty as a third residual).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from reference.errors import InputError
+
+from .opencv_fisheye import PeerUnavailable
+
+
+def _mrcal():
+    try:
+        import mrcal
+    except ImportError as e:            # not Debian's python, or the package is missing
+        raise PeerUnavailable(f"mrcal is not importable here ({e}); run `make setup`") from None
+    return mrcal
+
+
+class Mrcal:
+    name = "mrcal"
+
+    @staticmethod
+    def version() -> str:
+        import subprocess
+        out = subprocess.run(["dpkg-query", "-W", "-f=${Version}", "python3-mrcal"], capture_output=True, text=True)
+        return out.stdout.strip() or "unknown"
+
+    @staticmethod
+    def supports(lensmodel: str, X=None):
+        if X is not None and "SPLINED" not in lensmodel and np.any(np.asarray(X)[..., 2] <= 0):
+            return False, f"{lensmodel} is a pinhole-based model: no rays at or beyond 90°"
+        return True, ""
+
+    @staticmethod
+    def project(lensmodel: str, intrinsics, X) -> np.ndarray:
+        mrcal = _mrcal()
+        return mrcal.project(np.ascontiguousarray(X, float), lensmodel, np.asarray(intrinsics, float))
+
+    @staticmethod
+    def unproject(lensmodel: str, intrinsics, uv) -> np.ndarray:
+        mrcal = _mrcal()
+        return mrcal.unproject(np.ascontiguousarray(uv, float), lensmodel, np.asarray(intrinsics, float),
+                               normalize=True)
+
+    @staticmethod
+    def calibrate(obs, lensmodel: str, intrinsics0, poses0, regularization: bool = False,
+                  outlier_rejection: bool = False):
+        """Calibrate with ``mrcal.optimize`` from a seed (intrinsics0, poses0 = [(w, t)…]).
+
+        Returns {"intrinsics", "poses", "rms_px" (ours, per point), "rms_mrcal" (mrcal's own
+        figure, for the record), "lensmodel"}.
+        """
+        mrcal = _mrcal()
+        # the target points of all views, deduplicated, in the target (reference) frame
+        allX = np.concatenate([v.object_points for v in obs.views])
+        uniq, inverse = np.unique(allX, axis=0, return_inverse=True)
+        offsets = np.cumsum([0] + [len(v.object_points) for v in obs.views])
+        obs_pt, idx = [], []
+        for j, v in enumerate(obs.views):
+            for k in range(len(v.image_points)):
+                obs_pt.append([v.image_points[k, 0], v.image_points[k, 1], 1.0])
+                idx.append([inverse[offsets[j] + k], 0, j])
+        intr = np.array(intrinsics0, float)[None, :].copy()
+        extr = np.array([np.concatenate([w, t]) for w, t in poses0], float)
+        pts = uniq.copy()
+        obs_pt = np.array(obs_pt, float)
+        idx = np.array(idx, np.int32)
+        d = np.linalg.norm([t for _, t in poses0], axis=1)
+        try:
+            stats = mrcal.optimize(intr, extr, None, pts, None, None, obs_pt, idx, lensmodel,
+                                   imagersizes=np.array([obs.image_size], np.int32),
+                                   Npoints_fixed=len(pts), point_min_range=1e-3 * d.min(),
+                                   point_max_range=1e3 * d.max(),
+                                   do_optimize_intrinsics_core=True,
+                                   do_optimize_intrinsics_distortions=True,
+                                   do_optimize_extrinsics=True, do_optimize_frames=False,
+                                   do_apply_outlier_rejection=outlier_rejection,
+                                   do_apply_regularization=regularization, verbose=False)
+        except Exception as e:  # noqa: BLE001 - mrcal raises plain exceptions; reported as a row
+            raise InputError(f"mrcal.optimize failed: {e}") from None
+        poses = [(extr[j, :3].copy(), extr[j, 3:].copy()) for j in range(len(obs.views))]
+        d2 = []
+        for j, v in enumerate(obs.views):
+            Xc = mrcal.transform_point_rt(extr[j], v.object_points)
+            d2.append(np.sum((mrcal.project(Xc, lensmodel, intr[0]) - v.image_points) ** 2, axis=1))
+        rms = float(np.sqrt(np.mean(np.concatenate(d2))))
+        return {"intrinsics": intr[0], "poses": poses, "rms_px": rms,
+                "rms_mrcal": float(stats.get("rms_reproj_error__pixels", np.nan)), "lensmodel": lensmodel}

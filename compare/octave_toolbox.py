@@ -1,0 +1,115 @@
+"""Adapter: GNU Octave — kbref's second implementation (compare/octave/*.m) and, for users who
+have it, the authors' own MATLAB toolbox (``make parity TOOLBOX=/path``).
+
+Same contract as the other adapters: ``name``, ``version()``, ``supports``, ``project``.
+The Octave code uses the toolbox's parameter layout and pixel origin (1, 1); conversions
+come from compare/conversions.py.
+"""
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .conversions import params_to_toolbox, pixels_from_toolbox, pixels_to_toolbox
+from .opencv_fisheye import PeerUnavailable
+
+HERE = Path(__file__).resolve().parent
+OCTAVE_DIR = HERE / "octave"
+ROOT = HERE.parent
+
+
+def run_octave(code: str, paths=(OCTAVE_DIR,), timeout: int = 600) -> str:
+    exe = shutil.which("octave-cli")
+    if not exe:
+        raise PeerUnavailable("octave-cli is not installed (run `make setup`)")
+    add = "".join(f"addpath('{p}');" for p in paths)
+    r = subprocess.run([exe, "--no-gui", "--norc", "--no-history", "--quiet", "--eval", add + code],
+                       capture_output=True, text=True, timeout=timeout)
+    if r.returncode != 0:
+        raise PeerUnavailable(f"octave-cli failed ({r.returncode}): {r.stderr.strip()[-500:]}")
+    return r.stdout
+
+
+class OctaveKB:
+    """kbref's own Octave implementation of the forward and backward model."""
+    name = "octave-kbref"
+
+    @staticmethod
+    def version() -> str:
+        return run_octave("disp(version())").strip()
+
+    @staticmethod
+    def supports(p, X=None):
+        return True, ""
+
+    @staticmethod
+    def project(p, X) -> np.ndarray:
+        with tempfile.TemporaryDirectory() as d:
+            np.savetxt(Path(d) / "X.csv", np.asarray(X, float), delimiter=",", fmt="%.17g")
+            pt = params_to_toolbox(p)
+            vec = "[" + " ".join(f"{v:.17g}" for v in pt) + "]"
+            run_octave(f"X = dlmread('{d}/X.csv'); m = kb_project_points(X, {vec}); "
+                       f"dlmwrite('{d}/m.csv', m, 'precision', '%.17g');")
+            return pixels_from_toolbox(np.loadtxt(Path(d) / "m.csv", delimiter=",", ndmin=2))
+
+    @staticmethod
+    def run_all(out_dir: Path) -> None:
+        """Every conformance file and the golden inputs, in one Octave process."""
+        run_octave(f"kb_run_all('{ROOT / 'fixtures' / 'conformance'}', "
+                   f"'{ROOT / 'fixtures' / 'golden' / 'kannala_toolbox'}', '{out_dir}');")
+
+
+def toolbox_parity(toolbox: Path) -> int:
+    """Run the authors' toolbox functions (forward projection, backward model) on the
+    conformance vectors and report the differences to kbref's expected values."""
+    import json
+    from reference import params as P
+    from reference.vectors import ray_angle
+    fwd = next((n for n in ("forwardproj", "forwardproj_dh") if (toolbox / f"{n}.m").exists()), None)
+    back = next((n for n in ("backproject", "backproject_dh") if (toolbox / f"{n}.m").exists()), None)
+    if not fwd or not back:
+        print(f"make parity: {toolbox} has no forwardproj(.m|_dh.m) and backproject(.m|_dh.m)", file=sys.stderr)
+        return 2
+    status = 0
+    for f in sorted((ROOT / "fixtures" / "conformance").glob("*.json")):
+        case = json.loads(f.read_text())
+        p = P.Params.from_dict(case["params"], case["model"])
+        pt = params_to_toolbox(p)
+        vec = "[" + " ".join(f"{v:.17g}" for v in pt) + "]"
+        from reference import forward
+        th, ph = forward.directions(np.array(case["points"]))
+        with tempfile.TemporaryDirectory() as d:
+            np.savetxt(Path(d) / "d.csv", np.column_stack([th, ph]), delimiter=",", fmt="%.17g")
+            np.savetxt(Path(d) / "q.csv", pixels_to_toolbox(case["query_pixels"]), delimiter=",", fmt="%.17g")
+            run_octave(f"D = dlmread('{d}/d.csv'); m = {fwd}(D, {vec}); dlmwrite('{d}/m.csv', m, 'precision', '%.17g');"
+                       f"Q = dlmread('{d}/q.csv'); [t, f] = {back}(Q, {vec}, {case['theta_max']!r});"
+                       f"dlmwrite('{d}/b.csv', [t(:) f(:)], 'precision', '%.17g');", paths=(toolbox,))
+            m = pixels_from_toolbox(np.loadtxt(Path(d) / "m.csv", delimiter=",", ndmin=2))
+            b = np.loadtxt(Path(d) / "b.csv", delimiter=",", ndmin=2)
+        ep = np.nanmax(np.hypot(*(m - np.array(case["pixels"])).T))
+        eb = np.nanmax(ray_angle(b, np.array(case["backward_taylor"])))
+        ok = ep <= case["tolerance"]["pixels"] and eb <= 1e-10
+        status |= not ok
+        print(f"{f.name}: forward max {ep:.3g} px, backward (Eq. 16) max {eb:.3g} rad {'ok' if ok else 'DIFFERS'}")
+    return status
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m compare.octave_toolbox")
+    ap.add_argument("--toolbox", required=True, help="folder with the authors' toolbox .m files")
+    a = ap.parse_args(argv)
+    tb = Path(a.toolbox)
+    if not tb.is_dir():
+        print(f"make parity: {tb} is not a folder", file=sys.stderr)
+        return 2
+    return toolbox_parity(tb)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
