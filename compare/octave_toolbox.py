@@ -65,6 +65,40 @@ class OctaveKB:
                    f"'{ROOT / 'fixtures' / 'golden' / 'kannala_toolbox'}', '{out_dir}');")
 
 
+GOLDEN = ROOT / "fixtures" / "golden" / "kannala_toolbox"
+GOLDEN_CASES = {
+    # case: (image size, projection name of sys.projtype, circle radius (None: points))
+    "synthconv": ((1280, 1024), "perspective", None),
+    "synthfish": ((1280, 960), "equidistance", 60.0),
+}
+
+
+def _golden(name):
+    return np.loadtxt(GOLDEN / name, comments="#", ndmin=2)
+
+
+def golden_observations(case: str):
+    """The toolbox's calibration inputs (calib_<case>_data.txt, _sys.txt) as kbref
+    Observations (pixels moved to kbref's origin; the nominal lens from sys)."""
+    from reference.observations import Nominal, Observations, View
+    size, proj, radius = GOLDEN_CASES[case]
+    data = _golden(f"calib_{case}_data.txt")
+    focal, view, mu, mv, u0, v0 = _golden(f"calib_{case}_sys.txt")[0][:6]
+    views = []
+    for j in np.unique(data[:, 0]).astype(int):
+        rows = data[data[:, 0] == j]
+        X = np.column_stack([rows[:, 1:3], np.zeros(len(rows))])
+        views.append(View(str(j), X, pixels_from_toolbox(rows[:, 3:5])))
+    nominal = Nominal(proj, float(focal * mu), float(view / 2))
+    return Observations(f"toolbox-{case}", size, "circles" if radius else "chessboard", radius, nominal, views)
+
+
+def golden_result_lines(name):
+    """The numeric lines of a calib_*_result_*.txt / _stage2_*.txt file (rows differ in length)."""
+    lines = [ln for ln in (GOLDEN / name).read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+    return [np.array(ln.split(), float) for ln in lines]
+
+
 def toolbox_parity(toolbox: Path) -> int:
     """Run the authors' toolbox functions (forward projection, backward model) on the
     conformance vectors and report the differences to kbref's expected values."""

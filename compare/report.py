@@ -69,13 +69,5 @@ def write(results: Path, timings: dict, summaries: dict, total_s: float, quick: 
                 "`fixtures/observations/heikkila-cosmicar.json`, converted from Heikkilä's `cademo.mat`: "
                 "see `fixtures/real/heikkila-cademo/PROVENANCE.md`). Calibrations: `results/calibrations/`.", ""]
         out += _include(results, "table2.md")
-        out += ["", NOTES_TABLE2, "", "![Fig. 3](figures/fig3.png)", ""]
+        out += ["", "![Fig. 3](figures/fig3.png)", ""]
     atomic_write_text(results / "REPORT.md", "\n".join(out) + "\n")
-
-
-NOTES_TABLE2 = """**Where we differ.** δ8 (0.060 vs 0.061) and p6 (0.111 vs 0.107) match the paper to
-its rounding or within 4 %; p9 (0.061 vs 0.055) and p23 (0.056 vs 0.052) stay above it. The
-minimum is not a local one: eight perturbed restarts of p9 reach the same RMS to 1e-11 px, and
-treating plane B as exactly X = 0 changes nothing. The data are one image with non-uniform
-lighting (Section 5.1), so the paper's p9/p23 may have used a slightly different point set or
-centroid model; we cannot tell from the paper. See docs/section5.md."""

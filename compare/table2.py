@@ -94,6 +94,16 @@ def write(results: Path, log=print, quick=False) -> dict:
         md.append(f"| {label} | " + " | ".join(cells) + " |")
     md.append("| Sony DFW-VL500 + wide-angle converter | not available / 0.124 | not available / 0.234 | "
               "not available / 0.092 | not available / 0.057 |")
+    cos = cals["Cosmicar"][1]
+    diffs = []
+    for model in MODELS:
+        ours, paper = cos[(model, True)].rms_px, float(PAPER["Cosmicar"][model])
+        diffs.append(f"{'δ8' if model == 'delta8' else model} {ours:.4f} vs {paper:.3f} ({ours - paper:+.4f} px)")
+    md += ["", "**Where we differ (Cosmicar, with the correction):** " + "; ".join(diffs) + ". "
+           "The paper's qualitative claims hold: p23 has the smallest residual and the centroid correction "
+           "lowers every model's RMS. The p9 gap is not a local minimum of ours (perturbed restarts reach the same "
+           "RMS to 1e-11 px); p23 reaches its value only with kbref's relaxed start of the asymmetric terms (the "
+           "paper's zero start stops at a poorer minimum, see docs/section5.md)."]
     md += ["", "p23 backward-model error (Section 5.1: back-project every pixel with Eq. (16), reproject):", ""]
     md += [f"- {cam}: max {e['max_px']:.2e} px over {e['n_pixels']} pixels"
            + (f" (paper {PAPER_BACKWARD[cam]} px)" if cam in PAPER_BACKWARD else "") for cam, e in back]

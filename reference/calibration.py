@@ -191,6 +191,48 @@ def optimise(spec: ModelSpec, v0, poses0, prob: Problem, max_nfev: int | None = 
                        str(sol.message), bool(sol.status > 0))
 
 
+def initial_asymmetric(v, poses, prob: Problem) -> np.ndarray:
+    """Initial l, i, m, j for the p23 stage from the p9 solution. NOT IN PAPER.
+
+    The paper starts the asymmetric parameters at zero. Because Eqs. (8)–(9) are products,
+    that start can lead LM into a poorer local minimum (it does on the toolbox's synthetic
+    fisheye, tests/test_toolbox_calibration.py). kbref instead solves, with the p9
+    intrinsics and the poses held fixed, the *linear* least-squares problem in the relaxed
+    coefficients C_r, C_t (3×4 each: Δr = Σ_ab C_r[a,b] θ^(2a−1) B_b(φ), the same for Δt),
+    using projected points (circle centres), then takes the best rank-1 factorisation
+    C ≈ l iᵀ (SVD) and scales it to the gauge l1 = m1 = 1. Falls back to zeros if a factor's
+    first entry is negligible (the gauge cannot hold it).
+    """
+    from . import asymmetric as asym
+    p = P.Params(v)
+    rows, rhs = [], []
+    for j, (w, t) in enumerate(poses):
+        Xc = prob.X[j] @ geometry.rotation_matrix(w).T + t
+        theta, phi = forward.directions(Xc)
+        ur, uphi = forward.unit_vectors(phi)
+        base = forward.project(Xc, p)
+        tf = (asym.poly_basis(theta)[:, :, None] * asym.fourier_basis(phi)[:, None, :]).reshape(len(theta), 12)
+        scale = np.array([p.mu, p.mv])
+        A = np.concatenate([(scale * ur)[:, :, None] * tf[:, None, :],
+                            (scale * uphi)[:, :, None] * tf[:, None, :]], -1)       # (N, 2, 24)
+        rows.append(A.reshape(-1, 24))
+        rhs.append((prob.m[j] - base).ravel())
+    A, b = np.concatenate(rows), np.concatenate(rhs)
+    norms = np.linalg.norm(A, axis=0)
+    norms[norms == 0] = 1
+    c, *_ = np.linalg.lstsq(A / norms, b, rcond=None)
+    c /= norms
+    out = np.array(v, float).copy()
+    for C, (pl, pf) in ((c[:12].reshape(3, 4), (P.L, P.I)), (c[12:].reshape(3, 4), (P.M, P.J))):
+        U, S, Vt = np.linalg.svd(C)
+        lvec, fvec = U[:, 0] * S[0], Vt[0]
+        if abs(lvec[0]) < 1e-6 * max(np.abs(lvec).max(), 1e-300):
+            lvec, fvec = np.array([1.0, 0, 0]), np.zeros(4)
+        out[pl] = lvec / lvec[0]
+        out[pf] = fvec * lvec[0]
+    return out
+
+
 @dataclass
 class Calibration:
     model: str
@@ -233,12 +275,14 @@ def initial_parameters(obs: Observations):
 
 
 def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | None = None,
-              progress=None, max_nfev: int | None = None) -> Calibration:
+              progress=None, max_nfev: int | None = None, paper_zero_start: bool = False) -> Calibration:
     """The calibration of Section 4: Steps 1–4, staged p6 → p9 → p23, or δ8.
 
     ``centroid_correction`` defaults to True for circle targets (Section 4.2) and must be
     False for chessboards. Returns a ``Calibration``; ``converged`` is False (and
     ``termination`` says why) when the optimiser stopped on its evaluation limit.
+    ``paper_zero_start=True`` starts the p23 stage's asymmetric terms at zero as the paper
+    does (i = j = 0 with the gauge l1 = m1 = 1); the default uses ``initial_asymmetric``.
 
     Paper: Section 4.1 Steps 1–4 (Eq. 18), Section 4.2 (Eq. 19), Section 5.1 (δ8).
     Deviations from the paper: see the module docstring, ``initialization`` and errata E2.
@@ -274,9 +318,36 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
         if v_init is not None:
             v = v_init
         if spec.name == "p23":
+            # gauge l1 = m1 = 1 and the paper's start (i = j = 0); unless only the paper's start
+            # is asked for, also the linear relaxation (initial_asymmetric, NOT IN PAPER), and
+            # keep the better converged result of the two
             v = v.copy()
-            v[P.INDEX["l1"]] = 1.0            # gauge: Δr = l1·(…)·Fourier(i), i starts at 0
+            v[P.INDEX["l1"]] = 1.0
             v[P.INDEX["m1"]] = 1.0
+            n_state = int(spec.free.sum()) + 6 * len(poses)
+            starts = [("zero start", v, max_nfev)]
+            if not paper_zero_start:
+                # the relaxed start either converges quickly or is not the one to keep
+                budget = min(max_nfev or 10 ** 9, 30 * (n_state + 1))
+                starts.append(("relaxed start", initial_asymmetric(v, poses, prob), budget))
+            tried = []
+            for label, vs, budget in starts:
+                try:
+                    r = optimise(spec, vs, poses, prob, max_nfev=budget)
+                except DegenerateError:
+                    continue
+                tried.append(r)
+                say(f"    stage p23 ({label}): RMS {r.rms_px:.6f} px after {r.nfev} evaluations ({r.message})")
+                stages.append({"model": f"p23 ({label})", "rms_px": r.rms_px, "nfev": r.nfev,
+                               "status": r.status, "message": r.message})
+                total_nfev += r.nfev
+            if not tried:
+                raise DegenerateError("model p23: every start met non-finite residuals")
+            result = min(tried, key=lambda r: (not r.success, r.rms_px))
+            v, poses = result.v, result.poses
+            if not result.success:
+                break
+            continue
         result = optimise(spec, v, poses, prob, max_nfev=max_nfev)
         total_nfev += result.nfev
         stages.append({"model": spec.name, "rms_px": result.rms_px, "nfev": result.nfev,

@@ -28,13 +28,13 @@ def cosmicar():
 
 @pytest.mark.slow
 def test_cosmicar_row_against_the_paper(cosmicar):
-    # Table 2 (paper): δ8 0.061, p6 0.107, p9 0.055, p23 0.052 px. kbref reproduces δ8 and p6
-    # within 0.005 px; p9 and p23 stay ≤ 0.007 px above (docs/section5.md explains).
+    # Table 2 (paper): δ8 0.061, p6 0.107, p9 0.055, p23 0.052 px. kbref reproduces δ8, p6 and
+    # p23 within 0.005 px; p9 stays 0.006 px above (docs/section5.md explains).
     paper = {"delta8": 0.061, "p6": 0.107, "p9": 0.055, "p23": 0.052}
     for m, value in paper.items():
         c = cosmicar[(m, True)]
         assert c.converged
-        tol = 0.005 if m in ("delta8", "p6") else 0.007
+        tol = 0.007 if m == "p9" else 0.005
         assert abs(c.rms_px - value) <= tol, (m, c.rms_px, value)
 
 

@@ -1,0 +1,54 @@
+"""kbref's calibration against the authors' toolbox run under Octave on the same synthetic data
+(golden files calib_synth*; tolerances from the golden README: compare pixels, not p)."""
+import numpy as np
+import pytest
+
+from compare import conversions as cv
+from compare.octave_toolbox import golden_observations, golden_result_lines
+from reference import calibration, forward, params as P
+from tests.conftest import load_golden
+
+
+def _fsample(c, case):
+    g = load_golden(f"calib_{case}_truth_fsample.txt")
+    p = P.Params(np.array([c.params[n] for n in P.NAMES]))
+    return forward.project_directions(g[:, 0], g[:, 1], p), g
+
+
+def test_synthconv_p9_reaches_the_toolbox_optimum():
+    obs = golden_observations("synthconv")
+    c = calibration.calibrate(obs, "p9")
+    tight = golden_result_lines("calib_synthconv_result_tight.txt")
+    rms_tb = tight[1][6]                                 # rms_pointerr of the tight toolbox run
+    assert c.converged and abs(c.rms_px - rms_tb) <= 1e-6      # README: RMS to 1e-6 px
+    # the function within the data: fsample of the toolbox's tight result, to 1e-3 px
+    ours, g = _fsample(c, "synthconv")
+    tb = forward.project_directions(g[:, 0], g[:, 1], cv.params_from_toolbox(tight[0]))
+    assert np.abs(ours - tb).max() <= 1e-3
+    tb_file = cv.pixels_from_toolbox(load_golden("calib_synthconv_result_tight_fsample.txt")[:, 2:4])
+    assert np.abs(tb - tb_file).max() <= 1e-9            # (our reading of the toolbox vector)
+
+
+@pytest.mark.slow
+def test_synthfish_p23_circles_at_least_as_good_as_the_toolbox():
+    obs = golden_observations("synthfish")
+    # stage 1 (points): close to the toolbox's stage-1 RMS (projerrs with radius 0)
+    pts = calibration.calibrate(obs, "p23", centroid_correction=False)
+    stage1 = golden_result_lines("calib_synthfish_result_tight.txt")[1][6]
+    assert abs(pts.rms_px - stage1) <= 0.01
+    # stage 2 (circle centroids): our RMS ≤ the toolbox's stage-2 RMS + 1e-3 px
+    circ = calibration.calibrate(obs, "p23", centroid_correction=True)
+    stage2 = golden_result_lines("calib_synthfish_stage2_tight.txt")[1][1]
+    assert circ.converged and circ.rms_px <= stage2 + 1e-3
+    # and the estimated camera is about as close to the truth as the toolbox's converged
+    # ("tight") stage 2: report (calib_fsample_report.txt) 0.0734 px RMS over the ray grid.
+    # Measured: kbref 0.0749 px at a LOWER cost (0.071753 vs 0.071776 px). The "asis" run's
+    # 0.0541 px comes from stopping early on a near-flat valley, not from a better fit, so the
+    # converged run is the reference; 5 % covers the noise-driven spread along that valley.
+    ours, g = _fsample(circ, "synthfish")
+    truth = cv.pixels_from_toolbox(g[:, 2:4])
+    tight = cv.pixels_from_toolbox(load_golden("calib_synthfish_stage2_tight_fsample.txt")[:, 2:4])
+    tb_rms = np.sqrt(np.mean(np.sum((tight - truth) ** 2, 1)))
+    ours_rms = np.sqrt(np.mean(np.sum((ours - truth) ** 2, 1)))
+    assert circ.rms_px < stage2                          # a lower minimum of the same cost
+    assert ours_rms <= 1.05 * tb_rms
