@@ -11,9 +11,10 @@ and (11). For circular control points m̂_j^i is the centroid of the projected c
 (Section 4.2).
 
 kbref's Step 4:
-- MINPACK's Levenberg–Marquardt (scipy ``least_squares(method="lm")``) with the analytic
-  Jacobian, assembled block by block (each view's pose touches only its own residuals) and
-  scaled by MINPACK's column norms (``x_scale="jac"``).
+- Levenberg–Marquardt with the analytic Jacobian, assembled block by block (each view's pose
+  touches only its own residuals), Marquardt's scaling diag(JᵀJ), and the Schur complement
+  over the pose blocks; MINPACK (scipy ``least_squares(method="lm")``) as a cross-check
+  (``optimise(solver=…)``).
 - Staged as the paper describes: p6 first, then p9 (k3…k5 from 0), then p23 (asymmetric
   terms from 0), each stage starting from the previous one. The gauges of
   ``params.GAUGE_FIXED`` are held fixed (docs/errata.md E2).
@@ -73,9 +74,16 @@ class Problem:
     normals: list | None = None  # per view (N_j, 3) circle-plane normals, or None (planar views)
     K: int = BOUNDARY_SAMPLES
     _Xb: list = field(default_factory=list, repr=False)
+    _Xall: np.ndarray = field(default=None, repr=False)      # all target points (or boundary samples)
+    _view: np.ndarray = field(default=None, repr=False)      # their view index
+    _split: np.ndarray = field(default=None, repr=False)     # where each view's circles/points end
 
     def __post_init__(self):
+        counts = [len(X) for X in self.X]
+        self._split = np.cumsum(counts)[:-1]
         if self.radius is None:
+            self._Xall = np.concatenate(self.X)
+            self._view = np.repeat(np.arange(len(self.X)), counts)
             return
         for j, X in enumerate(self.X):
             n = self.normals[j] if self.normals else None
@@ -86,6 +94,8 @@ class Problem:
                                      "(the plane of each circle) for the centroid correction")
                 n = np.tile(frame[0][:, 2], (len(X), 1))
             self._Xb.append(C.boundary_points_3d(X, n, self.radius, self.K))
+        self._Xall = np.concatenate([b.reshape(-1, 3) for b in self._Xb])
+        self._view = np.repeat(np.arange(len(self.X)), [c * self.K for c in counts])
 
 
 def predict(spec: ModelSpec, v, poses, prob: Problem, jacobians: bool = False):
@@ -96,31 +106,40 @@ def predict(spec: ModelSpec, v, poses, prob: Problem, jacobians: bool = False):
     Paper: Eqs. (17), (18), (19). Deviations from the paper: the centroid uses the boundary
     (Green) form of Eq. (19) with K samples (``centroid.green_centroid``) — NOT IN PAPER.
     """
-    out = []
+    # all views at once: each point (or boundary sample) carries its view's pose
+    Rs = np.array([geometry.rotation_matrix(w) for w, _ in poses])
+    ts = np.array([t for _, t in poses])
+    idx = prob._view
+    Xt = prob._Xall
+    Xc = np.einsum("nij,nj->ni", Rs[idx], Xt) + ts[idx]
     D = C.spectral_derivative_matrix(prob.K) if prob.radius is not None else None
-    for j, (w, t) in enumerate(poses):
-        R = geometry.rotation_matrix(w)
-        if prob.radius is None:
-            Xt = prob.X[j]
-        else:
-            Xt = prob._Xb[j].reshape(-1, 3)
-        Xc = Xt @ R.T + t
-        if not jacobians:
-            m = spec.project_jac(Xc, v)
-            if prob.radius is not None:
-                m = C.green_centroid(m.reshape(-1, prob.K, 2), D)
-            out.append(m)
-            continue
-        m, dX, dp = spec.project_jac(Xc, v, jacobians=True)
-        dpose = np.concatenate([np.einsum("nij,njk->nik", dX, geometry.drotated_dw(w, Xt)), dX], -1)
+    N = len(prob._Xall) // (prob.K if prob.radius is not None else 1)
+    if not jacobians:
+        m = spec.project_jac(Xc, v)
         if prob.radius is not None:
-            N = len(prob.X[j])
-            c, dc = C.green_centroid(m.reshape(N, prob.K, 2), D, jacobian=True)
-            dp = np.einsum("nakb,nkbp->nap", dc, dp.reshape(N, prob.K, 2, -1))
-            dpose = np.einsum("nakb,nkbp->nap", dc, dpose.reshape(N, prob.K, 2, 6))
-            m = c
-        out.append((m, dp, dpose))
-    return out
+            m = C.green_centroid(m.reshape(N, prob.K, 2), D)
+        return np.split(m, prob._split)
+    m, dX, dp = spec.project_jac(Xc, v, jacobians=True)
+    # ∂(R X)/∂w per view (geometry.drotated_dw), evaluated for all points at once
+    Ms = np.array([_drot_factor(w) for w, _ in poses])
+    dXc_dw = -np.einsum("nij,njk,nkl->nil", Rs[idx], geometry.skew(Xt), Ms[idx])
+    dpose = np.concatenate([np.einsum("nij,njk->nik", dX, dXc_dw), dX], -1)
+    if prob.radius is not None:
+        c, dc = C.green_centroid(m.reshape(N, prob.K, 2), D, jacobian=True)
+        dp = np.einsum("nakb,nkbp->nap", dc, dp.reshape(N, prob.K, 2, -1))
+        dpose = np.einsum("nakb,nkbp->nap", dc, dpose.reshape(N, prob.K, 2, 6))
+        m = c
+    return list(zip(np.split(m, prob._split), np.split(dp, prob._split), np.split(dpose, prob._split)))
+
+
+def _drot_factor(w):
+    """M(w) with ∂(R(w) X)/∂w = −R [X]× M(w) (geometry.drotated_dw). NOT IN PAPER."""
+    w = np.asarray(w, float)
+    a2 = float(w @ w)
+    if a2 < 1e-20:
+        return np.eye(3)
+    R = geometry.rotation_matrix(w)
+    return (np.outer(w, w) + (R.T - np.eye(3)) @ geometry.skew(w)) / a2
 
 
 @dataclass
@@ -140,11 +159,21 @@ def _rms(pred, prob):
     return float(np.sqrt(np.mean(d2)))
 
 
-def optimise(spec: ModelSpec, v0, poses0, prob: Problem, max_nfev: int | None = None) -> StageResult:
+def optimise(spec: ModelSpec, v0, poses0, prob: Problem, max_nfev: int | None = None,
+             solver: str = "schur") -> StageResult:
     """One Levenberg–Marquardt run of Eq. (18) over spec.free and all poses.
 
-    Paper: Section 4.1, Step 4 (Eq. 18, Levenberg–Marquardt). Deviations from the paper:
-    None in the cost; the solver is MINPACK's LM with an analytic Jacobian and column scaling.
+    Paper: Section 4.1, Step 4 (Eq. 18, "using the Levenberg–Marquardt algorithm").
+
+    Deviations from the paper: None in the cost. Two implementations of LM, which the tests
+    run against each other (tests/test_calibration.py::test_solvers_agree):
+    ``solver="schur"`` (default, NOT IN PAPER in its details) — Marquardt's damping of the
+    normal equations with the scaling diag(JᵀJ), solved by the Schur complement of the
+    block-sparse structure (each view's 6 pose unknowns touch only that view's residuals),
+    Nielsen's update of the damping; ``solver="minpack"`` — scipy's ``least_squares(method="lm")``
+    (MINPACK) with the same analytic Jacobian, dense. On the 34-view fisheye set MINPACK
+    spends 25 s in its dense QR for p23; the Schur form needs well under a second of algebra.
+    scipy's sparse ``trf``/``lsmr`` was measured too: 171 s without converging.
     """
     free = np.flatnonzero(spec.free)
     nv, nviews = len(free), len(poses0)
@@ -155,6 +184,7 @@ def optimise(spec: ModelSpec, v0, poses0, prob: Problem, max_nfev: int | None = 
                               f"{n_state} unknowns of model {spec.name} with {nviews} view(s)")
     offsets = np.cumsum([0] + [2 * len(m) for m in prob.m])
     v_base = np.array(v0, float)
+    max_nfev = max_nfev or 100 * (n_state + 1)
 
     def unpack(x):
         v = v_base.copy()
@@ -165,30 +195,125 @@ def optimise(spec: ModelSpec, v0, poses0, prob: Problem, max_nfev: int | None = 
     def resid(x):
         v, poses = unpack(x)
         pred = predict(spec, v, poses, prob)
-        return np.concatenate([(p - m).ravel() for p, m in zip(pred, prob.m)])
+        r = np.concatenate([(p - m).ravel() for p, m in zip(pred, prob.m)])
+        if not np.all(np.isfinite(r)):
+            raise DegenerateError(f"model {spec.name}: the optimiser met non-finite residuals "
+                                  "(a ray left the model's domain)")
+        return r
 
-    def jac(x):
+    def blocks(x):
+        """Per view: A_j (2N_j, nv) intrinsic columns, B_j (2N_j, 6) pose columns."""
         v, poses = unpack(x)
-        Jm = np.zeros((n_res, n_state))
-        for j, (_, dp, dpose) in enumerate(predict(spec, v, poses, prob, jacobians=True)):
-            rows = slice(offsets[j], offsets[j + 1])
-            Jm[rows, :nv] = dp[..., free].reshape(-1, nv)
-            Jm[rows, nv + 6 * j: nv + 6 * j + 6] = dpose.reshape(-1, 6)
-        return Jm
+        out = []
+        for _, dp, dpose in predict(spec, v, poses, prob, jacobians=True):
+            out.append((dp[..., free].reshape(-1, nv), dpose.reshape(-1, 6)))
+        return out
 
     x0 = np.concatenate([v_base[free]] + [np.concatenate([w, t]) for w, t in poses0])
-    try:
+    if solver == "minpack":
+        def jac(x):
+            Jm = np.zeros((n_res, n_state))
+            for j, (A, B) in enumerate(blocks(x)):
+                rows = slice(offsets[j], offsets[j + 1])
+                Jm[rows, :nv] = A
+                Jm[rows, nv + 6 * j: nv + 6 * j + 6] = B
+            return Jm
         sol = least_squares(resid, x0, jac=jac, method="lm", x_scale="jac", ftol=1e-15, xtol=1e-15,
-                            gtol=1e-15, max_nfev=max_nfev or 100 * (n_state + 1))
-    except KbrefError:
-        raise
-    except ValueError as e:            # non-finite residuals (a ray left the model's domain)
-        raise DegenerateError(f"model {spec.name}: the optimiser met non-finite residuals ({e})") from None
-    v, poses = unpack(sol.x)
+                            gtol=1e-15, max_nfev=max_nfev)
+        x, nfev, status, msg = sol.x, int(sol.nfev), int(sol.status), str(sol.message)
+        success = status > 0
+    elif solver == "schur":
+        x, nfev, status, msg, success = _lm_schur(resid, blocks, x0, nv, nviews, offsets, max_nfev)
+    else:
+        raise ValueError(f"unknown solver {solver!r}")
+    v, poses = unpack(x)
     pred = predict(spec, v, poses, prob)
-    # MINPACK status 1–4: converged (ftol/xtol/gtol); 0: evaluation limit
-    return StageResult(spec.name, v, poses, _rms(pred, prob), int(sol.nfev), int(sol.status),
-                       str(sol.message), bool(sol.status > 0))
+    return StageResult(spec.name, v, poses, _rms(pred, prob), nfev, status, msg, success)
+
+
+def _lm_schur(resid, blocks, x0, nv, nviews, offsets, max_nfev, ftol=1e-15, xtol=1e-15, gtol=1e-15):
+    """Levenberg–Marquardt on the normal equations with a Schur complement over the pose
+    blocks. NOT IN PAPER (an implementation of the paper's LM; see ``optimise``).
+
+    Returns (x, nfev, status, message, success); status 1: relative cost change below ftol,
+    2: step below xtol, 3: gradient below gtol, 0: evaluation limit.
+    """
+    from scipy.linalg import cho_factor, cho_solve
+    x = x0.copy()
+    r = resid(x)
+    cost = 0.5 * r @ r
+    nfev = 1
+    lam, nu = None, 2.0
+    while True:
+        bl = blocks(x)
+        U = np.zeros((nv, nv))
+        ga = np.zeros(nv)
+        V, W, gb = [], [], []
+        for j, (A, B) in enumerate(bl):
+            rj = r[offsets[j]:offsets[j + 1]]
+            U += A.T @ A
+            ga += A.T @ rj
+            V.append(B.T @ B)
+            W.append(A.T @ B)
+            gb.append(B.T @ rj)
+        g = np.concatenate([ga] + gb)
+        dU = np.diag(U).copy()
+        dV = [np.diag(Vj).copy() for Vj in V]
+        D = np.concatenate([dU] + dV)
+        floor = 1e-12 * max(D.max(), 1e-300)
+        D = np.maximum(D, floor)
+        if np.max(np.abs(g) / np.sqrt(D)) <= gtol * max(np.sqrt(2 * cost), 1e-300):
+            return x, nfev, 3, "gradient below gtol (converged)", True
+        if lam is None:
+            lam = 1e-3
+        while True:
+            Da, Db = D[:nv], D[nv:].reshape(nviews, 6)
+            S = U + lam * np.diag(Da)
+            rhs = -ga.copy()
+            Vinv = []
+            for j in range(nviews):
+                Vj = V[j] + lam * np.diag(Db[j])
+                Vi = np.linalg.inv(Vj)
+                Vinv.append(Vi)
+                S -= W[j] @ Vi @ W[j].T
+                rhs += W[j] @ Vi @ gb[j]
+            try:
+                da = cho_solve(cho_factor(S), rhs) if nv else np.zeros(0)
+            except np.linalg.LinAlgError:
+                da = np.linalg.lstsq(S, rhs, rcond=None)[0]
+            db = [Vinv[j] @ (-gb[j] - W[j].T @ da) for j in range(nviews)]
+            step = np.concatenate([da] + db)
+            xn = x + step
+            try:
+                rn = resid(xn)
+            except KbrefError:
+                rn = None
+            nfev += 1
+            if rn is not None:
+                cost_n = 0.5 * rn @ rn
+                pred_red = 0.5 * step @ (lam * D * step - g)
+                rho = (cost - cost_n) / pred_red if pred_red > 0 else -1.0
+            else:
+                rho = -1.0
+            if rho > 0:
+                small_step = np.linalg.norm(step * np.sqrt(D)) <= xtol * (np.linalg.norm(x * np.sqrt(D)) + xtol)
+                small_change = (cost - cost_n) <= ftol * cost
+                x, r, cost = xn, rn, cost_n
+                lam *= max(1 / 3, 1 - (2 * rho - 1) ** 3)
+                nu = 2.0
+                if small_change:
+                    return x, nfev, 1, "relative cost change below ftol (converged)", True
+                if small_step:
+                    return x, nfev, 2, "step below xtol (converged)", True
+                break
+            lam *= nu
+            nu *= 2
+            if nfev >= max_nfev:
+                return x, nfev, 0, "The maximum number of function evaluations is exceeded.", False
+            if lam > 1e30:
+                return x, nfev, 2, "no further decrease possible (converged at machine precision)", True
+        if nfev >= max_nfev:
+            return x, nfev, 0, "The maximum number of function evaluations is exceeded.", False
 
 
 def initial_asymmetric(v, poses, prob: Problem) -> np.ndarray:
@@ -324,16 +449,16 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
             v = v.copy()
             v[P.INDEX["l1"]] = 1.0
             v[P.INDEX["m1"]] = 1.0
-            n_state = int(spec.free.sum()) + 6 * len(poses)
-            starts = [("zero start", v, max_nfev)]
-            if not paper_zero_start:
-                # the relaxed start either converges quickly or is not the one to keep
-                budget = min(max_nfev or 10 ** 9, 30 * (n_state + 1))
-                starts.append(("relaxed start", initial_asymmetric(v, poses, prob), budget))
             tried = []
-            for label, vs, budget in starts:
+            starts = [("zero start", lambda: v)]
+            if not paper_zero_start:
+                starts.append(("relaxed start", lambda: initial_asymmetric(v, poses, prob)))
+            for label, make in starts:
+                # the relaxed start either converges within a few times the zero start's
+                # evaluations or is not the one to keep
+                budget = max_nfev if not tried else min(max_nfev or 10 ** 9, max(200, 3 * tried[0].nfev))
                 try:
-                    r = optimise(spec, vs, poses, prob, max_nfev=budget)
+                    r = optimise(spec, make(), poses, prob, max_nfev=budget)
                 except DegenerateError:
                     continue
                 tried.append(r)

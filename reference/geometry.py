@@ -65,7 +65,7 @@ def drotated_dw(w, X):
     X = np.asarray(X, float)
     a2 = float(w @ w)
     if a2 < 1e-20:
-        return -skew(X)
+        return -np.einsum("ij,njk->nik", rotation_matrix(w), skew(X))
     R = rotation_matrix(w)
     M = (np.outer(w, w) + (R.T - np.eye(3)) @ skew(w)) / a2
     return -np.einsum("ij,njk,kl->nil", R, skew(X), M)

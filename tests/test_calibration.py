@@ -139,3 +139,39 @@ def test_non_convergence_is_reported():
     obs = synthetic_observations(lambda X: forward.project(X, p), tm, (1024, 768), nom, n_views=4, seed=3)
     c = cal.calibrate(obs, "p9", max_nfev=2)
     assert not c.converged and c.termination.startswith("NOT CONVERGED")
+
+
+def test_step1_image_circle_ellipse_gives_mu_mv_u0_v0():
+    # Section 4.1 Step 1: for a circular-image fisheye the boundary ellipse (a, b, u0, v0) gives
+    # mu = a/r_max, mv = b/r_max with r_max = k1 θmax + k2 θmax³ (k from the nominal fit)
+    from reference.observations import Observations
+    nom = Nominal("equidistance", 330.0, 95.0, {"u0": 511.7, "v0": 383.4, "a": 547.0, "b": 545.0})
+    obs = Observations("circle", (1024, 768), "chessboard", None, nom, [])
+    p, tmax = initialization.initial_internal(obs)
+    tm = np.radians(95.0)
+    rmax = p.k[0] * tm + p.k[1] * tm ** 3
+    assert (p.mu, p.mv, p.u0, p.v0) == pytest.approx((547.0 / rmax, 545.0 / rmax, 511.7, 383.4))
+    np.testing.assert_allclose(p.k[:2], [1.0, 0.0], atol=1e-12)      # equidistance: r = θ exactly
+    # and the full-frame rule: the image centre and the nominal focal length
+    obs.nominal = Nominal("equidistance", 330.0, 95.0)
+    p, _ = initialization.initial_internal(obs)
+    assert (p.mu, p.u0, p.v0) == pytest.approx((330.0, 511.5, 383.5))
+
+
+def test_solvers_agree():
+    # two independent implementations of Step 4's LM (Schur-complement normal equations and
+    # MINPACK's dense QR) must reach the same minimum on real data (Heikkilä's two-plane view)
+    from reference import observations
+    from tests.conftest import ROOT
+    obs = observations.load(ROOT / "fixtures" / "observations" / "heikkila-cosmicar.json")
+    p0, tmax, poses = cal.initial_parameters(obs)
+    prob = cal.problem_from(obs, False)
+    a = cal.optimise(cal.kb_spec("p6"), p0.vector, poses, prob, solver="schur")
+    b = cal.optimise(cal.kb_spec("p6"), p0.vector, poses, prob, solver="minpack")
+    a9 = cal.optimise(cal.kb_spec("p9"), a.v, a.poses, prob, solver="schur")
+    b9 = cal.optimise(cal.kb_spec("p9"), b.v, b.poses, prob, solver="minpack")
+    assert a.success and b.success and a9.success and b9.success
+    assert abs(a.rms_px - b.rms_px) < 1e-10 and abs(a9.rms_px - b9.rms_px) < 1e-10
+    th, ph = np.meshgrid(np.linspace(0, 0.45, 10), np.linspace(-np.pi, np.pi, 12))
+    assert np.abs(forward.project_directions(th, ph, P.Params(a9.v))
+                  - forward.project_directions(th, ph, P.Params(b9.v))).max() < 1e-6
