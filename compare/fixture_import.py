@@ -77,7 +77,41 @@ def opencv_jy() -> dict:
     return out
 
 
-CONVERTERS = [heikkila, opencv_jy]
+def babelcalib() -> dict:
+    """BabelCalib's "ov_plane": 1280×800 fisheye-type camera, AprilTag checkerboard
+    (22×22 corners, 7.5 mm), corners from the deltille detector (0-based pixels), with the
+    dataset's own train (18) / test (7) split. The lens is undocumented: nominal equidistance,
+    f = 400 px, θmax = 90° (rough; Step 1 only starts from it). Object points in mm."""
+    base = REAL / "babelcalib-ov-plane"
+    nodes = {}
+    lines = (base / "ov_plane.dsc").read_text().splitlines()
+    k = 0
+    while k < len(lines):
+        head = [x.strip() for x in lines[k].split(",")]
+        if len(head) == 4 and head[0].lstrip("-").isdigit():
+            bid, n, m = int(head[0]), int(head[1]), int(head[2])
+            count = (n - 1) * (m - 1)
+            rows = [list(map(float, ln.split(","))) for ln in lines[k + 2:k + 2 + count]]
+            nodes[bid] = np.array([[r[3] * 10, r[4] * 10, r[5] * 10] for r in rows])
+            k += 2 + count
+        else:
+            k += 1
+    out = {}
+    views = {"train": [], "test": []}
+    for split in ("train", "test"):
+        for f in sorted((base / "corners" / split).glob("*.orpc")):
+            rows = [list(map(float, ln.split(","))) for ln in f.read_text().splitlines()[5:] if ln.strip()]
+            a = np.array(rows)
+            X = nodes[0][a[:, 1].astype(int)]
+            views[split].append((f"{split}/{f.stem}", X, a[:, 3:5]))
+    obs = _obs("babelcalib-ov", (1280, 800), "chessboard", None, "equidistance", 400.0, 90.0,
+               views["train"] + views["test"])
+    obs["held_out_views"] = [v[0] for v in views["test"]]
+    out["babelcalib-ov"] = obs
+    return out
+
+
+CONVERTERS = [heikkila, opencv_jy, babelcalib]
 
 
 def convert_all() -> dict:

@@ -57,7 +57,9 @@ def _row(name, n_params, fn):
                     "status": "ok" if out.get("status", "ok") == "ok" else out["status"]})
         return out
     except Exception as e:  # noqa: BLE001 - every failure becomes a visible error row
-        msg = " ".join(f"{type(e).__name__}: {e}".split())[:200]
+        text = str(e).strip().splitlines()
+        last = text[-1] if text else ""
+        msg = " ".join(f"{type(e).__name__}: {last}".split())[:200]
         return {"model": name, "n_params": n_params, "rms_px": float("nan"), "heldout_rms_px": float("nan"),
                 "wall_s": time.perf_counter() - t0, "status": f"failed: {msg}",
                 "trace": traceback.format_exc(limit=2)}
@@ -203,21 +205,42 @@ def _mrcal_heldout(test: Observations, lensmodel, intrinsics, seed9):
 
 
 def projection_difference(p23: P.Params, theta_max, lensmodel, intrinsics, image_size, step=16):
-    """Max and RMS pixel distance between kbref p23 and a mrcal model over the image: each
-    pixel of a grid is back-projected by kbref p23 (exact) and projected by the mrcal model.
-    NOT IN PAPER. The two calibrations have different poses, so this includes the small
-    rotation between their camera frames; it is the figure mrcal's own tools would show."""
-    from reference import backward
+    """Max and RMS pixel distance between kbref p23 and a mrcal model over the image, within
+    ``theta_max`` (the data's field of view). Each pixel of a grid is back-projected by kbref
+    p23 (exact inverse), rotated by the best-fitting rotation between the two models' camera
+    frames (as mrcal's own projection_diff does), and projected by the mrcal model.
+    NOT IN PAPER."""
+    from scipy.optimize import least_squares
+    from reference import backward, radial
     import mrcal
     W, H = image_size
     uu, vv = np.meshgrid(np.arange(0, W, step, dtype=float), np.arange(0, H, step, dtype=float))
     uv = np.stack([uu.ravel(), vv.ravel()], -1)
     x_d = forward.affine_inverse(uv, p23)
-    from reference import radial
-    keep = np.hypot(x_d[:, 0], x_d[:, 1]) < 0.98 * radial.r_of_theta(theta_max, p23.k)
+    keep = np.hypot(x_d[:, 0], x_d[:, 1]) < 0.999 * radial.r_of_theta(theta_max, p23.k)
     th, ph = backward.backproject(uv[keep], p23, theta_max, exact=True)
     rays = backward.ray(th, ph)
-    front = rays[:, 2] > 1e-3 if "SPLINED" not in lensmodel else np.ones(len(rays), bool)
-    m = mrcal.project(rays[front], lensmodel, np.asarray(intrinsics, float))
-    e = np.hypot(*(m - uv[keep][front]).T)
+    target = uv[keep]
+    if "SPLINED" not in lensmodel:
+        front = rays[:, 2] > 1e-3
+        rays, target = rays[front], target[front]
+
+    def resid(w):
+        m = mrcal.project(rays @ geometry.rotation_matrix(w).T, lensmodel, np.asarray(intrinsics, float))
+        return (m - target).ravel()
+    sol = least_squares(resid, np.zeros(3), method="lm")
+    e = np.hypot(*resid(sol.x).reshape(-1, 2).T)
     return float(np.nanmax(e)), float(np.sqrt(np.nanmean(e ** 2)))
+
+
+def data_theta_max(cal, obs: Observations) -> float:
+    """The largest incidence angle of the calibration's own data (its poses and points).
+    NOT IN PAPER: where a full-frame fisheye's p23 is evaluated beyond its data it extrapolates;
+    the backward-model error and model differences are taken within this angle."""
+    from reference import forward as fw
+    th = []
+    for v, pose in zip(obs.views, cal.poses):
+        R = geometry.rotation_matrix(np.array(pose["rotation_vector"]))
+        Xc = v.object_points @ R.T + np.array(pose["translation"])
+        th.append(fw.directions(Xc)[0])
+    return float(min(np.concatenate(th).max(), cal.theta_max or np.pi))

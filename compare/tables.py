@@ -35,6 +35,12 @@ def _table2(results, quick, log):
     return table2.write(results, log, quick)
 
 
+@part("realdata", "Section 5.2: Table 3, comparisons with OpenCV and mrcal, Figs. 4 and 5")
+def _realdata(results, quick, log):
+    from compare import realdata
+    return realdata.write(results, log, quick)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m compare.tables")
     ap.add_argument("--quick", type=int, default=0, help="1: reduced sweeps")

@@ -206,7 +206,8 @@ def optimise(spec: ModelSpec, v0, poses0, prob: Problem, max_nfev: int | None = 
         v, poses = unpack(x)
         out = []
         for _, dp, dpose in predict(spec, v, poses, prob, jacobians=True):
-            out.append((dp[..., free].reshape(-1, nv), dpose.reshape(-1, 6)))
+            A = dp[..., free].reshape(-1, nv) if nv else np.zeros((2 * len(dp), 0))
+            out.append((A, dpose.reshape(-1, 6)))
         return out
 
     x0 = np.concatenate([v_base[free]] + [np.concatenate([w, t]) for w, t in poses0])
@@ -231,7 +232,7 @@ def optimise(spec: ModelSpec, v0, poses0, prob: Problem, max_nfev: int | None = 
     return StageResult(spec.name, v, poses, _rms(pred, prob), nfev, status, msg, success)
 
 
-def _lm_schur(resid, blocks, x0, nv, nviews, offsets, max_nfev, ftol=1e-15, xtol=1e-15, gtol=1e-15):
+def _lm_schur(resid, blocks, x0, nv, nviews, offsets, max_nfev, ftol=1e-13, xtol=1e-15, gtol=1e-15):
     """Levenberg–Marquardt on the normal equations with a Schur complement over the pose
     blocks. NOT IN PAPER (an implementation of the paper's LM; see ``optimise``).
 
@@ -244,6 +245,7 @@ def _lm_schur(resid, blocks, x0, nv, nviews, offsets, max_nfev, ftol=1e-15, xtol
     cost = 0.5 * r @ r
     nfev = 1
     lam, nu = None, 2.0
+    Dmax = None
     while True:
         bl = blocks(x)
         U = np.zeros((nv, nv))
@@ -260,8 +262,9 @@ def _lm_schur(resid, blocks, x0, nv, nviews, offsets, max_nfev, ftol=1e-15, xtol
         dU = np.diag(U).copy()
         dV = [np.diag(Vj).copy() for Vj in V]
         D = np.concatenate([dU] + dV)
-        floor = 1e-12 * max(D.max(), 1e-300)
-        D = np.maximum(D, floor)
+        # MINPACK's choice: the scaling is the running maximum of the column norms²
+        Dmax = D if Dmax is None else np.maximum(Dmax, D)
+        D = np.maximum(Dmax, 1e-12 * max(Dmax.max(), 1e-300))
         if np.max(np.abs(g) / np.sqrt(D)) <= gtol * max(np.sqrt(2 * cost), 1e-300):
             return x, nfev, 3, "gradient below gtol (converged)", True
         if lam is None:
@@ -279,7 +282,7 @@ def _lm_schur(resid, blocks, x0, nv, nviews, offsets, max_nfev, ftol=1e-15, xtol
                 rhs += W[j] @ Vi @ gb[j]
             try:
                 da = cho_solve(cho_factor(S), rhs) if nv else np.zeros(0)
-            except np.linalg.LinAlgError:
+            except (np.linalg.LinAlgError, ValueError):
                 da = np.linalg.lstsq(S, rhs, rcond=None)[0]
             db = [Vinv[j] @ (-gb[j] - W[j].T @ da) for j in range(nviews)]
             step = np.concatenate([da] + db)
@@ -452,11 +455,14 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
             tried = []
             starts = [("zero start", lambda: v)]
             if not paper_zero_start:
-                starts.append(("relaxed start", lambda: initial_asymmetric(v, poses, prob)))
+                # the relaxed start first: it usually converges in tens of evaluations, where the
+                # zero start (a saddle of the bilinear terms) can crawl for thousands; each later
+                # start gets a few times the first one's evaluations
+                starts.insert(0, ("relaxed start", lambda: initial_asymmetric(v, poses, prob)))
+            n_state = int(spec.free.sum()) + 6 * len(poses)
             for label, make in starts:
-                # the relaxed start either converges within a few times the zero start's
-                # evaluations or is not the one to keep
-                budget = max_nfev if not tried else min(max_nfev or 10 ** 9, max(200, 3 * tried[0].nfev))
+                first_budget = max_nfev or (40 * (n_state + 1) if len(starts) > 1 else None)
+                budget = first_budget if not tried else min(max_nfev or 10 ** 9, max(300, 3 * tried[0].nfev))
                 try:
                     r = optimise(spec, make(), poses, prob, max_nfev=budget)
                 except DegenerateError:

@@ -42,6 +42,7 @@ class Observations:
     circle_radius: float | None
     nominal: Nominal
     views: list[View] = field(default_factory=list)
+    held_out: list[str] = field(default_factory=list)   # ids of views kept for evaluation only
 
     @property
     def n_points(self) -> int:
@@ -58,14 +59,17 @@ class Observations:
             if v.normals is not None:
                 d["object_normals"] = v.normals.tolist()
             views.append(d)
-        return {"format": FORMAT, "name": self.name, "image_size": list(self.image_size),
-                "target": {"type": self.target_type, "circle_radius": self.circle_radius},
-                "nominal": nom, "views": views}
+        d = {"format": FORMAT, "name": self.name, "image_size": list(self.image_size),
+             "target": {"type": self.target_type, "circle_radius": self.circle_radius},
+             "nominal": nom, "views": views}
+        if self.held_out:
+            d["held_out_views"] = list(self.held_out)
+        return d
 
     def subset(self, view_ids) -> "Observations":
         keep = [v for v in self.views if v.id in set(view_ids)]
         return Observations(self.name, self.image_size, self.target_type, self.circle_radius,
-                            self.nominal, keep)
+                            self.nominal, keep, [h for h in self.held_out if h in set(view_ids)])
 
 
 def _num(x, where):
@@ -174,8 +178,11 @@ def parse(d, path="observations") -> Observations:
                 i = int(np.argmax(np.abs(norm - 1)))
                 raise InputError(f"{where}.object_normals[{i}] has length {norm[i]:.6g}, expected a unit vector")
         out.append(View(vid, X, m, normals))
+    held = d.get("held_out_views", [])
+    if not isinstance(held, list) or not all(str(h) in seen for h in held):
+        raise InputError(f"{path}: held_out_views must list ids of views in this file, got {held!r}")
     return Observations(str(d["name"]), (size[0], size[1]), tg["type"], radius,
-                        Nominal(nom["projection"], f, tmax, circle), out)
+                        Nominal(nom["projection"], f, tmax, circle), out, [str(h) for h in held])
 
 
 def load(path) -> Observations:

@@ -1,0 +1,262 @@
+"""Section 5 on every real camera we have: Table 3 (fisheyes), the per-camera comparison with
+the peers, the p23 backward-model error, Figs. 4 and 5, and the OpenCV undistortion table.
+
+Only runs reference/ and the adapters, and tabulates. Writes into results/:
+table3.csv, table3.md, comparison_<camera>.csv, comparison.md, backward_error.csv,
+opencv_undistort.csv, figures/fig4.png, figures/fig5.png, calibrations/<fixture>/*.json.
+"""
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+import numpy as np
+
+from reference import backward, calibration, forward, observations, params as P, radial
+from reference.io import atomic_write_json, atomic_write_text
+
+from . import peers
+
+ROOT = Path(__file__).resolve().parent.parent
+OBS = ROOT / "fixtures" / "observations"
+
+#: Table 3 of the paper (RMS residual, px): cameras we do not have.
+PAPER_TABLE3 = {"Watec": {"p6": "0.146", "p9": "0.094", "p23": "0.089"},
+                "ORIFL": {"p6": "0.491", "p9": "0.167", "p23": "0.137"}}
+PAPER_BACKWARD = {"Watec": "9.7e-6", "ORIFL": "3.4e-3"}
+#: fisheye cameras of ours: (label, fixture)
+FISHEYES = [("OpenCV JY left", "opencv-jy-left"), ("OpenCV JY right", "opencv-jy-right"),
+            ("BabelCalib OV", "babelcalib-ov")]
+#: every camera for the comparison tables: (label, fixture, wide)
+CAMERAS = [("Cosmicar (Heikkilä)", "heikkila-cosmicar", False), ("Pulnix (Heikkilä)", "heikkila-pulnix", False)] + \
+          [(label, fx, True) for label, fx in FISHEYES]
+
+
+def _fmt(x, d=4):
+    return "—" if x is None or (isinstance(x, float) and not np.isfinite(x)) else f"{x:.{d}f}"
+
+
+def write(results: Path, log=print, quick=False) -> dict:
+    summary = {}
+    all_rows = {}
+    kb = {}
+    cams = CAMERAS if not quick else [c for c in CAMERAS if c[1] in ("heikkila-cosmicar", "opencv-jy-left")]
+    for label, fixture, wide in cams:
+        obs = observations.load(OBS / f"{fixture}.json")
+        log(f"  {label}: {len(obs.views)} views, {obs.n_points} points")
+        held = obs.held_out or None
+        res = {}
+        rows = peers.compare_camera(obs, held_out_ids=held, wide=wide, log=log, kbref_results=res,
+                                    include_splined=wide)
+        for model, c in res.items():
+            d = c.to_json()
+            d["observations"] = f"fixtures/observations/{fixture}.json"
+            atomic_write_json(results / "calibrations" / fixture / f"{model}_train.json", d)
+        all_rows[label] = rows
+        train, _ = peers.split_views(obs, held)
+        kb[label] = (train, res, rows)
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(["camera", "model", "n_params", "rms_px", "heldout_rms_px", "wall_s", "status"])
+        for r in rows:
+            w.writerow([label, r["model"], r["n_params"], _fmt(r.get("rms_px"), 6), _fmt(r.get("heldout_rms_px"), 6),
+                        f"{r['wall_s']:.2f}", r["status"]])
+        atomic_write_text(results / f"comparison_{fixture}.csv", buf.getvalue())
+
+    # ---- comparison.md ----------------------------------------------------------------
+    md = ["# Every model on every camera", "",
+          "RMS residual on the calibration views and on held-out views (intrinsics fixed, only each "
+          "held-out view's pose fitted: the paper's \"additional image\" protocol), recomputed per point "
+          "by kbref from the parameters each tool returned. Held-out views: BabelCalib's own test split; "
+          "otherwise every 5th view when there are ≥ 6 views (none for Heikkilä's sets). Circle targets use "
+          "the centroid correction in kbref's models only (the peers have none).", ""]
+    for label, rows in all_rows.items():
+        md += [f"## {label}", "", "| model | params | RMS (px) | held-out RMS (px) | wall time (s) | status |",
+               "|---|---|---|---|---|---|"]
+        for r in rows:
+            md.append(f"| {r['model']} | {r['n_params']} | {_fmt(r.get('rms_px'))} | {_fmt(r.get('heldout_rms_px'))} | "
+                      f"{r['wall_s']:.1f} | {r['status'][:90]} |")
+        md.append("")
+    atomic_write_text(results / "comparison.md", "\n".join(md) + "\n")
+
+    # ---- Table 3 --------------------------------------------------------------------------
+    rows3 = []
+    md3 = ["# Table 3 — RMS residual error (px), fish-eye lenses", "",
+           "The paper's cameras (Watec with a 1.178 mm equidistance lens; ORIFL190-3) are not available; "
+           "ours are listed below them. kbref's RMS on the calibration views (held-out views excluded).", "",
+           "| camera | p6 | p9 | p23 | p23 held-out |", "|---|---|---|---|---|"]
+    for cam, vals in PAPER_TABLE3.items():
+        md3.append(f"| {cam} (paper; not available) | {vals['p6']} | {vals['p9']} | {vals['p23']} | — |")
+        for m in ("p6", "p9", "p23"):
+            rows3.append([cam, m, False, "", vals[m]])
+    for label, fixture in FISHEYES:
+        if label not in kb:
+            continue
+        obs, res, rows = kb[label]
+        rr = {r["model"]: r for r in rows}
+        md3.append(f"| {label} | " + " | ".join(_fmt(res[m].rms_px) if m in res else "—" for m in ("p6", "p9", "p23"))
+                   + f" | {_fmt(rr.get('kbref p23', {}).get('heldout_rms_px'))} |")
+        for m in ("p6", "p9", "p23"):
+            if m in res:
+                rows3.append([label, m, False, f"{res[m].rms_px:.6f}", ""])
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["camera", "model", "centroid_correction", "rms_px", "paper_rms_px"])
+    w.writerows(rows3)
+    atomic_write_text(results / "table3.csv", buf.getvalue())
+
+    # ---- backward-model error of p23, every camera ----------------------------------------
+    bk = ["camera,max_displacement_px,rms_displacement_px,n_pixels,paper_max_displacement_px"]
+    bk += [f"{cam} (paper),,,,{v}" for cam, v in PAPER_BACKWARD.items()]
+    md3 += ["", "p23 backward-model error (every pixel inside the field of view back-projected by Eq. (16) and "
+            "reprojected; paper: Watec 9.7e-6 px, ORIFL 3.4e-3 px):", ""]
+    for label, (obs, res, rows) in kb.items():
+        if "p23" not in res:
+            continue
+        c = res["p23"]
+        p = P.Params(np.array([c.params[n] for n in P.NAMES]))
+        tdata = peers.data_theta_max(c, obs)
+        e = backward.backward_model_error(p, tdata, obs.image_size)
+        bk.append(f"{label},{e['max_px']:.3e},{e['rms_px']:.3e},{e['n_pixels']},")
+        md3.append(f"- {label}: max {e['max_px']:.2e} px over the {e['n_pixels']} pixels within the data's "
+                   f"field of view (θ ≤ {np.degrees(tdata):.1f}°)")
+        summary[f"backward_{label}"] = e["max_px"]
+    atomic_write_text(results / "backward_error.csv", "\n".join(bk) + "\n")
+    atomic_write_text(results / "table3.md", "\n".join(md3) + "\n")
+
+    # ---- p23 against mrcal's richest model, over the image --------------------------------
+    diff_lines = []
+    for label, (obs, res, rows) in kb.items():
+        best = [r for r in rows if r["model"].startswith("mrcal") and r["status"] == "ok" and "intrinsics" in r]
+        if "p23" not in res or not best:
+            continue
+        r = min(best, key=lambda r: r["rms_px"])
+        c = res["p23"]
+        p = P.Params(np.array([c.params[n] for n in P.NAMES]))
+        lens = "LENSMODEL_" + r["model"].replace("mrcal ", "")
+        try:
+            tdata = peers.data_theta_max(c, obs)
+            mx, rms = peers.projection_difference(p, tdata, lens, r["intrinsics"], obs.image_size)
+            diff_lines.append(f"- {label}: kbref p23 vs {r['model']}: max {mx:.3f} px, RMS {rms:.3f} px "
+                              f"over a 16-px grid within θ ≤ {np.degrees(tdata):.1f}°")
+        except Exception as e:  # noqa: BLE001
+            diff_lines.append(f"- {label}: kbref p23 vs {r['model']}: could not compare ({e})")
+    if diff_lines:
+        with open(results / "comparison.md", "a") as f:
+            f.write("## kbref p23 against mrcal's best model, across the image\n\n"
+                    "Each pixel of a 16-px grid within the data's field of view is back-projected by kbref p23, "
+                    "rotated by the best rotation between the two calibrations' camera frames, and projected "
+                    "by the mrcal model.\n\n"
+                    + "\n".join(diff_lines) + "\n")
+
+    undistort_table(results)
+    if "OpenCV JY left" in kb:
+        obs, res, _ = kb["OpenCV JY left"]
+        fig5(results, obs, res["p23"])
+        fig4(results, obs, res["p23"])
+    return summary
+
+
+def undistort_table(results: Path) -> None:
+    """cv2.fisheye.undistortPoints against kbref's exact inverse as θ grows (not pass/fail)."""
+    from .opencv_fisheye import OpenCVFisheyeCpp, OpenCVFisheyePython
+    from reference import vectors
+    p, tm = vectors.lens_params("fisheye190", "p9")        # a 190° lens (conformance case)
+    lines = ["theta_deg,opencv_python_theta_error_rad,opencv_cpp_theta_error_rad,note"]
+    phi = 0.7
+    for deg in (30, 60, 80, 89, 89.9, 92, 95):
+        th = np.radians(deg)
+        uv = forward.project_directions(np.array([th]), np.array([phi]), p)
+        kb_th, _ = backward.backproject(uv, p, tm, exact=True)
+        errs = []
+        for peer in (OpenCVFisheyePython, OpenCVFisheyeCpp):
+            try:
+                xy = peer.unproject(p, uv)[0]
+                th_cv = np.arctan(np.hypot(*xy))          # OpenCV returns x/z, y/z: θ < 90° only
+                errs.append(f"{th_cv - kb_th[0]:.3e}")
+            except Exception as e:  # noqa: BLE001
+                errs.append(f"error: {e}")
+        note = "beyond 90°: OpenCV's normalised (x/z, y/z) cannot represent the ray" if deg > 90 else ""
+        lines.append(f"{deg},{errs[0]},{errs[1]},{note}")
+    atomic_write_text(results / "opencv_undistort.csv", "\n".join(lines) + "\n")
+
+
+def fig5(results: Path, obs, cal) -> None:
+    """Fig. 5: (a) asymmetric distortion of p23 beyond its best p9 fit, (b) residuals, in
+    normalised image coordinates, ×150."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from compare.plotting import save_figure
+    from compare.table2 import residuals
+    p = P.Params(np.array([cal.params[n] for n in P.NAMES]))
+    W, H = obs.image_size
+    uu, vv = np.meshgrid(np.linspace(20, W - 20, 27), np.linspace(20, H - 20, 17))
+    uv = np.stack([uu.ravel(), vv.ravel()], -1)
+    x_d = forward.affine_inverse(uv, p)
+    keep = np.hypot(*x_d.T) < 0.97 * radial.r_of_theta(cal.theta_max, p.k)
+    uv = uv[keep]
+    th, ph = backward.backproject(uv, p, cal.theta_max, exact=True)
+    p9 = calibration.fit_to_directions(th, ph, uv, p, "p9")
+    s = (uv - forward.project_directions(th, ph, p9)) / np.array([p.mu, p.mv])
+    res, pred = residuals(obs, cal)
+    m = np.concatenate(pred)
+    r = np.concatenate(res)
+    xm = forward.affine_inverse(m, p)
+    xu = forward.affine_inverse(uv, p)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
+    axes[0].quiver(xu[:, 0], xu[:, 1], 150 * s[:, 0], 150 * s[:, 1], angles="xy", scale_units="xy", scale=1, width=0.002)
+    axes[0].set_title("(a) asymmetric distortion (p23 beyond its best p9 fit), ×150")
+    rn = r / np.array([p.mu, p.mv])
+    axes[1].quiver(xm[:, 0], xm[:, 1], 150 * rn[:, 0], 150 * rn[:, 1], angles="xy", scale_units="xy", scale=1, width=0.0015)
+    axes[1].set_title(f"(b) residuals (p23, RMS {cal.rms_px:.3f} px), ×150")
+    for ax in axes:
+        ax.invert_yaxis()
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (normalised)")
+    fig.suptitle("Fig. 5: OpenCV JY left fisheye (our stand-in for the paper's Watec camera)")
+    save_figure(fig, results / "figures" / "fig5.png")
+
+
+def fig4(results: Path, obs, cal) -> None:
+    """Fig. 4: a fisheye image corrected to the pinhole model with p23. The image is RENDERED
+    (no real fisheye image ships with our fixtures): a grid of straight lines on a plane in front
+    of the camera, imaged through the calibrated JY-left p23 model, then resampled to a pinhole."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from compare.plotting import save_figure
+    p = P.Params(np.array([cal.params[n] for n in P.NAMES]))
+    W, H = obs.image_size
+    tm = cal.theta_max
+    # (a) the fisheye image: back-project every pixel, intersect with the plane Z = 1, draw lines
+    uu, vv = np.meshgrid(np.arange(0, W, 2.0), np.arange(0, H, 2.0))
+    uv = np.stack([uu.ravel(), vv.ravel()], -1)
+    x_d = forward.affine_inverse(uv, p)
+    inside = np.hypot(*x_d.T) < 0.995 * radial.r_of_theta(tm, p.k)
+    img = np.full(len(uv), 0.35)
+    th, ph = backward.backproject(uv[inside], p, tm, exact=True)
+    ray = backward.ray(th, ph)
+    front = ray[:, 2] > 0.05
+    XY = ray[front, :2] / ray[front, 2:3]
+    lines = (np.abs(((XY + 10) * 4) % 1 - 0.5) > 0.47).any(axis=1)
+    vals = np.where(lines, 0.0, 1.0)
+    tmp = np.full(inside.sum(), 0.6)
+    tmp[front] = vals
+    img[inside] = tmp
+    fisheye = img.reshape(uu.shape)
+    # (b) corrected to a pinhole with f = mu·k1, over a 120° field
+    f = p.mu * p.k[0] * 0.6
+    pu, pv = np.meshgrid(np.arange(0, W, 2.0) - W / 2, np.arange(0, H, 2.0) - H / 2)
+    Xp = np.stack([pu.ravel() / f, pv.ravel() / f, np.ones(pu.size)], -1)
+    m = forward.project(Xp, p)
+    ui = np.clip(np.round(m[:, 0] / 2).astype(int), 0, fisheye.shape[1] - 1)
+    vi = np.clip(np.round(m[:, 1] / 2).astype(int), 0, fisheye.shape[0] - 1)
+    pinhole = fisheye[vi, ui].reshape(pu.shape)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+    axes[0].imshow(fisheye, cmap="gray", extent=(0, W, H, 0))
+    axes[0].set_title("(a) rendered fisheye image (JY-left p23): a plane of straight lines")
+    axes[1].imshow(pinhole, cmap="gray", extent=(0, W, H, 0))
+    axes[1].set_title("(b) corrected to the pinhole model: straight lines are straight")
+    save_figure(fig, results / "figures" / "fig4.png")
