@@ -111,7 +111,58 @@ def babelcalib() -> dict:
     return out
 
 
-CONVERTERS = [heikkila, opencv_jy, babelcalib]
+def bouguet_provided() -> dict:
+    """Bouguet's calib_example: 20 images, 640×480, 30 mm chessboard, corners after the
+    toolbox's "recompute corners" step (corners_final.txt; (0, 0) = centre of the top-left pixel,
+    as kbref). The lens is undocumented: nominal perspective, f = 640 px, θmax = 35° (rough)."""
+    rows = [ln.split() for ln in (REAL / "bouguet-calib-example" / "corners_final.txt").read_text().splitlines()
+            if ln.strip() and not ln.startswith("#")]
+    views = {}
+    for name, u, v, X, Y, Z in rows:
+        views.setdefault(name, []).append([float(X), float(Y), float(Z), float(u), float(v)])
+    order = sorted(views, key=lambda n: int(n.replace("Image", "").split(".")[0]))
+    vs = [(n.split(".")[0], np.array(views[n])[:, :3], np.array(views[n])[:, 3:5]) for n in order]
+    return {"bouguet-provided": _obs("bouguet-provided", (640, 480), "chessboard", None, "perspective", 640.0, 35.0, vs)}
+
+
+def detect_bouguet(log=None):
+    """Our own corners: OpenCV's cv2.findChessboardCornersSB on each TIFF (12×13 inner corners),
+    then cv2.cornerSubPix (5×5 window, Bouguet's wintx = winty = 5). Object points are assigned
+    from the detected grid (row-major, 30 mm); the board's origin may differ from the toolbox's,
+    which only changes each view's pose. Returns (views, per-image comparison with the provided
+    corners: nearest-neighbour distances)."""
+    import cv2
+    provided = bouguet_provided()["bouguet-provided"]
+    prov = {v["id"]: np.array(v["image_points"]) for v in provided["views"]}
+    views, report = [], []
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
+    for i in range(1, 21):
+        name = f"Image{i}"
+        img = cv2.imread(str(REAL / "bouguet-calib-example" / f"{name}.tif"), cv2.IMREAD_GRAYSCALE)
+        ok, c = cv2.findChessboardCornersSB(img, (12, 13))
+        if not ok:
+            ok, c = cv2.findChessboardCornersSB(img, (13, 12))
+            shape = (13, 12)
+        else:
+            shape = (12, 13)
+        if not ok:
+            report.append((name, None, None, "not detected"))
+            continue
+        c = cv2.cornerSubPix(img, c.astype(np.float32), (5, 5), (-1, -1), crit).reshape(-1, 2).astype(float)
+        nx, ny = shape
+        X = np.array([[30.0 * (k % nx), 30.0 * (k // nx), 0.0] for k in range(nx * ny)])
+        views.append((name, X, c))
+        d = np.min(np.linalg.norm(c[:, None, :] - prov[name][None, :, :], axis=2), axis=1)
+        report.append((name, float(np.median(d)), float(d.max()), "ok"))
+    return views, report
+
+
+def bouguet_detected() -> dict:
+    views, _ = detect_bouguet()
+    return {"bouguet-detected": _obs("bouguet-detected", (640, 480), "chessboard", None, "perspective", 640.0, 35.0, views)}
+
+
+CONVERTERS = [heikkila, opencv_jy, babelcalib, bouguet_provided, bouguet_detected]
 
 
 def convert_all() -> dict:

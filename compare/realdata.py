@@ -29,7 +29,8 @@ PAPER_BACKWARD = {"Watec": "9.7e-6", "ORIFL": "3.4e-3"}
 FISHEYES = [("OpenCV JY left", "opencv-jy-left"), ("OpenCV JY right", "opencv-jy-right"),
             ("BabelCalib OV", "babelcalib-ov")]
 #: every camera for the comparison tables: (label, fixture, wide)
-CAMERAS = [("Cosmicar (Heikkilä)", "heikkila-cosmicar", False), ("Pulnix (Heikkilä)", "heikkila-pulnix", False)] + \
+CAMERAS = [("Cosmicar (Heikkilä)", "heikkila-cosmicar", False), ("Pulnix (Heikkilä)", "heikkila-pulnix", False),
+           ("Bouguet calib_example", "bouguet-detected", False)] + \
           [(label, fx, True) for label, fx in FISHEYES]
 
 
@@ -120,8 +121,12 @@ def write(results: Path, log=print, quick=False) -> dict:
         e = backward.backward_model_error(p, tdata, obs.image_size)
         bk.append(f"{label},{e['max_px']:.3e},{e['rms_px']:.3e},{e['n_pixels']},")
         md3.append(f"- {label}: max {e['max_px']:.2e} px over the {e['n_pixels']} pixels within the data's "
-                   f"field of view (θ ≤ {np.degrees(tdata):.1f}°)")
+                   f"field of view (θ ≤ {np.degrees(tdata):.1f}°), largest at pixel "
+                   f"({e['argmax'][0]:.0f}, {e['argmax'][1]:.0f})")
         summary[f"backward_{label}"] = e["max_px"]
+    md3 += ["", "A large value means that, at some pixel inside the data's range of θ but away from the "
+            "control points (typically an image corner), the fitted asymmetric terms are large enough for the "
+            "first-order inverse of Eq. (16) to fail; kbref's exact inverse (`--exact`) has no such error."]
     atomic_write_text(results / "backward_error.csv", "\n".join(bk) + "\n")
     atomic_write_text(results / "table3.md", "\n".join(md3) + "\n")
 
@@ -151,11 +156,29 @@ def write(results: Path, log=print, quick=False) -> dict:
                     + "\n".join(diff_lines) + "\n")
 
     undistort_table(results)
+    corner_table(results)
     if "OpenCV JY left" in kb:
         obs, res, _ = kb["OpenCV JY left"]
         fig5(results, obs, res["p23"])
         fig4(results, obs, res["p23"])
     return summary
+
+
+def corner_table(results: Path) -> None:
+    """Our corners (OpenCV's detector + cornerSubPix) against the provided Bouguet corners."""
+    from .fixture_import import detect_bouguet
+    _, rep = detect_bouguet()
+    lines = ["image,median_distance_px,max_distance_px,status"]
+    lines += [f"{n},{'' if a is None else f'{a:.5f}'},{'' if b is None else f'{b:.5f}'},{st}" for n, a, b, st in rep]
+    atomic_write_text(results / "bouguet_corners.csv", "\n".join(lines) + "\n")
+    ok = [r for r in rep if r[1] is not None]
+    md = ["# Bouguet calib_example: our corner detection against the provided corners", "",
+          f"`cv2.findChessboardCornersSB` (12×13) then `cv2.cornerSubPix` (5×5) found the board in {len(ok)} of "
+          f"{len(rep)} images ({', '.join(r[0] for r in rep if r[1] is None) or 'all'} missed). Nearest-neighbour distance "
+          f"to the toolbox's recomputed corners (corners_final.txt): median of medians "
+          f"{np.median([r[1] for r in ok]):.4f} px, worst {max(r[2] for r in ok):.4f} px "
+          "(`results/bouguet_corners.csv`)."]
+    atomic_write_text(results / "bouguet_corners.md", "\n".join(md) + "\n")
 
 
 def undistort_table(results: Path) -> None:
@@ -195,7 +218,7 @@ def fig5(results: Path, obs, cal) -> None:
     uu, vv = np.meshgrid(np.linspace(20, W - 20, 27), np.linspace(20, H - 20, 17))
     uv = np.stack([uu.ravel(), vv.ravel()], -1)
     x_d = forward.affine_inverse(uv, p)
-    keep = np.hypot(*x_d.T) < 0.97 * radial.r_of_theta(cal.theta_max, p.k)
+    keep = np.hypot(*x_d.T) < 0.999 * radial.r_of_theta(peers.data_theta_max(cal, obs), p.k)
     uv = uv[keep]
     th, ph = backward.backproject(uv, p, cal.theta_max, exact=True)
     p9 = calibration.fit_to_directions(th, ph, uv, p, "p9")
@@ -253,7 +276,8 @@ def fig4(results: Path, obs, cal) -> None:
     m = forward.project(Xp, p)
     ui = np.clip(np.round(m[:, 0] / 2).astype(int), 0, fisheye.shape[1] - 1)
     vi = np.clip(np.round(m[:, 1] / 2).astype(int), 0, fisheye.shape[0] - 1)
-    pinhole = fisheye[vi, ui].reshape(pu.shape)
+    outside = (m[:, 0] < 0) | (m[:, 1] < 0) | (m[:, 0] > W - 1) | (m[:, 1] > H - 1)
+    pinhole = np.where(outside, 0.35, fisheye[vi, ui]).reshape(pu.shape)
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
     axes[0].imshow(fisheye, cmap="gray", extent=(0, W, H, 0))
     axes[0].set_title("(a) rendered fisheye image (JY-left p23): a plane of straight lines")

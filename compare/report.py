@@ -70,4 +70,26 @@ def write(results: Path, timings: dict, summaries: dict, total_s: float, quick: 
                 "see `fixtures/real/heikkila-cademo/PROVENANCE.md`). Calibrations: `results/calibrations/`.", ""]
         out += _include(results, "table2.md")
         out += ["", "![Fig. 3](figures/fig3.png)", ""]
+        out += _include(results, "bouguet_corners.md") + [""]
+    if "realdata" in timings:
+        out += ["## Section 5.1–5.2 — backward-model error, Fig. 4, Table 3 and Fig. 5", "",
+                "Command: `make tables` (part `realdata`; `compare/realdata.py`). Fixtures: "
+                "`fixtures/real/opencv-fisheye-jy` (OpenCV's fisheye test data), `fixtures/real/babelcalib-ov-plane` "
+                "(BabelCalib's OV camera, its own train/test split), `fixtures/real/heikkila-cademo`; each folder's "
+                "PROVENANCE.md gives source, commit and licence. Fig. 4 uses a RENDERED fisheye image (no real "
+                "fisheye image ships with our fixtures).", "", "![Fig. 4](figures/fig4.png)", ""]
+        out += _include(results, "table3.md")
+        out += ["", "![Fig. 5](figures/fig5.png)", ""]
+    if "synthetic" in timings:
+        out += ["## Section 5.3 — synthetic data, the centroid bias and Fig. 6", "",
+                "Command: `make tables` (part `synthetic`; `reference/synthetic.py`, `compare/fig6.py`).", ""]
+        out += _include(results, "fig6.md")
+        out += ["", "![Fig. 6](figures/fig6.png)", ""]
+    if "realdata" in timings:
+        out += _include(results, "comparison.md")
+        out += ["", "### OpenCV's `cv2.fisheye.undistortPoints` against kbref's exact inverse", "",
+                "θ error of OpenCV's undistortion (Python wheel and C++ harness) for a 190° lens converted to KB4 "
+                "(`results/opencv_undistort.csv`); not a pass/fail:", "", "```"]
+        out += (results / "opencv_undistort.csv").read_text().splitlines()
+        out += ["```", ""]
     atomic_write_text(results / "REPORT.md", "\n".join(out) + "\n")

@@ -24,7 +24,8 @@ PAPER = {"Cosmicar": {"delta8": "0.061", "p6": "0.107", "p9": "0.055", "p23": "0
          "Sony": {"delta8": "0.124", "p6": "0.234", "p9": "0.092", "p23": "0.057"}}
 #: Section 5.1: p23 backward-model error (maximum displacement, px)
 PAPER_BACKWARD = {"Cosmicar": "2.1e-5", "Sony": "4.6e-4"}
-CAMERAS = [("Cosmicar", "heikkila-cosmicar"), ("Pulnix (Heikkilä's planar set; not in the paper)", "heikkila-pulnix")]
+CAMERAS = [("Cosmicar", "heikkila-cosmicar"), ("Pulnix (Heikkilä's planar set; not in the paper)", "heikkila-pulnix"),
+           ("Bouguet (calib_example, our detected corners; not in the paper)", "bouguet-detected")]
 
 
 def calibrate_fixture(results: Path, fixture: str, models, log, corrections=(True, False)):
@@ -71,8 +72,9 @@ def write(results: Path, log=print, quick=False) -> dict:
     # backward-model error of p23 over every pixel (Section 5.1)
     back = []
     for label, (obs, out) in cals.items():
-        cal = out[("p23", True)]
-        e = backward.backward_model_error(params_of(cal), cal.theta_max, obs.image_size)
+        cal = out.get(("p23", True)) or out[("p23", False)]
+        from compare.peers import data_theta_max
+        e = backward.backward_model_error(params_of(cal), data_theta_max(cal, obs), obs.image_size)
         back.append((label.split(" ")[0], e))
     buf = io.StringIO()
     buf.write("camera,max_displacement_px,rms_displacement_px,n_pixels,paper_max_displacement_px\n")
@@ -88,8 +90,11 @@ def write(results: Path, log=print, quick=False) -> dict:
         short = label.split(" ")[0]
         cells = []
         for model in MODELS:
-            a, b = out[(model, True)].rms_px, out[(model, False)].rms_px
             paper = PAPER.get(short, {}).get(model)
+            if (model, True) not in out:                  # chessboard: no correction to apply
+                cells.append(f"**{out[(model, False)].rms_px:.3f}** (points)")
+                continue
+            a, b = out[(model, True)].rms_px, out[(model, False)].rms_px
             cells.append(f"**{a:.3f}** ({b:.3f})" + (f" / {paper}" if paper else ""))
         md.append(f"| {label} | " + " | ".join(cells) + " |")
     md.append("| Sony DFW-VL500 + wide-angle converter | not available / 0.124 | not available / 0.234 | "
