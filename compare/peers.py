@@ -53,7 +53,8 @@ def _row(name, n_params, fn):
     t0 = time.perf_counter()
     try:
         out = fn()
-        out.update({"model": name, "n_params": n_params, "wall_s": time.perf_counter() - t0,
+        out.update({"model": name, "n_params": n_params,
+                    "wall_s": out.pop("calib_wall_s", time.perf_counter() - t0),
                     "status": "ok" if out.get("status", "ok") == "ok" else out["status"]})
         return out
     except Exception as e:  # noqa: BLE001 - every failure becomes a visible error row
@@ -66,21 +67,23 @@ def _row(name, n_params, fn):
 
 
 def compare_camera(obs: Observations, held_out_ids=None, wide: bool = False, log=print,
-                   kbref_results: dict | None = None, include_splined: bool = True):
-    """All rows for one camera. ``wide``: also mrcal's splined model, and OpenCV fisheye."""
+                   kbref_results: dict | None = None, include_splined: bool = True,
+                   precomputed: dict | None = None):
+    """All rows for one camera. ``wide``: also mrcal's splined model, and OpenCV fisheye.
+    ``precomputed``: kbref calibrations of exactly these training views, reused (not redone)."""
     train, test = split_views(obs, held_out_ids)
     centroid = obs.target_type == "circles"
     rows = []
 
     def kb(model):
         def fn():
-            c = calibration.calibrate(train, model, centroid_correction=centroid)
+            c = (precomputed or {}).get(model) or calibration.calibrate(train, model, centroid_correction=centroid)
             spec = calibration.delta8_spec() if model == "delta8" else calibration.kb_spec(model)
             v = np.array([c.params[n] for n in spec.names])
             held = _pose_only_rms(spec, v, test, centroid) if test else float("nan")
             if kbref_results is not None:
                 kbref_results[model] = c
-            return {"rms_px": c.rms_px, "heldout_rms_px": held,
+            return {"rms_px": c.rms_px, "heldout_rms_px": held, "calib_wall_s": c.wall_s,
                     "status": "ok" if c.converged else f"not converged: {c.termination}"}
         return fn
 
@@ -152,6 +155,11 @@ def compare_camera(obs: Observations, held_out_ids=None, wide: bool = False, log
         n = len(intr)
         rows.append(_row(f"mrcal {lens.replace('LENSMODEL_', '')}", n, mrcal_row(lens, intr, poses9)))
         log(f"    {rows[-1]['model']:<28} RMS {rows[-1]['rms_px']:.4f} px  {rows[-1]['status'][:60]}")
+    # a tool that "succeeds" with an absurd residual has diverged: say so in its row
+    best = min((r["rms_px"] for r in rows if r["status"] == "ok" and np.isfinite(r["rms_px"])), default=np.nan)
+    for r in rows:
+        if r["status"] == "ok" and np.isfinite(best) and r["rms_px"] > 100 * best and r["rms_px"] > 5:
+            r["status"] = f"diverged: returned without error, RMS {r['rms_px']:.3g} px"
     return rows
 
 

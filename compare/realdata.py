@@ -48,8 +48,16 @@ def write(results: Path, log=print, quick=False) -> dict:
         log(f"  {label}: {len(obs.views)} views, {obs.n_points} points")
         held = obs.held_out or None
         res = {}
+        pre = {}
+        train0, test0 = peers.split_views(obs, held)
+        if test0 is None:          # the same views as Table 2's calibrations: reuse them
+            import json
+            for model in ("delta8", "p6", "p9", "p23"):
+                f = results / "calibrations" / fixture / f"{model}.json"
+                if f.exists():
+                    pre[model] = calibration.Calibration.from_json(json.loads(f.read_text()))
         rows = peers.compare_camera(obs, held_out_ids=held, wide=wide, log=log, kbref_results=res,
-                                    include_splined=wide)
+                                    include_splined=wide, precomputed=pre)
         for model, c in res.items():
             d = c.to_json()
             d["observations"] = f"fixtures/observations/{fixture}.json"
@@ -71,7 +79,8 @@ def write(results: Path, log=print, quick=False) -> dict:
           "held-out view's pose fitted: the paper's \"additional image\" protocol), recomputed per point "
           "by kbref from the parameters each tool returned. Held-out views: BabelCalib's own test split; "
           "otherwise every 5th view when there are ≥ 6 views (none for Heikkilä's sets). Circle targets use "
-          "the centroid correction in kbref's models only (the peers have none).", ""]
+          "the centroid correction in kbref's models only (the peers have none). Wall time: kbref's calibration "
+          "as its result reports it; a peer's call including its held-out fit.", ""]
     for label, rows in all_rows.items():
         md += [f"## {label}", "", "| model | params | RMS (px) | held-out RMS (px) | wall time (s) | status |",
                "|---|---|---|---|---|---|"]

@@ -52,7 +52,7 @@ def params_of(cal) -> P.Params:
 
 def write(results: Path, log=print, quick=False) -> dict:
     rows, cals = [], {}
-    for label, fixture in CAMERAS:
+    for label, fixture in (CAMERAS[:1] if quick else CAMERAS):
         obs, out = calibrate_fixture(results, fixture, MODELS, log)
         cals[label] = (obs, out)
         short = label.split(" ")[0]

@@ -377,6 +377,16 @@ class Calibration:
     wall_s: float
     stages: list
 
+    @classmethod
+    def from_json(cls, d: dict) -> "Calibration":
+        """Read back a result written by ``to_json`` (``kbref calibrate --out``). NOT IN PAPER."""
+        names = ("model", "params", "theta_max", "rms_px", "n_views", "n_points", "poses",
+                 "centroid_correction", "iterations", "termination", "converged", "wall_s", "stages")
+        missing = [n for n in names if n not in d]
+        if missing:
+            raise InputError(f"calibration result: missing field(s) {missing}")
+        return cls(**{n: d[n] for n in names})
+
     def to_json(self) -> dict:
         return {"model": self.model, "params": self.params, "theta_max": self.theta_max,
                 "rms_px": self.rms_px, "n_views": self.n_views, "n_points": self.n_points,

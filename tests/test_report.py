@@ -1,0 +1,42 @@
+"""The comparison machinery of make tables on a small synthetic camera (fast), and the report."""
+import numpy as np
+import pytest
+
+from compare import peers, report
+from reference import forward, vectors
+from reference.observations import Nominal
+from reference.synthetic import synthetic_observations
+
+
+@pytest.mark.slow
+def test_comparison_rows_are_complete_and_consistent():
+    p, tm = vectors.lens_params("fisheye180", "p9")
+    obs = synthetic_observations(lambda X: forward.project(X, p), np.radians(45), (1280, 960),
+                                 Nominal("equidistance", 330.0, 90.0), n_views=8, seed=4, noise_px=0.1)
+    res = {}
+    rows = peers.compare_camera(obs, wide=True, log=lambda s: None, kbref_results=res, include_splined=False)
+    by = {r["model"]: r for r in rows}
+    for name in ("kbref delta8", "kbref p6", "kbref p9", "kbref p23", "OpenCV fisheye (KB4)",
+                 "OpenCV standard (k1,k2,p1,p2)", "mrcal OPENCV4", "mrcal OPENCV8"):
+        assert name in by, name
+        assert by[name]["status"] == "ok" or by[name]["status"].startswith(("failed", "diverged")), by[name]["status"]
+    # same model, different implementations: same minimum (KB4 ≡ p9, OPENCV4 ≡ δ8) — or, for
+    # OpenCV's fisheye, a row that says it diverged (it does on these synthetic views: its
+    # initialisation asserts in InitExtrinsics, or returns poses it cannot recover from)
+    cvrow = by["OpenCV fisheye (KB4)"]
+    assert abs(cvrow["rms_px"] - by["kbref p9"]["rms_px"]) < 1e-6 or cvrow["status"].startswith(("diverged", "failed"))
+    assert abs(by["mrcal OPENCV4"]["rms_px"] - by["kbref delta8"]["rms_px"]) < 1e-6
+    # the data are p9 + noise σ = 0.1 px per coordinate: p9's RMS ≈ 0.1·√2, held-out alike
+    assert by["kbref p9"]["rms_px"] == pytest.approx(0.1 * np.sqrt(2), rel=0.15)
+    assert by["kbref p9"]["heldout_rms_px"] == pytest.approx(0.1 * np.sqrt(2), rel=0.3)
+
+
+def test_report_header_has_date_versions_and_times(tmp_path):
+    (tmp_path / "table1.md").write_text("# Table 1\n\nbody\n")
+    report.write(tmp_path, {"table1": 1.5}, {}, 2.0, quick=True)
+    text = (tmp_path / "REPORT.md").read_text().splitlines()
+    assert text[0].startswith("# kbref report")
+    head = "\n".join(text[:8])
+    for word in ("date:", "kbref", "OpenCV (Python wheel)", "OpenCV (C++, Debian) 4.6", "mrcal", "GNU Octave",
+                 "wall time: table1 1.5 s", "QUICK"):
+        assert word in head, word
