@@ -63,6 +63,10 @@ def write(results: Path, timings: dict, summaries: dict, total_s: float, quick: 
                 "`compare/table1.py`). Fixture: none (the projections are analytic).", ""]
         out += _include(results, "table1.md")
         out += ["", "![Fig. 1(a)](figures/fig1a.png)", "", "![Fig. 2](figures/fig2.png)", ""]
+    if "toolbox" in timings:
+        out += ["## The authors' toolbox, parity", "", "Command: `make tables` (part `toolbox`; "
+                "`compare/toolbox_table.py`). Fixture: `fixtures/golden/kannala_toolbox` (README: provenance).", ""]
+        out += _include(results, "toolbox_parity.md") + [""]
     if "table2" in timings:
         out += ["## Section 5.1 — Table 2 and Fig. 3", "",
                 "Command: `make tables` (part `table2`; `kbref calibrate` on "

@@ -29,6 +29,12 @@ def _table1(results, quick, log):
     return table1.write(results, log)
 
 
+@part("toolbox", "Parity with the authors' toolbox (golden files)")
+def _toolbox(results, quick, log):
+    from compare import toolbox_table
+    return toolbox_table.write(results, log)
+
+
 @part("table2", "Section 5.1: Table 2 on Heikkilä's data (Cosmicar), Fig. 3")
 def _table2(results, quick, log):
     from compare import table2

@@ -40,3 +40,11 @@ def test_report_header_has_date_versions_and_times(tmp_path):
     for word in ("date:", "kbref", "OpenCV (Python wheel)", "OpenCV (C++, Debian) 4.6", "mrcal", "GNU Octave",
                  "wall time: table1 1.5 s", "QUICK"):
         assert word in head, word
+
+
+def test_toolbox_parity_table(tmp_path):
+    from compare import toolbox_table
+    toolbox_table.write(tmp_path, log=lambda s: None)
+    rows = [ln for ln in (tmp_path / "toolbox_parity.md").read_text().splitlines() if ln.startswith("| ")][1:]
+    assert len(rows) == 15
+    assert any("artefact" in r for r in rows)          # the fish6 principal point is named
