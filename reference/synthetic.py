@@ -101,3 +101,105 @@ def synthetic_observations(project, theta_max, image_size, nominal: Nominal, n_v
             v.image_points = v.image_points + rng.normal(scale=noise_px, size=v.image_points.shape)
     return Observations(name, tuple(image_size), "circles" if radius else "chessboard", radius,
                         nominal, views)
+
+
+# ---------------------------------------------------------------------------------------
+# Images of circles (Section 5.3)
+# ---------------------------------------------------------------------------------------
+def _plane_points(unproject, R, t, uv):
+    """Target-plane (Z = 0) points seen at pixels uv through a camera with pose (R, t):
+    (N, 2) plane coordinates and a validity mask (ray hits the plane in front)."""
+    rays = unproject(uv)                                  # camera frame, (N, 3)
+    d = rays @ R                                          # = Rᵀ·ray, target frame
+    o = -R.T @ t                                          # camera centre in the target frame
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = -o[2] / d[:, 2]
+    ok = np.isfinite(lam) & (lam > 0)
+    P = o[None, :2] + lam[:, None] * d[:, :2]
+    return P, ok
+
+
+def render_circles(unproject, R, t, centres, radius: float, image_size, supersample: int = 8,
+                   valid=None):
+    """Area fraction of each pixel covered by circles of ``radius`` at ``centres`` (N, 2) on the
+    target plane Z = 0, seen through a camera given by its back-projection.
+
+    unproject : pixels (M, 2) → unit rays (M, 3) (e.g. the exact inverse of p23);
+    valid : optional pixels (M, 2) → bool (inside the field of view). Returns (H, W) in [0, 1].
+
+    Paper: Section 5.3 (synthetic images of white circles). Deviations from the paper: NOT IN
+    PAPER — the rendering method: each pixel centre is back-projected onto the plane; pixels
+    farther than 1.5 footprints from every circle edge are fully in or out; the others are
+    supersampled (``supersample``² sub-pixels, each back-projected exactly).
+    """
+    from scipy.spatial import cKDTree
+    W, H = image_size
+    tree = cKDTree(np.asarray(centres, float))
+    u, v = np.meshgrid(np.arange(W, dtype=float), np.arange(H, dtype=float))
+    uv = np.stack([u.ravel(), v.ravel()], -1)
+    frac = np.zeros(len(uv))
+    inside = np.ones(len(uv), bool) if valid is None else valid(uv)
+    idx = np.flatnonzero(inside)
+    P, ok = _plane_points(unproject, R, t, uv[idx])
+    Pu, oku = _plane_points(unproject, R, t, uv[idx] + [1.0, 0.0])
+    Pv, okv = _plane_points(unproject, R, t, uv[idx] + [0.0, 1.0])
+    ok &= oku & okv
+    foot = np.maximum(np.linalg.norm(Pu - P, axis=1), np.linalg.norm(Pv - P, axis=1))
+    dist, _ = tree.query(np.where(ok[:, None], P, 0.0))
+    full = ok & (dist < radius - 1.5 * foot)
+    edge = ok & ~full & (dist <= radius + 1.5 * foot)
+    frac[idx[full]] = 1.0
+    e = idx[edge]
+    if len(e):
+        s = supersample
+        off = (np.arange(s) + 0.5) / s - 0.5
+        ou, ov = np.meshgrid(off, off)
+        offs = np.stack([ou.ravel(), ov.ravel()], -1)
+        for a in range(0, len(e), 4000):
+            chunk = e[a:a + 4000]
+            sub = (uv[chunk][:, None, :] + offs[None]).reshape(-1, 2)
+            Ps, oks = _plane_points(unproject, R, t, sub)
+            ds, _ = tree.query(np.where(oks[:, None], Ps, 0.0))
+            hit = (oks & (ds <= radius)).reshape(len(chunk), -1)
+            frac[chunk] = hit.mean(axis=1)
+    return frac.reshape(H, W)
+
+
+def image_from_fraction(frac, rng=None, noise_std: float = 0.0, blur_sigma: float = 1.0,
+                        fg: float = 180.0, bg: float = 5.0):
+    """Gray levels as in Section 5.3: circles 180, background 5, Gaussian blur σ = 1 px,
+    quantisation to 256 levels, then additive Gaussian noise (quantised again, clipped).
+
+    Paper: Section 5.3. Deviations from the paper: the order blur → quantise → noise →
+    quantise is kbref's reading; the paper lists blur and quantisation, then noise.
+    """
+    from scipy.ndimage import gaussian_filter
+    img = bg + (fg - bg) * np.asarray(frac, float)
+    if blur_sigma:
+        img = gaussian_filter(img, blur_sigma, mode="nearest")
+    img = np.clip(np.round(img), 0, 255)
+    if noise_std:
+        rng = rng or np.random.default_rng(0)
+        img = np.clip(np.round(img + rng.normal(0, noise_std, img.shape)), 0, 255)
+    return img.astype(np.uint8)
+
+
+def detect_centroids(img, threshold: float, min_area: int = 4, background: float = 0.0):
+    """Control points as in Section 5.3: a fixed threshold, then the gray-level-weighted centre
+    of mass of each connected region. img (H, W) → (K, 2) pixels (u, v), areas (K,).
+
+    Paper: Section 5.3 ("thresholding them using a fixed threshold. Then, the centroid of each
+    control point was measured by computing the gray-level-weighted center-of-mass").
+    Deviations from the paper: ``background`` is subtracted from the weights (0: the paper's
+    plain gray levels); 8-connectivity; regions smaller than ``min_area`` pixels are dropped.
+    """
+    from scipy import ndimage
+    img = np.asarray(img, float)
+    labels, n = ndimage.label(img > threshold, structure=np.ones((3, 3)))
+    if n == 0:
+        return np.zeros((0, 2)), np.zeros(0, int)
+    idx = np.arange(1, n + 1)
+    areas = ndimage.sum(np.ones_like(img), labels, idx).astype(int)
+    com = np.array(ndimage.center_of_mass(np.maximum(img - background, 0), labels, idx))
+    keep = areas >= min_area
+    return com[keep][:, ::-1].copy(), areas[keep]
