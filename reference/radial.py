@@ -80,21 +80,26 @@ def stationary_theta(k, limit: float = np.pi) -> float:
     k = np.asarray(k, dtype=float)
     if not k[0] > 0:
         raise NonMonotonicError(f"r(θ) must increase from θ = 0: k1 = {k[0]!r}, expected k1 > 0")
-    # dr/dθ is a quartic in t = θ²: 9k5 t⁴ + 7k4 t³ + 5k3 t² + 3k2 t + k1.
+    # dr/dθ is a quartic in t = θ²: 9k5 t⁴ + 7k4 t³ + 5k3 t² + 3k2 t + k1. Terms negligible on
+    # [0, limit] (|c_n|·limit^(2n) below 1e-15 of the largest) are dropped before np.roots,
+    # and the coefficients scaled, so that tiny leading coefficients cannot overflow it.
     coeffs = np.array([9 * k[4], 7 * k[3], 5 * k[2], 3 * k[1], k[0]])
-    nz = np.flatnonzero(coeffs)
-    coeffs = coeffs[nz[0]:]
+    size = np.abs(coeffs) * limit ** (2.0 * np.arange(4, -1, -1))
+    keep = np.flatnonzero(size > 1e-15 * size.max())
+    coeffs = coeffs[keep[0]:] if keep.size else coeffs[-1:]
     best = limit
     if coeffs.size > 1:
-        for t in np.roots(coeffs):
+        for t in np.roots(coeffs / np.abs(coeffs).max()):
             if abs(t.imag) <= 1e-9 * max(1.0, abs(t)) and t.real > 0:
                 theta = np.sqrt(t.real)
                 # polish with Newton on dr/dθ = 0
                 for _ in range(3):
                     d2 = d2r_dtheta2(theta, k)
-                    if d2 != 0:
-                        theta = theta - dr_dtheta(theta, k) / d2
-                if 0 < theta < best:
+                    step = dr_dtheta(theta, k) / d2 if d2 != 0 else 0.0
+                    if not np.isfinite(step):
+                        break
+                    theta = theta - step
+                if np.isfinite(theta) and 0 < theta < best and dr_dtheta(theta * 0.999, k) > 0:
                     best = float(theta)
     return float(best)
 
