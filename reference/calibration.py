@@ -376,6 +376,7 @@ class Calibration:
     converged: bool
     wall_s: float
     stages: list
+    warnings: list = field(default_factory=list)
 
     @classmethod
     def from_json(cls, d: dict) -> "Calibration":
@@ -385,14 +386,15 @@ class Calibration:
         missing = [n for n in names if n not in d]
         if missing:
             raise InputError(f"calibration result: missing field(s) {missing}")
-        return cls(**{n: d[n] for n in names})
+        return cls(**{n: d[n] for n in names}, warnings=list(d.get("warnings", [])))
 
     def to_json(self) -> dict:
         return {"model": self.model, "params": self.params, "theta_max": self.theta_max,
                 "rms_px": self.rms_px, "n_views": self.n_views, "n_points": self.n_points,
                 "poses": self.poses, "centroid_correction": self.centroid_correction,
                 "iterations": self.iterations, "termination": self.termination,
-                "converged": self.converged, "wall_s": self.wall_s, "stages": self.stages}
+                "converged": self.converged, "wall_s": self.wall_s, "stages": self.stages,
+                "warnings": self.warnings}
 
 
 def problem_from(obs: Observations, centroid_correction: bool) -> Problem:
@@ -400,6 +402,39 @@ def problem_from(obs: Observations, centroid_correction: bool) -> Problem:
     return Problem([v.object_points for v in obs.views], [v.image_points for v in obs.views],
                    obs.circle_radius if centroid_correction else None,
                    [v.normals for v in obs.views])
+
+
+def diagnose(obs: Observations, model: str, poses, p0: P.Params, theta_nominal: float) -> list[str]:
+    """Degenerate or weak geometry, found before Step 4: raises DegenerateError where the data
+    cannot determine the model, returns warnings where they determine it poorly. NOT IN PAPER,
+    but it follows the paper's advice (Section 2.2: use a reduced model "to avoid
+    over-fitting … if the control points do not cover the whole image area"; Section 5.2: p6
+    from a single view).
+    """
+    from . import initialization
+    warnings = []
+    planar = [initialization.plane_frame(v.object_points) is not None for v in obs.views]
+    if len(obs.views) == 1 and planar[0] and model in ("p9", "p23", "delta8"):
+        raise DegenerateError(f"a single view of a planar target cannot determine model {model} "
+                              "(the focal length trades against distance and distortion); use p6, as the "
+                              "paper does for its one-view fisheye example (Section 5.2), or add views")
+    # incidence angles reached by the data (initial poses)
+    th = np.concatenate([forward.directions(v.object_points @ geometry.rotation_matrix(w).T + t)[0]
+                         for v, (w, t) in zip(obs.views, poses)])
+    if th.max() < 0.25 * theta_nominal and model in ("p9", "p23"):
+        warnings.append(f"the control points reach only θ = {np.degrees(th.max()):.1f}° of the nominal "
+                        f"{np.degrees(theta_nominal):.0f}°: model {model} will extrapolate beyond them; the paper "
+                        "advises the reduced model p6 when the points do not cover the image")
+    normals = []
+    for v, (w, t), pl in zip(obs.views, poses, planar):
+        if pl:
+            Rp = initialization.plane_frame(v.object_points)[0]
+            n = geometry.rotation_matrix(w) @ Rp[:, 2]
+            normals.append(abs(n[2]))
+    if len(normals) == len(obs.views) and len(normals) > 1 and min(normals) > np.cos(np.radians(5)):
+        warnings.append("every view is fronto-parallel (target plane within 5° of the image plane): the focal "
+                        "length is then poorly separated from the distance; tilt the target in some views")
+    return warnings
 
 
 def initial_parameters(obs: Observations):
@@ -441,6 +476,9 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
                               f"{n_unknown} unknowns of model {model} with {len(obs.views)} view(s)"
                               + (f"; add points or use the reduced model {smaller}" if smaller else ""))
     p0, tmax, poses = initial_parameters(obs)
+    warnings = diagnose(obs, model, poses, p0, np.radians(obs.nominal.theta_max_deg))
+    for w in warnings:
+        say(f"    warning: {w}")
     prob = problem_from(obs, centroid_correction)
     stages = []
     total_nfev = 0
@@ -512,7 +550,7 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
     return Calibration(model, params, theta_max, result.rms_px, len(obs.views), obs.n_points, pose_list,
                        bool(centroid_correction), total_nfev,
                        "converged: " + result.message if result.success else "NOT CONVERGED: " + result.message,
-                       result.success, time.perf_counter() - t0, stages)
+                       result.success, time.perf_counter() - t0, stages, warnings)
 
 
 def fit_to_directions(theta, phi, m_target, p_init: P.Params, model: str) -> P.Params:

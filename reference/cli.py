@@ -92,6 +92,8 @@ def cmd_calibrate(a) -> int:
         cal = calibration.calibrate(obs, a.model, centroid_correction=cc, progress=log, max_nfev=a.max_nfev)
     except KbrefError as e:
         raise KbrefError(f"{a.observations}: {e}") from None
+    for w in cal.warnings:
+        print(f"kbref calibrate: warning: {w}", file=sys.stderr)
     out = cal.to_json()
     out["observations"] = str(a.observations)
     if a.out:

@@ -175,3 +175,27 @@ def test_solvers_agree():
     th, ph = np.meshgrid(np.linspace(0, 0.45, 10), np.linspace(-np.pi, np.pi, 12))
     assert np.abs(forward.project_directions(th, ph, P.Params(a9.v))
                   - forward.project_directions(th, ph, P.Params(b9.v))).max() < 1e-6
+
+
+def test_degenerate_and_weak_geometry_is_explained():
+    p, tm, nom = _fisheye("p9")
+    obs = synthetic_observations(lambda X: forward.project(X, p), tm, (1024, 768), nom, n_views=6, seed=3)
+    one = copy.deepcopy(obs)
+    one.views = one.views[:1]
+    with pytest.raises(DegenerateError, match="single view of a planar target.*use p6"):
+        cal.calibrate(one, "p23")
+    assert cal.calibrate(one, "p6").converged                # the paper's one-view case works
+    # all views fronto-parallel: a warning naming the problem
+    from reference.synthetic import grid_target, observe
+    X = grid_target(10, 10, 0.05)
+    poses = [(np.zeros(3), np.array([dx, dy, 0.6])) for dx, dy in ((0, 0), (0.2, 0.1), (-0.2, -0.1), (0.1, -0.2))]
+    views = observe(lambda Y: forward.project(Y, p), poses, X, (1024, 768), tm)
+    from reference.observations import Observations
+    fp = Observations("fp", (1024, 768), "chessboard", None, nom, views)
+    c = cal.calibrate(fp, "p9")
+    assert any("fronto-parallel" in w for w in c.warnings)
+    # points only near the centre, for a higher-order model: a warning suggesting p6
+    near = synthetic_observations(lambda Y: forward.project(Y, p), np.radians(15), (1024, 768), nom,
+                                  n_views=5, spacing=0.01, distance=0.6, seed=2)
+    c = cal.calibrate(near, "p23")
+    assert any("reduced model p6" in w for w in c.warnings)
