@@ -53,8 +53,9 @@ class Mrcal:
 
     @staticmethod
     def calibrate(obs, lensmodel: str, intrinsics0, poses0, regularization: bool = False,
-                  outlier_rejection: bool = False):
+                  outlier_rejection: bool = False, fix_intrinsics: bool = False):
         """Calibrate with ``mrcal.optimize`` from a seed (intrinsics0, poses0 = [(w, t)…]).
+        ``fix_intrinsics=True`` fits only the poses (the held-out protocol).
 
         Returns {"intrinsics", "poses", "rms_px" (ours, per point), "rms_mrcal" (mrcal's own
         figure, for the record), "lensmodel"}.
@@ -80,8 +81,8 @@ class Mrcal:
                                    imagersizes=np.array([obs.image_size], np.int32),
                                    Npoints_fixed=len(pts), point_min_range=1e-3 * d.min(),
                                    point_max_range=1e3 * d.max(),
-                                   do_optimize_intrinsics_core=True,
-                                   do_optimize_intrinsics_distortions=True,
+                                   do_optimize_intrinsics_core=not fix_intrinsics,
+                                   do_optimize_intrinsics_distortions=not fix_intrinsics,
                                    do_optimize_extrinsics=True, do_optimize_frames=False,
                                    do_apply_outlier_rejection=outlier_rejection,
                                    do_apply_regularization=regularization, verbose=False)

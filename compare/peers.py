@@ -49,6 +49,14 @@ def _pose_only_rms(spec, v, obs: Observations, centroid: bool):
     return r.rms_px
 
 
+def _rms_per_point(project, views, rvecs, tvecs) -> float:
+    """√(mean squared pixel distance) over every point, for a peer's returned model (as a
+    projection function) and poses. NOT IN PAPER (the figure every row reports)."""
+    d2 = [np.sum((project(v.object_points @ geometry.rotation_matrix(np.ravel(w)).T + np.ravel(t)) - v.image_points) ** 2, 1)
+          for v, w, t in zip(views, rvecs, tvecs)]
+    return float(np.sqrt(np.mean(np.concatenate(d2))))
+
+
 def _row(name, n_params, fn):
     t0 = time.perf_counter()
     try:
@@ -101,10 +109,9 @@ def compare_camera(obs: Observations, held_out_ids=None, wide: bool = False, log
         r = OpenCVFisheyePython.calibrate([v.object_points for v in train.views], [v.image_points for v in train.views],
                                           train.image_size, recompute_extrinsic=True, max_iter=200, eps=1e-14)
         p = r["params"]
-        d2 = [np.sum((forward.project(v.object_points @ geometry.rotation_matrix(w).T + t, p) - v.image_points) ** 2, 1)
-              for v, w, t in zip(train.views, r["rvecs"], r["tvecs"])]
+        rms = _rms_per_point(lambda X: forward.project(X, p), train.views, r["rvecs"], r["tvecs"])
         held = _pose_only_rms(calibration.kb_spec("p9"), p.vector, test, False) if test else float("nan")
-        return {"rms_px": float(np.sqrt(np.mean(np.concatenate(d2)))), "heldout_rms_px": held}
+        return {"rms_px": rms, "heldout_rms_px": held}
 
     def ocv_standard():
         import cv2
@@ -120,10 +127,9 @@ def compare_camera(obs: Observations, held_out_ids=None, wide: bool = False, log
         crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-14)
         _, K, D, rvecs, tvecs = cv2.calibrateCamera(obj, img, tuple(train.image_size), K0, None, flags=flags, criteria=crit)
         v8 = np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2], *D.ravel()[:4]])
-        d2 = [np.sum((delta8.project(v.object_points @ geometry.rotation_matrix(np.ravel(w)).T + np.ravel(t), v8)
-                      - v.image_points) ** 2, 1) for v, w, t in zip(train.views, rvecs, tvecs)]
+        rms = _rms_per_point(lambda X: delta8.project(X, v8), train.views, rvecs, tvecs)
         held = _pose_only_rms(calibration.delta8_spec(), v8, test, False) if test else float("nan")
-        return {"rms_px": float(np.sqrt(np.mean(np.concatenate(d2)))), "heldout_rms_px": held}
+        return {"rms_px": rms, "heldout_rms_px": held}
 
     def mrcal_row(lensmodel, intr0, poses0):
         def fn():
@@ -186,30 +192,14 @@ def splined_seed(obs: Observations, seed9):
 
 
 def _mrcal_heldout(test: Observations, lensmodel, intrinsics, seed9):
-    """Held-out RMS for a mrcal model: mrcal.optimize with the intrinsics fixed."""
-    import mrcal
+    """Held-out RMS for a mrcal model: mrcal.optimize with the intrinsics fixed, poses seeded
+    by Steps 2–3 with kbref's p9."""
     from reference import initialization
+    from .mrcal_models import Mrcal
     p = P.Params(np.array([seed9.params[n] for n in P.NAMES]))
     tm = seed9.theta_max or np.pi / 2
     poses = [initialization.initial_pose(v, p, tm) for v in test.views]
-    allX = np.concatenate([v.object_points for v in test.views])
-    uniq, inverse = np.unique(allX, axis=0, return_inverse=True)
-    offs = np.cumsum([0] + [len(v.object_points) for v in test.views])
-    obs_pt = np.concatenate([np.column_stack([v.image_points, np.ones(len(v.image_points))]) for v in test.views])
-    idx = np.concatenate([np.column_stack([inverse[offs[j]:offs[j + 1]], np.zeros(len(v.image_points), int),
-                                           np.full(len(v.image_points), j)]) for j, v in enumerate(test.views)]).astype(np.int32)
-    intr = np.array(intrinsics, float)[None].copy()
-    extr = np.array([np.concatenate([w, t]) for w, t in poses])
-    d = np.linalg.norm(extr[:, 3:], axis=1)
-    mrcal.optimize(intr, extr, None, uniq.copy(), None, None, obs_pt, idx, lensmodel,
-                   imagersizes=np.array([test.image_size], np.int32), Npoints_fixed=len(uniq),
-                   point_min_range=1e-3 * d.min(), point_max_range=1e3 * d.max(),
-                   do_optimize_intrinsics_core=False, do_optimize_intrinsics_distortions=False,
-                   do_optimize_extrinsics=True, do_optimize_frames=False,
-                   do_apply_outlier_rejection=False, do_apply_regularization=False, verbose=False)
-    d2 = [np.sum((mrcal.project(mrcal.transform_point_rt(extr[j], v.object_points), lensmodel, intr[0])
-                  - v.image_points) ** 2, 1) for j, v in enumerate(test.views)]
-    return float(np.sqrt(np.mean(np.concatenate(d2))))
+    return Mrcal.calibrate(test, lensmodel, intrinsics, poses, fix_intrinsics=True)["rms_px"]
 
 
 def projection_difference(p23: P.Params, theta_max, lensmodel, intrinsics, image_size, step=16):

@@ -221,7 +221,7 @@ def fig5(results: Path, obs, cal) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from compare.plotting import save_figure
-    from compare.table2 import residuals
+    from compare.table2 import beyond_p9, residuals
     p = P.Params(np.array([cal.params[n] for n in P.NAMES]))
     W, H = obs.image_size
     uu, vv = np.meshgrid(np.linspace(20, W - 20, 27), np.linspace(20, H - 20, 17))
@@ -229,9 +229,7 @@ def fig5(results: Path, obs, cal) -> None:
     x_d = forward.affine_inverse(uv, p)
     keep = np.hypot(*x_d.T) < 0.999 * radial.r_of_theta(peers.data_theta_max(cal, obs), p.k)
     uv = uv[keep]
-    th, ph = backward.backproject(uv, p, cal.theta_max, exact=True)
-    p9 = calibration.fit_to_directions(th, ph, uv, p, "p9")
-    s = (uv - forward.project_directions(th, ph, p9)) / np.array([p.mu, p.mv])
+    s = beyond_p9(p, uv, cal.theta_max) / np.array([p.mu, p.mv])
     res, pred = residuals(obs, cal)
     m = np.concatenate(pred)
     r = np.concatenate(res)

@@ -128,6 +128,15 @@ def residuals(obs, cal):
     return [m - p for m, p in zip(prob.m, pred)], pred
 
 
+def beyond_p9(p: P.Params, uv, theta_max):
+    """The asymmetric distortion a radially symmetric model cannot absorb, at pixels uv:
+    uv − P_p9(P_p23⁻¹(uv)) with p9 the best p9 fit to p23 at those rays (errata E7: the raw
+    Δr u_r + Δt u_φ is dominated by a near-gauge). Returns (N, 2) pixels. Used by Figs. 3, 5."""
+    th, ph = backward.backproject(uv, p, theta_max, exact=True)
+    p9 = calibration.fit_to_directions(th, ph, uv, p, "p9")
+    return uv - forward.project_directions(th, ph, p9)
+
+
 def fig3(results: Path, obs, out) -> None:
     """Fig. 3: (a) the estimated asymmetric distortion Δr u_r + Δt u_φ of p23, (b) residuals, ×150."""
     import matplotlib
@@ -139,11 +148,7 @@ def fig3(results: Path, obs, out) -> None:
     W, H = obs.image_size
     uu, vv = np.meshgrid(np.linspace(20, W - 20, 25), np.linspace(20, H - 20, 19))
     uv = np.stack([uu.ravel(), vv.ravel()], -1)
-    th, ph = backward.backproject(uv, p, cal.theta_max, exact=True)
-    # the asymmetric part that no radially symmetric model absorbs: p23 minus its best p9
-    # approximation over the image (the raw Δr u_r + Δt u_φ is dominated by a near-gauge, errata E7)
-    p9 = calibration.fit_to_directions(th, ph, uv, p, "p9")
-    s = uv - forward.project_directions(th, ph, p9)
+    s = beyond_p9(p, uv, cal.theta_max)
     res, pred = residuals(obs, cal)
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
     axes[0].quiver(uv[:, 0], uv[:, 1], 150 * s[:, 0], 150 * s[:, 1], angles="xy", scale_units="xy", scale=1, width=0.002)

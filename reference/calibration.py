@@ -537,6 +537,8 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
             break
     names = delta8.NAMES if model == "delta8" else P.NAMES
     params = {n: float(x) for n, x in zip(names, v)}
+    # θmax of the result (NOT IN PAPER): the nominal field with a 20 % margin, never beyond where
+    # the fitted r(θ) stops increasing; back-projection beyond it is refused
     theta_max = None
     if model != "delta8":
         from . import radial

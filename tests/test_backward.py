@@ -103,4 +103,7 @@ def test_backward_model_error_over_the_image():
     p23, _ = vectors.lens_params("fisheye180", "p23")
     e23 = backward.backward_model_error(p23, tm, (1280, 960))
     ex = backward.backward_model_error(p23, tm, (1280, 960), exact=True)
+    # p23: the first-order error is present but small — the paper measured 9.7e-6 … 3.4e-3 px
+    # on real lenses (Section 5); this made-up lens has shifts of a few px, so < 0.01 px. The
+    # exact inverse removes it (to rounding).
     assert 1e-7 < e23["max_px"] < 0.01 and ex["max_px"] <= 1e-9

@@ -86,8 +86,9 @@ def test_circles_with_centroid_correction_recover_truth():
 
 
 def test_noisy_data_rms_matches_the_noise():
-    # Hartley–Zisserman [18] (the paper's Pythagorean argument): the expected residual RMS per
-    # point is σ·√(2 − 2·n_params/n_points·…) ≈ σ√2·√(1 − d/(2N)) for isotropic noise σ per coordinate
+    # Hartley–Zisserman [18] (the paper's Pythagorean argument): with isotropic noise σ per
+    # coordinate, 2N measurements and d unknowns, the expected residual RMS per point is
+    # σ√2·√(1 − d/(2N))
     p, tm, nom = _fisheye("p9")
     sigma = 0.1
     obs = synthetic_observations(lambda X: forward.project(X, p), tm, (1024, 768), nom, n_views=8,
