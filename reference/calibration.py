@@ -48,15 +48,48 @@ class ModelSpec:
     project_jac: object                    # (Xc, v, jacobians) -> m[, duv_dX, duv_dp]
 
 
-def kb_spec(model: str) -> ModelSpec:
-    """p6/p9/p23 with the gauges fixed (params.GAUGE_FIXED). NOT IN PAPER (interface)."""
+def kb_spec(model: str, gauge: tuple[str, ...] = P.GAUGE_FIXED) -> ModelSpec:
+    """p6/p9/p23 with the gauge parameters ``gauge`` held fixed (default params.GAUGE_FIXED;
+    the p23 stage chooses its own with ``polynomial_gauge``). NOT IN PAPER (interface)."""
     free = P.MODELS[model].copy()
-    for g in P.GAUGE_FIXED:
+    for g in gauge:
         free[P.INDEX[g]] = False
 
     def pj(Xc, v, jacobians=False):
         return forward.project(Xc, P.Params(v), jacobians=jacobians)
     return ModelSpec(model, P.NAMES, free, pj)
+
+
+def polynomial_gauge(v, theta_max: float):
+    """Fix the scale gauges of Eqs. (8)–(9) on the dominant term of each θ-polynomial.
+
+    v : (23,) → (v′, names): in Δr = (l1θ + l2θ³ + l3θ⁵)(i1 cos φ + …) the pair (l, i) can be
+    rescaled as (s·l, i/s). kbref picks the term of l largest at θmax, |l_a|·θmax^(2a−1),
+    rescales so that l_a = 1 (the Fourier factor i takes the scale), and holds l_a fixed; the
+    same for (m, j). A zero polynomial becomes l = (1, 0, 0). Returns the rescaled vector (the
+    same function: every pixel unchanged) and the fixed names, always with k1.
+
+    NOT IN PAPER. Why not always l1 = m1 = 1 (errata E2): when the true θ-polynomial has
+    (almost) no linear term — e.g. the p23 calibration of OpenCV's JY fisheye, l ≈ (1, −48, 17)
+    in the l1 = 1 gauge — that gauge is near-singular, and LM creeps along it for hundreds of
+    evaluations (l2 → −2500, i → 0) without changing the projection (the Section 5.3 sweep
+    of compare/fig6.py found it; tests/test_calibration.py::test_polynomial_gauge).
+    """
+    v = np.array(v, float).copy()
+    names = ["k1"]
+    powers = theta_max ** np.array([1.0, 3.0, 5.0])
+    for sym, pl, pf in (("l", P.L, P.I), ("m", P.M, P.J)):
+        size = np.abs(v[pl]) * powers
+        if not np.any(size > 0):
+            v[pl] = [1.0, 0.0, 0.0]
+            names.append(f"{sym}1")
+            continue
+        a = int(np.argmax(size))
+        s = v[pl][a]
+        v[pl] = v[pl] / s
+        v[pf] = v[pf] * s
+        names.append(f"{sym}{a + 1}")
+    return v, tuple(names)
 
 
 def delta8_spec() -> ModelSpec:
@@ -126,8 +159,10 @@ def predict(spec: ModelSpec, v, poses, prob: Problem, jacobians: bool = False):
     dpose = np.concatenate([np.einsum("nij,njk->nik", dX, dXc_dw), dX], -1)
     if prob.radius is not None:
         c, dc = C.green_centroid(m.reshape(N, prob.K, 2), D, jacobian=True)
-        dp = np.einsum("nakb,nkbp->nap", dc, dp.reshape(N, prob.K, 2, -1))
-        dpose = np.einsum("nakb,nkbp->nap", dc, dpose.reshape(N, prob.K, 2, 6))
+        # chain rule through the centroid: (N, 2, K·2) @ (N, K·2, ·) (a batched matmul; einsum is slower)
+        dcf = dc.reshape(N, 2, 2 * prob.K)
+        dp = dcf @ dp.reshape(N, 2 * prob.K, -1)
+        dpose = dcf @ dpose.reshape(N, 2 * prob.K, 6)
         m = c
     return list(zip(np.split(m, prob._split), np.split(dp, prob._split), np.split(dpose, prob._split)))
 
@@ -319,6 +354,25 @@ def _lm_schur(resid, blocks, x0, nv, nviews, offsets, max_nfev, ftol=1e-13, xtol
             return x, nfev, 0, "The maximum number of function evaluations is exceeded.", False
 
 
+def _optimise_regauged(v0, poses, prob: Problem, theta_max: float, budget: int, chunk: int = 60) -> StageResult:
+    """The p23 stage: LM in chunks of ``chunk`` evaluations, the gauge re-chosen
+    (``polynomial_gauge``) between chunks, until converged with an unchanged gauge or out of
+    ``budget`` evaluations. NOT IN PAPER: a fixed gauge whose term stops being the dominant one
+    makes LM crawl (Heikkilä's Cosmicar: 1200 evaluations instead of 60)."""
+    v, gauge = polynomial_gauge(v0, theta_max)
+    budget = budget or 100 * (20 + 6 * len(poses) + 1)
+    used = 0
+    while True:
+        r = optimise(kb_spec("p23", gauge), v, poses, prob, max_nfev=min(chunk, budget - used))
+        used += r.nfev
+        v, poses = r.v, r.poses
+        v2, g2 = polynomial_gauge(v, theta_max)
+        if (r.success and g2 == gauge) or used >= budget:
+            r.nfev = used
+            return r
+        v, gauge = v2, g2
+
+
 def initial_asymmetric(v, poses, prob: Problem) -> np.ndarray:
     """Initial l, i, m, j for the p23 stage from the p9 solution. NOT IN PAPER.
 
@@ -328,8 +382,8 @@ def initial_asymmetric(v, poses, prob: Problem) -> np.ndarray:
     intrinsics and the poses held fixed, the *linear* least-squares problem in the relaxed
     coefficients C_r, C_t (3×4 each: Δr = Σ_ab C_r[a,b] θ^(2a−1) B_b(φ), the same for Δt),
     using projected points (circle centres), then takes the best rank-1 factorisation
-    C ≈ l iᵀ (SVD) and scales it to the gauge l1 = m1 = 1. Falls back to zeros if a factor's
-    first entry is negligible (the gauge cannot hold it).
+    C ≈ l iᵀ (SVD); ``polynomial_gauge`` then chooses which term of l (and of m) is held
+    fixed. Falls back to zeros if the relaxed coefficients vanish.
     """
     from . import asymmetric as asym
     p = P.Params(v)
@@ -354,10 +408,10 @@ def initial_asymmetric(v, poses, prob: Problem) -> np.ndarray:
     for C, (pl, pf) in ((c[:12].reshape(3, 4), (P.L, P.I)), (c[12:].reshape(3, 4), (P.M, P.J))):
         U, S, Vt = np.linalg.svd(C)
         lvec, fvec = U[:, 0] * S[0], Vt[0]
-        if abs(lvec[0]) < 1e-6 * max(np.abs(lvec).max(), 1e-300):
+        if not np.any(np.abs(lvec) > 0):
             lvec, fvec = np.array([1.0, 0, 0]), np.zeros(4)
-        out[pl] = lvec / lvec[0]
-        out[pf] = fvec * lvec[0]
+        out[pl] = lvec
+        out[pf] = fvec
     return out
 
 
@@ -397,11 +451,11 @@ class Calibration:
                 "warnings": self.warnings}
 
 
-def problem_from(obs: Observations, centroid_correction: bool) -> Problem:
+def problem_from(obs: Observations, centroid_correction: bool, boundary_samples: int = BOUNDARY_SAMPLES) -> Problem:
     """NOT IN PAPER: the data of Eq. (18) from observations."""
     return Problem([v.object_points for v in obs.views], [v.image_points for v in obs.views],
                    obs.circle_radius if centroid_correction else None,
-                   [v.normals for v in obs.views])
+                   [v.normals for v in obs.views], K=boundary_samples)
 
 
 def diagnose(obs: Observations, model: str, poses, p0: P.Params, theta_nominal: float) -> list[str]:
@@ -448,14 +502,21 @@ def initial_parameters(obs: Observations):
 
 
 def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | None = None,
-              progress=None, max_nfev: int | None = None, paper_zero_start: bool = False) -> Calibration:
+              progress=None, max_nfev: int | None = None, paper_zero_start: bool = False,
+              p23_starts: tuple[str, ...] = ("relaxed", "zero"), centroid_stages: str = "all",
+              boundary_samples: int = BOUNDARY_SAMPLES) -> Calibration:
     """The calibration of Section 4: Steps 1–4, staged p6 → p9 → p23, or δ8.
 
     ``centroid_correction`` defaults to True for circle targets (Section 4.2) and must be
     False for chessboards. Returns a ``Calibration``; ``converged`` is False (and
     ``termination`` says why) when the optimiser stopped on its evaluation limit.
     ``paper_zero_start=True`` starts the p23 stage's asymmetric terms at zero as the paper
-    does (i = j = 0 with the gauge l1 = m1 = 1); the default uses ``initial_asymmetric``.
+    does (i = j = 0 with the gauge l1 = m1 = 1); the default runs ``initial_asymmetric``'s
+    relaxed start first, then the zero start, and keeps the better (``p23_starts`` chooses:
+    ``("relaxed",)`` skips the zero start). With circles, ``centroid_stages="last"`` fits every
+    stage to the centre projections and then refines the result once with Eq. (19), as the
+    authors' toolbox does (a point fit, then the centroid refinement); ``boundary_samples`` is
+    K of the Green form (``centroid.green_centroid``).
 
     Paper: Section 4.1 Steps 1–4 (Eq. 18), Section 4.2 (Eq. 19), Section 5.1 (δ8).
     Deviations from the paper: see the module docstring, ``initialization`` and errata E2.
@@ -479,7 +540,15 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
     warnings = diagnose(obs, model, poses, p0, np.radians(obs.nominal.theta_max_deg))
     for w in warnings:
         say(f"    warning: {w}")
-    prob = problem_from(obs, centroid_correction)
+    if centroid_stages not in ("all", "last"):
+        raise InputError(f"centroid_stages must be 'all' or 'last', got {centroid_stages!r}")
+    if paper_zero_start:
+        p23_starts = ("zero",)
+    if not p23_starts or set(p23_starts) - {"relaxed", "zero"}:
+        raise InputError(f"p23_starts must name 'relaxed' and/or 'zero', got {p23_starts!r}")
+    prob = problem_from(obs, centroid_correction, boundary_samples)
+    refine_last = centroid_correction and centroid_stages == "last"
+    prob_fit = problem_from(obs, False) if refine_last else prob      # the data the stages fit
     stages = []
     total_nfev = 0
     if model == "delta8":
@@ -490,6 +559,7 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
         chain = [(kb_spec(s), None) for s in STAGES[model]]
         v = p0.vector.copy()
     result = None
+    candidates = None          # p23: every start's result (each refined when refine_last)
     for spec, v_init in chain:
         if v_init is not None:
             v = v_init
@@ -501,18 +571,18 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
             v[P.INDEX["l1"]] = 1.0
             v[P.INDEX["m1"]] = 1.0
             tried = []
-            starts = [("zero start", lambda: v)]
-            if not paper_zero_start:
-                # the relaxed start first: it usually converges in tens of evaluations, where the
-                # zero start (a saddle of the bilinear terms) can crawl for thousands; each later
-                # start gets a few times the first one's evaluations
-                starts.insert(0, ("relaxed start", lambda: initial_asymmetric(v, poses, prob)))
+            # the relaxed start first: it usually converges in tens of evaluations, where the
+            # zero start (a saddle of the bilinear terms) can crawl for thousands; each later
+            # start gets a few times the first one's evaluations
+            makers = {"relaxed": ("relaxed start", lambda: initial_asymmetric(v, poses, prob_fit)),
+                      "zero": ("zero start", lambda: v)}
+            starts = [makers[s] for s in ("relaxed", "zero") if s in p23_starts]
             n_state = int(spec.free.sum()) + 6 * len(poses)
             for label, make in starts:
                 first_budget = max_nfev or (40 * (n_state + 1) if len(starts) > 1 else None)
                 budget = first_budget if not tried else min(max_nfev or 10 ** 9, max(300, 3 * tried[0].nfev))
                 try:
-                    r = optimise(spec, make(), poses, prob, max_nfev=budget)
+                    r = _optimise_regauged(make(), poses, prob_fit, tmax, budget)
                 except DegenerateError:
                     continue
                 tried.append(r)
@@ -523,11 +593,12 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
             if not tried:
                 raise DegenerateError("model p23: every start met non-finite residuals")
             result = min(tried, key=lambda r: (not r.success, r.rms_px))
+            candidates = tried        # refine_last refines each (a start stopped by its budget too)
             v, poses = result.v, result.poses
             if not result.success:
                 break
             continue
-        result = optimise(spec, v, poses, prob, max_nfev=max_nfev)
+        result = optimise(spec, v, poses, prob_fit, max_nfev=max_nfev)
         total_nfev += result.nfev
         stages.append({"model": spec.name, "rms_px": result.rms_px, "nfev": result.nfev,
                        "status": result.status, "message": result.message})
@@ -535,6 +606,26 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
         v, poses = result.v, result.poses
         if not result.success:
             break
+    if refine_last and result.success:
+        # the toolbox's order: every stage on the centre projections, then the Eq. (19) refinement;
+        # for p23 each start's point fit is refined (their order can change) and the better kept
+        refined = []
+        for cand in (candidates if model == "p23" and candidates else [result]):
+            vc = cand.v
+            if model == "p23":
+                vc, gauge = polynomial_gauge(vc, tmax)
+                spec = kb_spec("p23", gauge)
+            else:
+                spec = delta8_spec() if model == "delta8" else kb_spec(model)
+            r = optimise(spec, vc, cand.poses, prob, max_nfev=max_nfev)
+            total_nfev += r.nfev
+            stages.append({"model": f"{model} (centroid refinement)", "rms_px": r.rms_px, "nfev": r.nfev,
+                           "status": r.status, "message": r.message})
+            say(f"    stage {model} (centroid refinement, Eq. 19): RMS {r.rms_px:.6f} px after {r.nfev} "
+                f"evaluations ({r.message})")
+            refined.append(r)
+        result = min(refined, key=lambda r: (not r.success, r.rms_px))
+        v, poses = result.v, result.poses
     names = delta8.NAMES if model == "delta8" else P.NAMES
     params = {n: float(x) for n, x in zip(names, v)}
     # θmax of the result (NOT IN PAPER): the nominal field with a 20 % margin, never beyond where

@@ -200,3 +200,43 @@ def test_degenerate_and_weak_geometry_is_explained():
                                   n_views=5, spacing=0.01, distance=0.6, seed=2)
     c = cal.calibrate(near, "p23")
     assert any("reduced model p6" in w for w in c.warnings)
+
+
+def test_polynomial_gauge_keeps_the_function_and_fixes_the_dominant_term():
+    # Eqs. (8)-(9) are products: rescaling (l, i) → (s·l, i/s) must leave every pixel unchanged
+    p, tm = vectors.lens_params("fisheye190", "p23")
+    v = p.vector.copy()
+    v[P.L] = [0.002, -48.0, 16.6]                  # almost no linear term (like JY's p23 fit)
+    v2, names = cal.polynomial_gauge(v, tm)
+    th, ph = _ray_grid(tm)
+    a = forward.project_directions(th, ph, P.Params(v))
+    b = forward.project_directions(th, ph, P.Params(v2))
+    assert np.abs(a - b).max() < 1e-9
+    # |l_a|·θmax^(2a−1) decides: 48·θ³ vs 16.6·θ⁵ at θmax = 95°
+    big = int(np.argmax(np.abs(v[P.L]) * tm ** np.array([1, 3, 5])))
+    assert names[0] == "k1" and names[1] == f"l{big + 1}" and v2[P.L][big] == 1.0
+    # the fixed set still removes exactly the gauges: full column rank on the free columns
+    rng = np.random.default_rng(0)
+    Xc = rng.normal(size=(400, 3)) * [1, 1, 0.3] + [0, 0, 0.6]
+    _, _, dp = forward.project(Xc, P.Params(v2), jacobians=True)
+    free = cal.kb_spec("p23", names).free
+    Jf = dp.reshape(-1, P.N_PARAMS)[:, free]
+    s = np.linalg.svd(Jf / np.linalg.norm(Jf, axis=0), compute_uv=False)
+    assert free.sum() == 20 and s[-1] > 1e-9 * s[0]
+
+
+def test_centroid_refinement_last_reaches_the_same_minimum():
+    # the same cost (Eq. 18 with Eq. 19) minimised along two routes must end at the same minimum
+    # (mathematics); truth-generated circles with noise so that the minimum is not the truth
+    p, tm, nom = _fisheye("p9")
+    obs = synthetic_observations(lambda X: forward.project(X, p), tm, (1024, 768), nom, n_views=6,
+                                 grid=(8, 8), spacing=0.05, distance=0.5, radius=0.012, seed=4, noise_px=0.1)
+    a = cal.calibrate(obs, "p9", centroid_correction=True, boundary_samples=16)
+    b = cal.calibrate(obs, "p9", centroid_correction=True, centroid_stages="last", boundary_samples=16)
+    assert a.converged and b.converged
+    assert abs(a.rms_px - b.rms_px) < 1e-9
+    assert b.stages[-1]["model"] == "p9 (centroid refinement)"
+    with pytest.raises(InputError):
+        cal.calibrate(obs, "p9", centroid_stages="first")
+    with pytest.raises(InputError):
+        cal.calibrate(obs, "p9", p23_starts=("random",))
