@@ -6,6 +6,13 @@ default reproduces the paper in full.
 """
 from __future__ import annotations
 
+import os
+
+# one BLAS thread per process: the Section 5.3 sweep runs one process per core, and the
+# matrices here are small enough that threads only add contention (set before numpy loads)
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import argparse
 import sys
 import time
@@ -47,6 +54,18 @@ def _realdata(results, quick, log):
     return realdata.write(results, log, quick)
 
 
+@part("atlas", "Behaviour atlas: projection and unprojection at the edges of the field")
+def _atlas(results, quick, log):
+    from compare import atlas
+    return atlas.write(results, log)
+
+
+@part("synthetic", "Section 5.3: synthetic circle images, the centroid bias, Fig. 6")
+def _synthetic(results, quick, log):
+    from compare import fig6
+    return fig6.write(results, log, quick)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m compare.tables")
     ap.add_argument("--quick", type=int, default=0, help="1: reduced sweeps")
@@ -70,6 +89,10 @@ def main(argv=None) -> int:
         print(f"      done in {timings[key]:.1f} s", flush=True)
     from compare import report
     report.write(results, timings, summaries, time.perf_counter() - t_all, bool(a.quick))
+    if not a.quick:
+        copied = report.copy_doc_figures(results, Path(__file__).resolve().parents[1] / "docs" / "figures")
+        if copied:
+            print(f"copied {len(copied)} figures to docs/figures for the per-section pages")
     print(f"wrote {results / 'REPORT.md'} (total {time.perf_counter() - t_all:.1f} s)")
     return 0
 

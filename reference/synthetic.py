@@ -119,8 +119,8 @@ def _plane_points(unproject, R, t, uv):
     return P, ok
 
 
-def render_circles(unproject, R, t, centres, radius: float, image_size, supersample: int = 8,
-                   valid=None):
+def render_circles(unproject, R, t, centres, radius: float, image_size, supersample: int = 16,
+                   valid=None, exact_subsamples: bool = False):
     """Area fraction of each pixel covered by circles of ``radius`` at ``centres`` (N, 2) on the
     target plane Z = 0, seen through a camera given by its back-projection.
 
@@ -128,40 +128,80 @@ def render_circles(unproject, R, t, centres, radius: float, image_size, supersam
     valid : optional pixels (M, 2) → bool (inside the field of view). Returns (H, W) in [0, 1].
 
     Paper: Section 5.3 (synthetic images of white circles). Deviations from the paper: NOT IN
-    PAPER — the rendering method: each pixel centre is back-projected onto the plane; pixels
-    farther than 1.5 footprints from every circle edge are fully in or out; the others are
-    supersampled (``supersample``² sub-pixels, each back-projected exactly).
+    PAPER — the rendering method. The corners of every pixel are back-projected exactly onto
+    the plane. A pixel whose four corners lie inside one circle is fully covered (the circle is
+    convex); one farther than its own size from every circle is empty; the others (the edge
+    pixels) are split into ``supersample``² sub-pixels placed on the plane by bilinear
+    interpolation between the corners, each covered in proportion to where the (locally
+    straight) circle edge crosses it. ``exact_subsamples=True`` instead back-projects every
+    sub-pixel centre exactly and counts it in or out (slow; the reference the fast form is
+    checked against in tests/test_synthetic_images.py and in ``compare/fig6.py``'s
+    rendering-error figures).
     """
     from scipy.spatial import cKDTree
     W, H = image_size
-    tree = cKDTree(np.asarray(centres, float))
-    u, v = np.meshgrid(np.arange(W, dtype=float), np.arange(H, dtype=float))
-    uv = np.stack([u.ravel(), v.ravel()], -1)
-    frac = np.zeros(len(uv))
-    inside = np.ones(len(uv), bool) if valid is None else valid(uv)
-    idx = np.flatnonzero(inside)
-    P, ok = _plane_points(unproject, R, t, uv[idx])
-    Pu, oku = _plane_points(unproject, R, t, uv[idx] + [1.0, 0.0])
-    Pv, okv = _plane_points(unproject, R, t, uv[idx] + [0.0, 1.0])
-    ok &= oku & okv
-    foot = np.maximum(np.linalg.norm(Pu - P, axis=1), np.linalg.norm(Pv - P, axis=1))
-    dist, _ = tree.query(np.where(ok[:, None], P, 0.0))
-    full = ok & (dist < radius - 1.5 * foot)
-    edge = ok & ~full & (dist <= radius + 1.5 * foot)
+    centres = np.asarray(centres, float)
+    tree = cKDTree(centres)
+    cu, cv = np.meshgrid(np.arange(W + 1) - 0.5, np.arange(H + 1) - 0.5)
+    cuv = np.stack([cu.ravel(), cv.ravel()], -1)
+    okc = np.ones(len(cuv), bool) if valid is None else np.asarray(valid(cuv), bool)
+    Pc = np.full((len(cuv), 2), np.nan)
+    Pk, okk = _plane_points(unproject, R, t, cuv[okc])
+    Pk[~okk] = np.nan
+    Pc[okc] = Pk
+    Pc = Pc.reshape(H + 1, W + 1, 2)
+    # corners of each pixel: a (top-left), b (top-right), c (bottom-left), d (bottom-right)
+    a, b, c, d = Pc[:-1, :-1], Pc[:-1, 1:], Pc[1:, :-1], Pc[1:, 1:]
+    corners = np.stack([a, b, c, d], 2).reshape(-1, 4, 2)
+    ok = np.all(np.isfinite(corners), axis=(1, 2))
+    frac = np.zeros(H * W)
+    idx = np.flatnonzero(ok)
+    q = corners[idx]
+    mid = q.mean(axis=1)
+    size = np.linalg.norm(q - mid[:, None], axis=2).max(axis=1)
+    dist, near = tree.query(mid)
+    cd = np.linalg.norm(q - centres[near][:, None], axis=2)
+    full = np.all(cd <= radius, axis=1)
+    edge = ~full & (dist <= radius + size)
     frac[idx[full]] = 1.0
-    e = idx[edge]
+    e = np.flatnonzero(edge)
+    # pixels whose footprint is not small against the circle (e.g. straddling the plane's
+    # horizon) are not bilinear inside: their sub-pixels are back-projected exactly
+    exact_px = size > 0.25 * radius
     if len(e):
         s = supersample
-        off = (np.arange(s) + 0.5) / s - 0.5
-        ou, ov = np.meshgrid(off, off)
-        offs = np.stack([ou.ravel(), ov.ravel()], -1)
-        for a in range(0, len(e), 4000):
-            chunk = e[a:a + 4000]
-            sub = (uv[chunk][:, None, :] + offs[None]).reshape(-1, 2)
-            Ps, oks = _plane_points(unproject, R, t, sub)
-            ds, _ = tree.query(np.where(oks[:, None], Ps, 0.0))
-            hit = (oks & (ds <= radius)).reshape(len(chunk), -1)
-            frac[chunk] = hit.mean(axis=1)
+        off = (np.arange(s) + 0.5) / s
+        al, be = [x.ravel() for x in np.meshgrid(off, off)]          # sub-pixel (α along u, β along v)
+        groups = [e] if exact_subsamples else [e[~exact_px[e]], e[exact_px[e]]]
+        chunks = [(g[lo:lo + 2000], exact_subsamples or k == 1)
+                  for k, g in enumerate(groups) for lo in range(0, len(g), 2000)]
+        for sel, exact in chunks:
+            if exact:
+                # every sub-sample back-projected exactly and counted in or out (slow reference)
+                pix = idx[sel]
+                uv = np.stack([pix % W - 0.5, pix // W - 0.5], -1)
+                sub = (uv[:, None, :] + np.stack([al, be], -1)[None]).reshape(-1, 2)
+                Ps, oks = _plane_points(unproject, R, t, sub)
+                Ps = np.where(oks[:, None], Ps, np.inf).reshape(len(sel), -1, 2)
+                ds = np.linalg.norm(Ps - centres[near[sel]][:, None], axis=2)
+                frac[idx[sel]] = (ds <= radius).mean(axis=1)
+                continue
+            qa, qb, qc, qd = (q[sel, k][:, None, :] for k in range(4))
+            A, B = al[None, :, None], be[None, :, None]
+            Ps = (1 - A) * (1 - B) * qa + A * (1 - B) * qb + (1 - A) * B * qc + A * B * qd
+            # a pixel's footprint is far smaller than the gap between circles: test its nearest one
+            rel = Ps - centres[near[sel]][:, None]
+            ds = np.linalg.norm(rel, axis=2)
+            # each sub-pixel (side 1/s) is covered by the straight edge through it: signed distance
+            # ds − radius against the half-width of the sub-pixel along the distance gradient
+            # (the bilinear map's derivatives dP/dα, dP/dβ give it); exact for an edge parallel to
+            # a pixel side, a linear ramp otherwise
+            n = rel / np.maximum(ds, 1e-300)[..., None]
+            dPa = (1 - B) * (qb - qa) + B * (qd - qc)
+            dPb = (1 - A) * (qc - qa) + A * (qd - qb)
+            half = 0.5 / s * (np.abs(np.sum(n * dPa, 2)) + np.abs(np.sum(n * dPb, 2)))
+            cover = np.clip(0.5 - (ds - radius) / np.maximum(2 * half, 1e-300), 0.0, 1.0)
+            frac[idx[sel]] = cover.mean(axis=1)
     return frac.reshape(H, W)
 
 
@@ -184,14 +224,16 @@ def image_from_fraction(frac, rng=None, noise_std: float = 0.0, blur_sigma: floa
     return img.astype(np.uint8)
 
 
-def detect_centroids(img, threshold: float, min_area: int = 4, background: float = 0.0):
+def detect_centroids(img, threshold: float, min_area: int = 4, background: float = 0.0,
+                     drop_border: bool = False):
     """Control points as in Section 5.3: a fixed threshold, then the gray-level-weighted centre
     of mass of each connected region. img (H, W) → (K, 2) pixels (u, v), areas (K,).
 
     Paper: Section 5.3 ("thresholding them using a fixed threshold. Then, the centroid of each
     control point was measured by computing the gray-level-weighted center-of-mass").
     Deviations from the paper: ``background`` is subtracted from the weights (0: the paper's
-    plain gray levels); 8-connectivity; regions smaller than ``min_area`` pixels are dropped.
+    plain gray levels); 8-connectivity; regions smaller than ``min_area`` pixels are dropped,
+    and with ``drop_border`` also regions touching the image border (a cut circle) — NOT IN PAPER.
     """
     from scipy import ndimage
     img = np.asarray(img, float)
@@ -202,4 +244,91 @@ def detect_centroids(img, threshold: float, min_area: int = 4, background: float
     areas = ndimage.sum(np.ones_like(img), labels, idx).astype(int)
     com = np.array(ndimage.center_of_mass(np.maximum(img - background, 0), labels, idx))
     keep = areas >= min_area
+    if drop_border:
+        edge = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+        keep &= ~np.isin(idx, edge)
     return com[keep][:, ::-1].copy(), areas[keep]
+
+
+def mark_points(visible_idx, grid_shape):
+    """The four circles an operator marks in a view (as with the authors' toolbox, where the user
+    indicates the grid): among the visible circles, the ones extreme in i + j, i − j, −i + j and
+    −i − j of the (column i, row j) grid index, each distinct from those already chosen (else the
+    one farthest from them). visible_idx : indices into the row-major grid → 4 indices.
+
+    NOT IN PAPER (the paper does not say how control points were identified).
+    """
+    nx = grid_shape[0]
+    vi = np.asarray(visible_idx)
+    ij = np.column_stack([vi % nx, vi // nx]).astype(float)
+    picks = []
+    for a, b in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+        s = a * ij[:, 0] + b * ij[:, 1]
+        order = np.argsort(-s, kind="stable")
+        k = next((o for o in order if vi[o] not in picks), None)
+        if k is None:
+            break
+        if picks and s[k] < s[order[0]]:
+            chosen = np.array([ij[list(vi).index(q)] for q in picks])
+            far = np.linalg.norm(ij[:, None] - chosen[None], axis=2).min(axis=1)
+            far[np.isin(vi, picks)] = -1
+            k = int(np.argmax(far))
+        picks.append(int(vi[k]))
+    return picks
+
+
+def match_to_grid(det, predicted, gate: float = 0.3):
+    """Assign detections (K, 2) to predicted grid positions (M, 2): mutual nearest neighbours,
+    accepted when the distance is below ``gate`` times the distance from the prediction to its
+    nearest other prediction (the local grid spacing in pixels). Returns (det_index, grid_index)
+    arrays. NOT IN PAPER.
+    """
+    from scipy.spatial import cKDTree
+    det = np.asarray(det, float)
+    ok = np.all(np.isfinite(predicted), axis=1)
+    gi = np.flatnonzero(ok)
+    if len(det) == 0 or len(gi) < 2:
+        return np.zeros(0, int), np.zeros(0, int)
+    pt = cKDTree(predicted[gi])
+    spacing = pt.query(predicted[gi], k=2)[0][:, 1]
+    d1, g1 = pt.query(det)                    # nearest prediction of each detection
+    d2, k1 = cKDTree(det).query(predicted[gi])  # nearest detection of each prediction
+    di = np.arange(len(det))
+    mutual = k1[g1] == di
+    accept = mutual & (d1 < gate * spacing[g1])
+    return di[accept], gi[g1[accept]]
+
+
+def identify_circles(det, X, marks, clicks, p_nominal, theta_max: float, passes: int = 2, gate: float = 0.3):
+    """Which target circle each detection is, as a detector that knows the target's layout, the
+    nominal lens and four operator-marked circles would decide.
+
+    det : (K, 2) detected centroids; X : (M, 3) target circle centres; marks : 4 indices into X;
+    clicks : (4, 2) the operator's pixels for them. Each click is snapped to the nearest
+    detection; the pose from those four (Steps 2–3 under the nominal camera ``p_nominal``)
+    predicts every circle; detections are matched to predictions (``match_to_grid``), the pose
+    is re-estimated from all matches and the matching repeated (``passes`` times).
+    Returns (det_index, circle_index).
+
+    NOT IN PAPER: the paper does not describe how its control points were identified. The truth
+    enters only through the clicks (a human's marks, a few pixels off).
+    """
+    from . import initialization
+    from .observations import View
+    det = np.asarray(det, float)
+    if len(det) < 4:
+        return np.zeros(0, int), np.zeros(0, int)
+    snap = np.argmin(np.linalg.norm(det[None] - np.asarray(clicks, float)[:, None], axis=2), axis=1)
+    if len(set(snap.tolist())) < 4:
+        return np.zeros(0, int), np.zeros(0, int)
+    di, gi = snap, np.asarray(marks)
+    for _ in range(passes):
+        w, t = initialization.initial_pose(View("identify", X[gi], det[di]), p_nominal, theta_max)
+        Xc = X @ geometry.rotation_matrix(w).T + t
+        pred = forward.project(Xc, p_nominal)
+        pred[forward.directions(Xc)[0] >= theta_max] = np.nan
+        di2, gi2 = match_to_grid(det, pred, gate)
+        if len(di2) < 4:
+            break
+        di, gi = di2, gi2
+    return di, gi
