@@ -54,6 +54,16 @@ class OpenCVFisheyePython:
         return uv.reshape(-1, 2)
 
     @staticmethod
+    def project_raw(p: P.Params, X) -> np.ndarray:
+        """``cv2.fisheye.projectPoints`` without kbref's guard (rays at or beyond 90° go in as they
+        are): what OpenCV itself does with them (the behaviour atlas, compare/atlas.py)."""
+        import cv2
+        K, D = p9_to_opencv_fisheye(p)
+        X = np.ascontiguousarray(np.asarray(X, float).reshape(-1, 1, 3))
+        uv, _ = cv2.fisheye.projectPoints(X, np.zeros(3), np.zeros(3), K, D)
+        return uv.reshape(-1, 2)
+
+    @staticmethod
     def unproject(p: P.Params, uv) -> np.ndarray:
         """Normalised (x, y) = (X/Z, Y/Z) of pixels, by ``cv2.fisheye.undistortPoints``."""
         import cv2
@@ -113,6 +123,11 @@ class OpenCVFisheyeCpp:
         ok, why = _supports(p, X)
         if not ok:
             raise InputError(f"cv::fisheye cannot represent this: {why}")
+        return cls.project_raw(p, X)
+
+    @classmethod
+    def project_raw(cls, p: P.Params, X) -> np.ndarray:
+        """``cv::fisheye::projectPoints`` without kbref's guard (see the Python adapter)."""
         X = np.asarray(X, float).reshape(-1, 3)
         body = "".join(f"{a:.17g} {b:.17g} {c:.17g}\n" for a, b, c in X)
         out = cls._run("project", cls._header(p, len(X)) + body)

@@ -94,6 +94,13 @@ def write(results: Path, timings: dict, summaries: dict, total_s: float, quick: 
                 "Command: `make tables` (part `synthetic`; `reference/synthetic.py`, `compare/fig6.py`).", ""]
         out += _include(results, "fig6.md")
         out += ["", "![Fig. 6](figures/fig6.png)", ""]
+    if "atlas" in timings:
+        out += ["## Behaviour atlas — what each tool does at the edges of the field", "",
+                "Command: `make tables` (part `atlas`; `compare/atlas.py`). `value` = right, `wrong` = a finite "
+                "but wrong answer (silent), `nan`, `error` = refused with a message (`results/atlas.csv` has the "
+                "values and messages).", ""]
+        out += _include(results, "atlas.md")
+        out += ["", "![atlas](figures/atlas.png)", ""]
     if "realdata" in timings:
         out += _include(results, "comparison.md")
         out += ["", "### OpenCV's `cv2.fisheye.undistortPoints` against kbref's exact inverse", "",
@@ -102,3 +109,21 @@ def write(results: Path, timings: dict, summaries: dict, total_s: float, quick: 
         out += (results / "opencv_undistort.csv").read_text().splitlines()
         out += ["```", ""]
     atomic_write_text(results / "REPORT.md", "\n".join(out) + "\n")
+
+
+DOC_FIGURES = ("fig1a.png", "fig2.png", "fig3.png", "fig4.png", "fig5.png", "fig6.png", "atlas.png")
+
+
+def copy_doc_figures(results: Path, docs_figures: Path) -> list[str]:
+    """Copy the figures the docs pages show from results/figures (full runs only), atomically."""
+    import shutil
+    docs_figures.mkdir(parents=True, exist_ok=True)
+    copied = []
+    for name in DOC_FIGURES:
+        src = Path(results) / "figures" / name
+        if src.exists():
+            tmp = docs_figures / f".{name}.tmp"
+            shutil.copyfile(src, tmp)
+            tmp.replace(docs_figures / name)
+            copied.append(name)
+    return copied

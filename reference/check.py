@@ -4,10 +4,13 @@ NOT IN PAPER. The other implementation reads ``points`` (for ``pixels``) or
 ``query_pixels`` (for ``backward_*``) from the JSON file, in order, and writes one CSV row
 per input: ``u,v`` for pixels, ``theta,phi`` (radians) for the backward model. Backward
 outputs are compared as the angle between rays, so φ's range ((−π, π] or [0, 2π)) and its
-arbitrary value on the optical axis do not matter.
+arbitrary value on the optical axis do not matter. A row of the word ``unsupported`` in every
+column marks an input the implementation cannot represent (e.g. OpenCV's fisheye model and
+rays at or beyond 90°): such rows are counted and listed, not compared; ``--require-all``
+makes them failures.
 
-Exit status: 0 when every row is within the file's tolerance, 1 when some are not,
-2 for unreadable or malformed input.
+Exit status: 0 when every compared row is within the file's tolerance (and, with
+``require_all``, none is unsupported), 1 otherwise, 2 for unreadable or malformed input.
 """
 from __future__ import annotations
 
@@ -41,23 +44,37 @@ def errors_for(vectors: dict, output: np.ndarray, what: str) -> np.ndarray:
     return ray_angle(expected, output)
 
 
-def run_check(vectors_path, output_path, what: str = "pixels") -> int:
+def run_check(vectors_path, output_path, what: str = "pixels", require_all: bool = False) -> int:
     v = load_vectors(vectors_path)
     cols = ("u", "v") if what == "pixels" else ("theta", "phi")
-    out = read_csv(output_path, cols)
+    out = read_csv(output_path, cols, unsupported="unsupported")
     n_expected = len(v[what])
     if len(out) != n_expected:
         src = "points" if what == "pixels" else "query_pixels"
         raise InputError(f"{output_path}: {len(out)} rows, expected {n_expected} "
                          f"(one per entry of '{src}' in {vectors_path})")
-    err = errors_for(v, out, what)
+    skipped = np.flatnonzero(np.isnan(out[:, 0]))
+    compared = np.flatnonzero(~np.isnan(out[:, 0]))
+    err = np.full(len(out), np.nan)
+    err[compared] = errors_for({what: np.asarray(v[what], float)[compared]}, out[compared], what)
     tol = v["tolerance"]["pixels" if what == "pixels" else "angles"]
     unit = "px" if what == "pixels" else "rad"
-    bad = np.flatnonzero(~(err <= tol))
-    status = "PASS" if bad.size == 0 else "FAIL"
+    bad = compared[~(err[compared] <= tol)]
+    status = "PASS" if bad.size == 0 and compared.size and not (require_all and skipped.size) else "FAIL"
     print(f"case: {vectors_path} ({v['model']}, {what}, {n_expected} rows)")
-    print(f"max error: {err.max():.3e} {unit}   rms error: {np.sqrt(np.mean(err ** 2)):.3e} {unit}   "
-          f"tolerance: {tol:g} {unit}")
+    if compared.size:
+        e = err[compared]
+        print(f"max error: {e.max():.3e} {unit}   rms error: {np.sqrt(np.mean(e ** 2)):.3e} {unit}   "
+              f"tolerance: {tol:g} {unit}   ({compared.size} rows compared)")
+    if skipped.size:
+        if what == "pixels":
+            th = np.degrees(np.arctan2(np.hypot(*np.asarray(v["points"], float)[skipped, :2].T),
+                                       np.asarray(v["points"], float)[skipped, 2]))
+            why = f", θ from {th.min():.1f}° to {th.max():.1f}°"
+        else:
+            why = ""
+        print(f"unsupported: {skipped.size} rows (rows {_ranges(skipped + 1)}{why})"
+              + (" — counted as failures (--require-all)" if require_all else " — not compared"))
     if bad.size:
         worst = bad[np.argsort(err[bad])[::-1][:5]]
         for i in worst:
@@ -65,3 +82,17 @@ def run_check(vectors_path, output_path, what: str = "pixels") -> int:
         print(f"{bad.size} of {n_expected} rows exceed the tolerance")
     print(status)
     return 0 if status == "PASS" else 1
+
+
+def _ranges(idx) -> str:
+    """1, 2, 3, 7 → '1-3, 7' (at most 8 ranges)."""
+    out, start, prev = [], None, None
+    for i in list(idx) + [None]:
+        if start is None:
+            start = prev = i
+        elif i is not None and i == prev + 1:
+            prev = i
+        else:
+            out.append(f"{start}" if start == prev else f"{start}-{prev}")
+            start = prev = i
+    return ", ".join(out[:8]) + (", …" if len(out) > 8 else "")

@@ -108,7 +108,7 @@ def cmd_calibrate(a) -> int:
 
 def cmd_check(a) -> int:
     from .check import run_check
-    return run_check(a.vectors, a.output, a.what)
+    return run_check(a.vectors, a.output, a.what, a.require_all)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -151,6 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("vectors", help="a kbref-conformance-1 JSON file")
     sp.add_argument("output", help="your outputs as CSV: u,v for pixels; theta,phi for backward")
     sp.add_argument("--what", choices=("pixels", "backward_taylor", "backward_exact"), default="pixels")
+    sp.add_argument("--require-all", action="store_true",
+                    help="rows marked 'unsupported' fail the check (default: listed, not compared)")
     sp.set_defaults(func=cmd_check)
 
     return ap

@@ -167,8 +167,9 @@ def project(X, p, theta_max: float | None = None, jacobians: bool = False):
     ∂x_d/∂φ · ∂φ/∂X is computed as ((∂x_d/∂φ)/θ)·(θ/ρ)·(−sin φ, cos φ, 0), both factors finite
     on the axis (θ/ρ → 1/Z), so the on-axis ray has a finite Jacobian.
 
-    Deviations from the paper: ``theta_max`` (if given) makes rays beyond it a DomainError;
-    the paper leaves the model undefined there. NOT IN PAPER: on the axis (ρ = 0) the
+    Deviations from the paper: ``theta_max`` (if given) makes rays beyond it a DomainError
+    (the paper leaves the model undefined there), and a θmax beyond the point where r(θ) stops
+    increasing a NonMonotonicError (Section 2.1 requires r monotonic on [0, θmax]). NOT IN PAPER: on the axis (ρ = 0) the
     asymmetric terms are not differentiable in X (cos 2φ has no limit); kbref evaluates them
     with the convention φ = 0. At θ = π exactly (the backward axis) ∂m/∂X is NaN: no
     direction is defined there.
@@ -176,6 +177,9 @@ def project(X, p, theta_max: float | None = None, jacobians: bool = False):
     p = as_params(p)
     X = np.asarray(X, dtype=float)
     theta, phi = directions(X)
+    if theta_max is not None:
+        # a θmax past r(θ)'s turning point is no model (Section 2.1): refuse it, do not fold back
+        radial.check_monotonic(p.k, theta_max)
     if theta_max is not None and np.any(theta > theta_max * (1 + 1e-15)):
         worst = np.degrees(np.max(theta))
         raise DomainError(f"a point lies at θ = {worst:.6g}°, beyond the model's "

@@ -95,10 +95,12 @@ def load_model(path):
     return p, float(tm), model, size
 
 
-def read_csv(path, columns: tuple[str, ...]):
+def read_csv(path, columns: tuple[str, ...], unsupported: str | None = None):
     """Read a CSV with a header line naming exactly ``columns``; returns an (N, len) array.
 
-    Blank lines are ignored. Every value must be a finite number.
+    Blank lines are ignored. Every value must be a finite number — except, when
+    ``unsupported`` is given, rows whose every cell is that word: they come back as NaN rows
+    (``kbref check``: inputs the other implementation cannot represent).
     """
     path = Path(path)
     try:
@@ -120,6 +122,9 @@ def read_csv(path, columns: tuple[str, ...]):
         if len(cells) != len(columns):
             raise InputError(f"{path}: line {n}: {len(cells)} columns, expected {len(columns)} "
                              f"({','.join(columns)})")
+        if unsupported is not None and all(cell.strip() == unsupported for cell in cells):
+            out[r] = np.nan
+            continue
         for c, cell in enumerate(cells):
             try:
                 val = float(cell)

@@ -81,3 +81,55 @@ def test_every_citing_function_is_in_the_index():
     for dotted, fn in functions():
         for eq in cited(fn.__doc__):
             assert eq in rows and dotted in rows[eq][0], f"{dotted} cites ({eq}) but docs/equations.md does not list it there"
+
+
+SECTION_PAGES = ["section2.md", "section3.md", "section4.md"]
+PAGE_ROW = re.compile(r"^\|\s*([^|]+?)\s*\|[^|]*\|([^|]*)\|([^|]*)\|([^|]*)\|\s*$")
+
+
+@pytest.mark.parametrize("page", SECTION_PAGES)
+def test_section_pages_name_real_functions_tests_and_figures(page):
+    text = (ROOT / "docs" / page).read_text()
+    rows = [PAGE_ROW.match(ln) for ln in text.splitlines()]
+    rows = [m for m in rows if m and m.group(1) not in ("Eq.", "Item", "Eq. / step") and not m.group(1).startswith("---")]
+    assert rows, f"{page} has no equation table"
+    for m in rows:
+        item, funcs, tests, figs = m.group(1), m.group(2), m.group(3), m.group(4)
+        eqs = [int(a) for a in re.findall(r"\((\d+)\)", item)]
+        names = re.findall(r"`(reference\.[\w.]+)`", funcs)
+        assert names, f"{page}: row {item} names no function"
+        for dotted in names:
+            mod, name = dotted.rsplit(".", 1)
+            fn = getattr(importlib.import_module(mod), name)
+            if len(eqs) == 1:
+                assert eqs[0] in cited(fn.__doc__), f"{page}: {dotted} under {item} does not cite it"
+        for t in re.findall(r"`(tests/[\w/]+\.py(?:::\w+)?)`", tests):
+            path, _, func = t.partition("::")
+            assert (ROOT / path).exists(), t
+            if func:
+                assert re.search(rf"^def {func}\(", (ROOT / path).read_text(), re.M), t
+        for fig in re.findall(r"\((figures/[\w.]+\.png)\)", figs):
+            assert (ROOT / "docs" / fig).exists(), f"{page}: {fig} is not in docs/ (make tables copies it)"
+
+
+def test_validate_example_runs_as_documented(tmp_path):
+    # docs/validate-your-implementation.md: OpenCV as "the other implementation" passes where it
+    # can represent the ray, lists the 55 + 31 rows it cannot, and fails when fed them anyway
+    import subprocess
+    import sys
+    case = ROOT / "fixtures" / "conformance" / "fisheye190_p9.json"
+    ex = ROOT / "docs" / "examples" / "opencv_as_implementation.py"
+
+    def run(*a):
+        return subprocess.run([sys.executable, *map(str, a)], capture_output=True, text=True, cwd=ROOT)
+    assert run(ex, case, tmp_path / "mine").returncode == 0
+    r = run("-m", "reference.cli", "check", case, tmp_path / "mine" / "pixels.csv")
+    assert r.returncode == 0 and "PASS" in r.stdout and "unsupported: 55 rows" in r.stdout, r.stdout
+    r = run("-m", "reference.cli", "check", case, tmp_path / "mine" / "backward.csv", "--what", "backward_exact")
+    assert r.returncode == 0 and "unsupported: 31 rows" in r.stdout, r.stdout
+    r = run("-m", "reference.cli", "check", case, tmp_path / "mine" / "pixels.csv", "--require-all")
+    assert r.returncode == 1 and "FAIL" in r.stdout
+    assert run(ex, case, tmp_path / "naive", "--naive").returncode == 0
+    r = run("-m", "reference.cli", "check", case, tmp_path / "naive" / "pixels.csv")
+    assert r.returncode == 1 and "55 of 633 rows exceed" in r.stdout, r.stdout
+    assert run(ex, ROOT / "fixtures" / "conformance" / "fisheye190_p23.json", tmp_path / "x").returncode == 1

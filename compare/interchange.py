@@ -1,0 +1,342 @@
+"""Interchange: kbref calibrations to and from the peers' camera files.
+
+NOT IN PAPER. Every unit and convention change is in ``compare/conversions.py``; this module
+only writes and reads the files:
+
+| format | what is written | exact? |
+|---|---|---|
+| OpenCV FileStorage YAML (``opencv``) | fisheye: ``camera_matrix`` K and ``distortion_coefficients`` D (4) from p6/p9; standard model: K and D = (k1, k2, p1, p2) from δ8 | exact (p9 ≡ KB4 for θ < 90°, δ8 ≡ OpenCV's 4-term model) |
+| mrcal ``.cameramodel`` (``mrcal``) | δ8 as ``LENSMODEL_OPENCV4``; p6/p9/p23 as a fitted ``LENSMODEL_SPLINED_STEREOGRAPHIC`` | δ8 exact; others fitted, the fit's error over the image in the file's note |
+| Kalibr camchain (``kalibr``) | ``camera_model: pinhole``, ``distortion_model: equidistant`` (pinhole-equi) from p6/p9 | exact as OpenCV fisheye |
+| COLMAP ``cameras.txt`` line (``colmap``) | ``OPENCV_FISHEYE`` from p6/p9, principal point + 0.5 (COLMAP's pixel origin is the top-left corner) | exact |
+
+Imports (OpenCV fisheye YAML, Kalibr pinhole-equi) give p9 in the gauge k1 = 1.
+
+Command line: ``python -m compare.interchange export CALIBRATION.json --to FORMAT OUT`` and
+``python -m compare.interchange import FILE --from opencv|kalibr OUT.json`` (model JSON as
+``kbref project`` reads it). Exit 2 with one line on bad input; output written atomically.
+"""
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from reference import backward, delta8, forward, params as P, radial
+from reference.errors import InputError, KbrefError
+from reference.io import atomic_write_json, atomic_write_text, load_json
+
+from . import conversions
+
+FORMATS = ("opencv", "mrcal", "kalibr", "colmap")
+COLMAP_PIXEL_OFFSET = 0.5       # COLMAP: (0, 0) is the top-left corner of the top-left pixel
+
+
+# ---------------------------------------------------------------------------------------
+# Reading a kbref calibration or model file
+# ---------------------------------------------------------------------------------------
+def load_calibration(path):
+    """(model name, parameter vector, θmax or None, image size or None) from a calibration
+    (``kbref calibrate`` output) or model JSON."""
+    d = load_json(path, "calibration or model JSON")
+    if not isinstance(d, dict) or "params" not in d:
+        raise InputError(f"{path}: expected a JSON object with 'params' (a kbref calibration or model)")
+    model = d.get("model", "p23")
+    if model == "delta8":
+        try:
+            v = np.array([float(d["params"][n]) for n in delta8.NAMES])
+        except (KeyError, TypeError, ValueError):
+            raise InputError(f"{path}: params: a delta8 model needs {', '.join(delta8.NAMES)}") from None
+    else:
+        v = P.Params.from_dict(d["params"], where=f"{path}: params").vector
+    if not np.all(np.isfinite(v)):
+        raise InputError(f"{path}: params: every value must be finite")
+    tm = d.get("theta_max")
+    size = d.get("image_size")
+    if size is None and isinstance(d.get("observations"), str):
+        try:
+            size = load_json(d["observations"]).get("image_size")
+        except KbrefError:
+            size = None
+    return model, v, (float(tm) if tm is not None else None), (tuple(int(s) for s in size) if size else None)
+
+
+def _p9(model, v, path, what):
+    if model == "delta8":
+        raise InputError(f"{path}: {what} needs a p6/p9 calibration, got delta8 (export it with --to opencv or mrcal)")
+    p = P.Params(v)
+    if p.has_asymmetric:
+        raise InputError(f"{path}: {what} needs a p6/p9 calibration; this p23 one has asymmetric terms "
+                         f"({conversions.OPENCV_FISHEYE_LIMITS[0]})")
+    return p
+
+
+def _size(size, path):
+    if size is None:
+        raise InputError(f"{path}: no image_size in the file (nor in its observations): pass --image-size W H")
+    return size
+
+
+# ---------------------------------------------------------------------------------------
+# Writers
+# ---------------------------------------------------------------------------------------
+def _cv_matrix(name, M):
+    M = np.atleast_2d(np.asarray(M, float))
+    data = ", ".join(repr(float(x)) for x in M.ravel())
+    return (f"{name}: !!opencv-matrix\n   rows: {M.shape[0]}\n   cols: {M.shape[1]}\n   dt: d\n"
+            f"   data: [ {data} ]\n")
+
+
+def opencv_yaml(model, v, size, source="") -> str:
+    """OpenCV FileStorage YAML: fisheye (p6/p9) or the standard model (δ8)."""
+    W, H = size
+    if model == "delta8":
+        fx, fy, cx, cy, k1, k2, p1, p2 = v
+        K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]
+        D = [[k1, k2, p1, p2]]
+        kind = "standard (cv::calibrateCamera, 4 coefficients k1 k2 p1 p2)"
+    else:
+        K, D = conversions.p9_to_opencv_fisheye(P.Params(v))
+        D = D.reshape(1, 4)
+        kind = "fisheye (cv::fisheye, D = k1 k2 k3 k4)"
+    return ("%YAML:1.0\n---\n"
+            f"# kbref export {source}\n# OpenCV camera model: {kind}; pixel (0, 0) = centre of the top-left pixel\n"
+            f"image_width: {W}\nimage_height: {H}\nmodel: {'fisheye' if model != 'delta8' else 'standard'}\n"
+            + _cv_matrix("camera_matrix", K) + _cv_matrix("distortion_coefficients", D))
+
+
+def _yaml_float(x) -> str:
+    """A float YAML 1.1 reads as a float (PyYAML, hence Kalibr, reads 1e-05 as a string)."""
+    s = repr(float(x))
+    mant, e, ex = s.partition("e")
+    return (mant if "." in mant else mant + ".0") + (e + ex if e else "")
+
+
+def kalibr_yaml(p: P.Params, size, source="") -> str:
+    K, D = conversions.p9_to_opencv_fisheye(p)
+    W, H = size
+    f = lambda xs: "[" + ", ".join(_yaml_float(x) for x in xs) + "]"
+    return (f"# kbref export {source} (Kalibr pinhole-equi = OpenCV fisheye)\n"
+            "cam0:\n  camera_model: pinhole\n"
+            f"  intrinsics: {f([K[0, 0], K[1, 1], K[0, 2], K[1, 2]])}\n"
+            "  distortion_model: equidistant\n"
+            f"  distortion_coeffs: {f(D)}\n"
+            f"  resolution: [{W}, {H}]\n")
+
+
+def colmap_line(p: P.Params, size, camera_id: int = 1) -> str:
+    K, D = conversions.p9_to_opencv_fisheye(p)
+    W, H = size
+    vals = [K[0, 0], K[1, 1], K[0, 2] + COLMAP_PIXEL_OFFSET, K[1, 2] + COLMAP_PIXEL_OFFSET, *D]
+    return (f"# Camera list with one line of data per camera: CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n"
+            f"{camera_id} OPENCV_FISHEYE {W} {H} " + " ".join(repr(float(x)) for x in vals) + "\n")
+
+
+def mrcal_fit(p: P.Params, theta_max: float, size, nx: int = 16, ny: int = 10, step: int = 8):
+    """A ``LENSMODEL_SPLINED_STEREOGRAPHIC`` fitted to kbref's p6/p9/p23 over the image: a grid of
+    pixels is back-projected exactly by kbref and mrcal's intrinsics are fitted (LM, mrcal's own
+    gradients) to reproject them. Returns (lensmodel, intrinsics, max error px, RMS error px)."""
+    import mrcal
+    from scipy.optimize import least_squares
+    W, H = size
+    uu, vv = np.meshgrid(np.arange(0, W, step, dtype=float), np.arange(0, H, step, dtype=float))
+    uv = np.stack([uu.ravel(), vv.ravel()], -1)
+    x_d = forward.affine_inverse(uv, p)
+    # inside the image of θmax (2 % margin: the asymmetric terms move the boundary a little)
+    keep = np.hypot(x_d[:, 0], x_d[:, 1]) < 0.98 * radial.r_of_theta(theta_max, p.k)
+    uv = uv[keep]
+    th, ph = backward.backproject(uv, p, theta_max, exact=True)
+    rays = backward.ray(th, ph)
+    fov = float(np.degrees(2 * th.max())) + 5
+    lens = f"LENSMODEL_SPLINED_STEREOGRAPHIC_order=3_Nx={nx}_Ny={ny}_fov_x_deg={int(np.ceil(min(fov, 230)))}"
+    n = mrcal.lensmodel_num_params(lens)
+    x0 = np.zeros(n)
+    x0[:4] = [p.mu * p.k[0], p.mv * p.k[0], p.u0, p.v0]
+
+    def resid(x):
+        return (mrcal.project(rays, lens, x) - uv).ravel()
+
+    def jac(x):
+        _, _, dq_di = mrcal.project(rays, lens, x, get_gradients=True)
+        return dq_di.reshape(-1, n)
+    sol = least_squares(resid, x0, jac=jac, method="lm", xtol=1e-12, ftol=1e-12, max_nfev=200)
+    e = np.hypot(*resid(sol.x).reshape(-1, 2).T)
+    return lens, sol.x, float(e.max()), float(np.sqrt(np.mean(e ** 2)))
+
+
+def write_mrcal(model, v, theta_max, size, out: Path, source=""):
+    import mrcal
+    W, H = size
+    if model == "delta8":
+        lens, intr, note = "LENSMODEL_OPENCV4", np.asarray(v, float), f"kbref export {source}: delta8 = LENSMODEL_OPENCV4 exactly"
+    else:
+        p = P.Params(v)
+        tm = theta_max or float(radial.stationary_theta(p.k)) * 0.999
+        lens, intr, emax, erms = mrcal_fit(p, tm, size)
+        note = (f"kbref export {source}: kbref {model} FITTED by {lens.split('_order')[0]} over the image "
+                f"(pixels every 8 px inside 98 % of r(theta_max = {np.degrees(tm):.2f} deg)): "
+                f"reprojection error max {emax:.4f} px, RMS {erms:.4f} px")
+    m = mrcal.cameramodel(intrinsics=(lens, intr), imagersize=np.array([W, H]), extrinsics_rt_fromref=np.zeros(6))
+    tmp = out.with_name(out.name + ".tmp")
+    m.write(str(tmp), note=note)
+    tmp.replace(out)
+    return note
+
+
+def export(path, fmt: str, out, image_size=None) -> str:
+    """Write ``out`` in ``fmt`` from the kbref calibration/model JSON ``path``; returns a one-line summary."""
+    if fmt not in FORMATS:
+        raise InputError(f"--to: unknown format {fmt!r}, expected one of {', '.join(FORMATS)}")
+    model, v, tm, size = load_calibration(path)
+    size = tuple(image_size) if image_size else size
+    size = _size(size, path)
+    out = Path(out)
+    src = Path(path).name
+    if fmt == "opencv":
+        if model != "delta8":
+            _p9(model, v, path, "the OpenCV fisheye export")
+        atomic_write_text(out, opencv_yaml(model, v, size, src))
+        return f"wrote {out} (OpenCV {'standard' if model == 'delta8' else 'fisheye'} model)"
+    if fmt == "mrcal":
+        return f"wrote {out}: " + write_mrcal(model, v, tm, size, out, src)
+    p = _p9(model, v, path, f"the {fmt} export")
+    if fmt == "kalibr":
+        atomic_write_text(out, kalibr_yaml(p, size, src))
+    else:
+        atomic_write_text(out, colmap_line(p, size))
+    return f"wrote {out} ({fmt}, from {model})"
+
+
+# ---------------------------------------------------------------------------------------
+# Readers
+# ---------------------------------------------------------------------------------------
+def read_opencv_fisheye(path):
+    """(p9 Params, image size or None) from an OpenCV FileStorage YAML/XML with ``camera_matrix``
+    (or ``K``) and ``distortion_coefficients`` (or ``D``) of 4 entries."""
+    import cv2
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    try:
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except cv2.error as e:
+        raise InputError(f"{path}: not an OpenCV FileStorage file ({str(e).strip().splitlines()[-1]})") from None
+    try:
+        if not fs.isOpened():
+            raise InputError(f"{path}: OpenCV cannot open it as FileStorage YAML/XML")
+
+        def mat(*names):
+            for n in names:
+                node = fs.getNode(n)
+                if not node.empty():
+                    M = node.mat()
+                    if M is None:
+                        raise InputError(f"{path}: field {n!r} is not an opencv-matrix")
+                    return np.asarray(M, float)
+            raise InputError(f"{path}: missing field {' or '.join(repr(n) for n in names)}")
+        K = mat("camera_matrix", "K")
+        D = mat("distortion_coefficients", "D")
+        if K.shape != (3, 3):
+            raise InputError(f"{path}: camera_matrix must be 3x3, got {K.shape}")
+        if D.size != 4:
+            raise InputError(f"{path}: distortion_coefficients has {D.size} entries; an OpenCV fisheye model has 4")
+        w, h = fs.getNode("image_width"), fs.getNode("image_height")
+        size = (int(w.real()), int(h.real())) if not w.empty() and not h.empty() else None
+    finally:
+        fs.release()
+    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(D))):
+        raise InputError(f"{path}: camera_matrix and distortion_coefficients must be finite")
+    return conversions.opencv_fisheye_to_p9(K, D), size
+
+
+def _yaml_list(text, key, n, path):
+    m = re.search(rf"^\s*{key}\s*:\s*\[([^\]]*)\]", text, re.M)
+    if not m:
+        raise InputError(f"{path}: missing field {key!r} (a [list] of {n} numbers)")
+    try:
+        vals = [float(x) for x in m.group(1).split(",") if x.strip()]
+    except ValueError:
+        raise InputError(f"{path}: field {key!r} must hold numbers") from None
+    if len(vals) != n:
+        raise InputError(f"{path}: field {key!r} has {len(vals)} entries, expected {n}")
+    if not np.all(np.isfinite(vals)):
+        raise InputError(f"{path}: field {key!r} must be finite")
+    return vals
+
+
+def read_kalibr(path, camera: str = "cam0"):
+    """(p9 Params, image size) from a Kalibr camchain YAML (``pinhole`` + ``equidistant``)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a text (YAML) file") from None
+    block = re.search(rf"^{camera}\s*:\s*\n((?:[ \t]+.*\n?)*)", text, re.M)
+    if not block:
+        raise InputError(f"{path}: no camera {camera!r} in the camchain")
+    body = block.group(1)
+    model = re.search(r"^\s*camera_model\s*:\s*(\S+)", body, re.M)
+    dist = re.search(r"^\s*distortion_model\s*:\s*(\S+)", body, re.M)
+    if not model or model.group(1) != "pinhole" or not dist or dist.group(1) != "equidistant":
+        raise InputError(f"{path}: {camera}: expected camera_model: pinhole and distortion_model: equidistant "
+                         f"(Kalibr pinhole-equi), got {model.group(1) if model else None!r} / "
+                         f"{dist.group(1) if dist else None!r}")
+    fu, fv, pu, pv = _yaml_list(body, "intrinsics", 4, f"{path}: {camera}")
+    D = _yaml_list(body, "distortion_coeffs", 4, f"{path}: {camera}")
+    W, H = _yaml_list(body, "resolution", 2, f"{path}: {camera}")
+    K = np.array([[fu, 0, pu], [0, fv, pv], [0, 0, 1.0]])
+    return conversions.opencv_fisheye_to_p9(K, D), (int(W), int(H))
+
+
+def import_model(path, fmt: str, out) -> str:
+    if fmt == "opencv":
+        p, size = read_opencv_fisheye(path)
+    elif fmt == "kalibr":
+        p, size = read_kalibr(path)
+    else:
+        raise InputError(f"--from: unknown format {fmt!r}, expected opencv or kalibr")
+    tm = float(radial.stationary_theta(p.k))
+    d = {"model": "p9", "params": {n: float(p.vector[P.INDEX[n]]) for n in P.NAMES if P.MODELS["p9"][P.INDEX[n]]},
+         "theta_max": min(tm, np.pi / 2),
+         "source": f"imported from {Path(path).name} ({fmt}); theta_max limited to 90 deg, the range "
+                   "OpenCV's fisheye model can represent"}
+    if size:
+        d["image_size"] = list(size)
+    atomic_write_json(out, d)
+    return f"wrote {out} (p9 from {fmt})"
+
+
+def main(argv=None) -> int:
+    from reference.cli import _Parser
+    ap = _Parser(prog="python -m compare.interchange")
+    sub = ap.add_subparsers(dest="verb", required=True, parser_class=_Parser)
+    e = sub.add_parser("export", help="write a kbref calibration in a peer's format")
+    e.add_argument("calibration")
+    e.add_argument("--to", required=True, choices=FORMATS)
+    e.add_argument("--image-size", nargs=2, type=int, metavar=("W", "H"))
+    e.add_argument("out")
+    i = sub.add_parser("import", help="read a peer's fisheye camera into a kbref p9 model")
+    i.add_argument("file")
+    i.add_argument("--from", dest="fmt", required=True, choices=("opencv", "kalibr"))
+    i.add_argument("out")
+    a = ap.parse_args(argv)
+    try:
+        if a.verb == "export":
+            print(export(a.calibration, a.to, a.out, a.image_size))
+        else:
+            print(import_model(a.file, a.fmt, a.out))
+    except KbrefError as err:
+        print(f"interchange {a.verb}: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

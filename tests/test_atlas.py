@@ -1,0 +1,41 @@
+"""The behaviour atlas (compare/atlas.py): kbref never answers silently wrong, and what the atlas
+says of the peers is checked against kbref's mathematics in the same run."""
+import math
+
+import numpy as np
+import pytest
+
+from compare import atlas, opencv_fisheye as ocv
+from reference import forward, vectors
+
+
+@pytest.fixture(scope="module")
+def rows():
+    return atlas.atlas_rows()
+
+
+def test_kbref_answers_right_or_refuses(rows):
+    for tool, op, deg, outcome, detail, note in rows:
+        if tool.startswith("kbref"):
+            assert outcome in ("value", "error", "n/a"), (tool, op, deg, outcome, detail)
+    # beyond θmax (95°) and past r(θ)'s turning point kbref refuses with a reason
+    errs = [r for r in rows if r[0].startswith("kbref") and r[3] == "error"]
+    assert any("beyond the model's" in r[4] for r in errs) and any("stops increasing" in r[4] for r in errs)
+
+
+def test_opencv_fold_back_is_the_mirror_ray(rows):
+    # a ray at 120° (Z < 0) goes through OpenCV as if it were the ray at 60° in front (x = X/Z)
+    p, _ = vectors.lens_params(*atlas.LENS)
+    r120 = [r for r in rows if r[0].startswith("OpenCV fisheye (Python") and r[1] == "project" and r[2] == 120.0][0]
+    assert r120[3] == "fold-back"
+    uv = ocv.OpenCVFisheyePython.project_raw(p, atlas._ray(math.radians(120)))
+    mirror = forward.project_directions(np.array([math.radians(60)]), np.array([atlas.PHI + math.pi]), p)
+    assert np.abs(uv - mirror).max() < 1e-6
+
+
+def test_every_tool_gets_every_angle(rows):
+    tools = {r[0] for r in rows if "turning" not in r[0]}
+    assert len(tools) >= 5
+    for t in tools:
+        for op in ("project", "unproject"):
+            assert sorted(r[2] for r in rows if r[0] == t and r[1] == op) == sorted(atlas.THETAS_DEG)
