@@ -95,4 +95,6 @@ class Mrcal:
             d2.append(np.sum((mrcal.project(Xc, lensmodel, intr[0]) - v.image_points) ** 2, axis=1))
         rms = float(np.sqrt(np.mean(np.concatenate(d2))))
         return {"intrinsics": intr[0], "poses": poses, "rms_px": rms,
-                "rms_mrcal": float(stats.get("rms_reproj_error__pixels", np.nan)), "lensmodel": lensmodel}
+                "rms_mrcal": float(stats.get("rms_reproj_error__pixels", np.nan)), "lensmodel": lensmodel,
+                # mrcal marks the points its outlier rejection drops with a weight <= 0
+                "outliers": [int(i) for i in np.flatnonzero(obs_pt[:, 2] <= 0)]}

@@ -73,8 +73,9 @@ class OpenCVFisheyePython:
 
     @staticmethod
     def calibrate(object_points, image_points, image_size, recompute_extrinsic=True,
-                  max_iter=100, eps=1e-12):
-        """``cv2.fisheye.calibrate`` on per-view (N, 3) / (N, 2) arrays.
+                  max_iter=100, eps=1e-12, K0=None):
+        """``cv2.fisheye.calibrate`` on per-view (N, 3) / (N, 2) arrays; with ``K0`` (3×3) the
+        intrinsic guess is used (``CALIB_USE_INTRINSIC_GUESS``, D from zero), else OpenCV's own.
 
         Returns a dict: params (p9, gauge k1 = 1), rms_px (OpenCV's own figure), rvecs, tvecs,
         flags; or raises ``cv2.error`` as OpenCV does.
@@ -83,10 +84,15 @@ class OpenCVFisheyePython:
         flags = cv2.fisheye.CALIB_FIX_SKEW
         if recompute_extrinsic:
             flags |= cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC
+        K_init = None
+        if K0 is not None:
+            flags |= cv2.fisheye.CALIB_USE_INTRINSIC_GUESS
+            K_init, D_init = np.array(K0, float), np.zeros((4, 1))
         obj = [np.ascontiguousarray(o, np.float64).reshape(-1, 1, 3) for o in object_points]
         img = [np.ascontiguousarray(i, np.float64).reshape(-1, 1, 2) for i in image_points]
         crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, max_iter, eps)
-        rms, K, D, rvecs, tvecs = cv2.fisheye.calibrate(obj, img, tuple(image_size), None, None,
+        rms, K, D, rvecs, tvecs = cv2.fisheye.calibrate(obj, img, tuple(image_size), K_init,
+                                                        None if K_init is None else D_init,
                                                         flags=flags, criteria=crit)
         return {"params": opencv_fisheye_to_p9(K, D), "rms_opencv": float(rms),
                 "rvecs": [np.asarray(r).ravel() for r in rvecs],

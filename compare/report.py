@@ -94,6 +94,11 @@ def write(results: Path, timings: dict, summaries: dict, total_s: float, quick: 
                 "Command: `make tables` (part `synthetic`; `reference/synthetic.py`, `compare/fig6.py`).", ""]
         out += _include(results, "fig6.md")
         out += ["", "![Fig. 6](figures/fig6.png)", ""]
+    if "robustness" in timings:
+        out += ["## Robustness — hard initialisations and outliers (NOT IN PAPER)", "",
+                "Command: `make tables` (part `robustness`; `compare/robustness.py`, whose docstring says what each "
+                "tool is given).", ""]
+        out += _include(results, "robustness.md") + [""]
     if "atlas" in timings:
         out += ["## Behaviour atlas — what each tool does at the edges of the field", "",
                 "Command: `make tables` (part `atlas`; `compare/atlas.py`). `value` = right, `wrong` = a finite "

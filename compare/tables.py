@@ -54,6 +54,12 @@ def _realdata(results, quick, log):
     return realdata.write(results, log, quick)
 
 
+@part("robustness", "Robustness: hard initialisations and outliers, kbref against the peers")
+def _robustness(results, quick, log):
+    from compare import robustness
+    return robustness.write(results, log, quick)
+
+
 @part("atlas", "Behaviour atlas: projection and unprojection at the edges of the field")
 def _atlas(results, quick, log):
     from compare import atlas

@@ -32,7 +32,7 @@ from scipy.optimize import least_squares
 from . import centroid as C
 from . import delta8, forward, geometry, initialization, params as P
 from .errors import DegenerateError, InputError, KbrefError
-from .observations import Observations
+from .observations import Observations, View
 
 MODELS = ("p6", "p9", "p23", "delta8")
 STAGES = {"p6": ("p6",), "p9": ("p6", "p9"), "p23": ("p6", "p9", "p23"), "delta8": ("delta8",)}
@@ -154,9 +154,11 @@ def predict(spec: ModelSpec, v, poses, prob: Problem, jacobians: bool = False):
         return np.split(m, prob._split)
     m, dX, dp = spec.project_jac(Xc, v, jacobians=True)
     # ∂(R X)/∂w per view (geometry.drotated_dw), evaluated for all points at once
-    Ms = np.array([_drot_factor(w) for w, _ in poses])
-    dXc_dw = -np.einsum("nij,njk,nkl->nil", Rs[idx], geometry.skew(Xt), Ms[idx])
-    dpose = np.concatenate([np.einsum("nij,njk->nik", dX, dXc_dw), dX], -1)
+    # R [X]× M = [R X]× (R M): per point the cross product of R X with the columns of R M
+    RM = np.einsum("vij,vjk->vik", Rs, np.array([_drot_factor(w) for w, _ in poses]))[idx]
+    Xr = Xc - ts[idx]
+    dXc_dw = -np.cross(Xr[:, None, :], np.swapaxes(RM, 1, 2)).swapaxes(1, 2)
+    dpose = np.concatenate([dX @ dXc_dw, dX], -1)
     if prob.radius is not None:
         c, dc = C.green_centroid(m.reshape(N, prob.K, 2), D, jacobian=True)
         # chain rule through the centroid: (N, 2, K·2) @ (N, K·2, ·) (a batched matmul; einsum is slower)
@@ -431,6 +433,7 @@ class Calibration:
     wall_s: float
     stages: list
     warnings: list = field(default_factory=list)
+    outliers: list = field(default_factory=list)     # rejected points (reject_outliers), else empty
 
     @classmethod
     def from_json(cls, d: dict) -> "Calibration":
@@ -440,7 +443,8 @@ class Calibration:
         missing = [n for n in names if n not in d]
         if missing:
             raise InputError(f"calibration result: missing field(s) {missing}")
-        return cls(**{n: d[n] for n in names}, warnings=list(d.get("warnings", [])))
+        return cls(**{n: d[n] for n in names}, warnings=list(d.get("warnings", [])),
+                   outliers=list(d.get("outliers", [])))
 
     def to_json(self) -> dict:
         return {"model": self.model, "params": self.params, "theta_max": self.theta_max,
@@ -448,7 +452,7 @@ class Calibration:
                 "poses": self.poses, "centroid_correction": self.centroid_correction,
                 "iterations": self.iterations, "termination": self.termination,
                 "converged": self.converged, "wall_s": self.wall_s, "stages": self.stages,
-                "warnings": self.warnings}
+                "warnings": self.warnings, "outliers": self.outliers}
 
 
 def problem_from(obs: Observations, centroid_correction: bool, boundary_samples: int = BOUNDARY_SAMPLES) -> Problem:
@@ -499,6 +503,62 @@ def initial_parameters(obs: Observations):
     p0, tmax = initialization.initial_internal(obs)
     poses = [initialization.initial_pose(v, p0, tmax) for v in obs.views]
     return p0, tmax, poses
+
+
+RAYLEIGH_MEDIAN = float(np.sqrt(2 * np.log(2)))   # median of |d| / σ for 2-D Gaussian residuals
+
+
+def residual_norms(cal: "Calibration", obs: Observations) -> list:
+    """Per view, |m − m̂| (px) of every point of ``obs`` under the calibration's camera and poses
+    (views matched by id). NOT IN PAPER."""
+    spec = delta8_spec() if cal.model == "delta8" else kb_spec(cal.model)
+    names = delta8.NAMES if cal.model == "delta8" else P.NAMES
+    v = np.array([cal.params[n] for n in names], float)
+    by_id = {d["id"]: (np.array(d["rotation_vector"]), np.array(d["translation"])) for d in cal.poses}
+    prob = problem_from(obs, cal.centroid_correction)
+    pred = predict(spec, v, [by_id[vw.id] for vw in obs.views], prob)
+    return [np.linalg.norm(pm - vw.image_points, axis=1) for pm, vw in zip(pred, obs.views)]
+
+
+def calibrate_robust(obs: Observations, model: str, threshold: float = 5.0, rounds: int = 5, **kw) -> "Calibration":
+    """``calibrate`` with outlier rejection: fit, estimate the noise σ̂ = median|d| / √(2 ln 2)
+    (the median of a 2-D Gaussian residual's length), drop every point with |d| > threshold·σ̂,
+    and fit again from Step 1 without them, until the rejected set stops changing. Every point
+    is re-tested against each new fit, so a point rejected early can come back.
+
+    NOT IN PAPER (the paper fits all points, as ``calibrate`` does by default). Off unless asked
+    for (``kbref calibrate --reject-outliers K``).
+    """
+    if not (np.isfinite(threshold) and threshold > 0):
+        raise InputError(f"reject_outliers: threshold must be a positive number of σ, got {threshold!r}")
+    cal = calibrate(obs, model, **kw)
+    rejected: set = set()
+    sigma = float("nan")
+    for _ in range(rounds):
+        d = residual_norms(cal, obs)
+        kept_d = np.concatenate([dv[[i for i in range(len(dv)) if (vw.id, i) not in rejected]]
+                                 for dv, vw in zip(d, obs.views)])
+        sigma = float(np.median(kept_d)) / RAYLEIGH_MEDIAN
+        new = {(vw.id, i) for dv, vw in zip(d, obs.views) for i in np.flatnonzero(dv > threshold * sigma)}
+        if new == rejected:
+            break
+        rejected = new
+        views = []
+        for vw in obs.views:
+            keep = np.array([(vw.id, i) not in rejected for i in range(len(vw.image_points))])
+            if keep.sum():
+                views.append(View(vw.id, vw.object_points[keep], vw.image_points[keep],
+                                  None if vw.normals is None else vw.normals[keep]))
+        cal = calibrate(Observations(obs.name, obs.image_size, obs.target_type, obs.circle_radius,
+                                     obs.nominal, views, obs.held_out), model, **kw)
+    d = residual_norms(cal, obs.subset([p["id"] for p in cal.poses]))
+    by_view = dict(zip([p["id"] for p in cal.poses], d))
+    cal.outliers = [{"view": vid, "index": int(i), "residual_px": float(by_view[vid][i])}
+                    for vid, i in sorted(rejected, key=lambda x: (str(x[0]), x[1])) if vid in by_view]
+    if rejected:
+        cal.warnings.append(f"outlier rejection: {len(rejected)} of {obs.n_points} points rejected "
+                            f"(|d| > {threshold:g}·σ̂, σ̂ = {sigma:.4f} px); rms_px is over the rest")
+    return cal
 
 
 def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | None = None,

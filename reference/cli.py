@@ -89,7 +89,11 @@ def cmd_calibrate(a) -> int:
         cc = False
     log = (lambda s: print(s, file=sys.stderr)) if a.verbose else None
     try:
-        cal = calibration.calibrate(obs, a.model, centroid_correction=cc, progress=log, max_nfev=a.max_nfev)
+        if a.reject_outliers is not None:
+            cal = calibration.calibrate_robust(obs, a.model, a.reject_outliers, centroid_correction=cc,
+                                               progress=log, max_nfev=a.max_nfev)
+        else:
+            cal = calibration.calibrate(obs, a.model, centroid_correction=cc, progress=log, max_nfev=a.max_nfev)
     except KbrefError as e:
         raise KbrefError(f"{a.observations}: {e}") from None
     for w in cal.warnings:
@@ -145,6 +149,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", help="RESULT.json (written atomically); default stdout")
     sp.add_argument("--max-nfev", type=int, default=None, help="evaluation limit per stage")
     sp.add_argument("--verbose", action="store_true", help="one line per stage on stderr")
+    sp.add_argument("--reject-outliers", type=float, metavar="K", default=None,
+                    help="drop points beyond K robust sigmas and refit (NOT IN PAPER; off by default)")
     sp.set_defaults(func=cmd_calibrate)
 
     sp = sub.add_parser("check", help="check another implementation's outputs against a conformance file")

@@ -110,6 +110,12 @@ BAD_CASES = [
     (("calibrate", BAD / "obs_truncated.json", "--model", "p9"), "not valid JSON"),
     (("calibrate", BAD / "obs_wrong_format.json", "--model", "p9"), "field 'format'"),
     (("calibrate", BAD / "obs_ok.json", "--model", "p12"), "invalid choice"),
+    (("calibrate", BAD / "obs_ok.json", "--model", "p9", "--reject-outliers", "-2"), "threshold must be a positive"),
+    (("backproject", BAD / "model_non_monotonic.json", OK_PIX), "stops increasing"),
+    (("backproject", BAD / "model_truncated.json", OK_PIX), "not valid JSON"),
+    (("check", BAD / "model_truncated.json", OK_PIX), "not valid JSON"),
+    (("check", CONFORMANCE / "fisheye180_p9.json", BAD / "output_nan.csv"), "nan is not finite"),
+    (("check", CONFORMANCE / "fisheye180_p9.json", BAD / "output_half_unsupported.csv"), "'unsupported' is not a number"),
 ]
 
 
