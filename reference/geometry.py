@@ -14,6 +14,8 @@ from .errors import DegenerateError
 def skew(v):
     """[v]× for v (..., 3) → (..., 3, 3). NOT IN PAPER (helper)."""
     v = np.asarray(v, float)
+    if v.shape == (3,):                       # the common single-vector case, without np.stack
+        return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
     z = np.zeros(v.shape[:-1])
     return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
                      np.stack([v[..., 2], z, -v[..., 0]], -1),

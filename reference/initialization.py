@@ -80,7 +80,7 @@ def plane_frame(X, where: str = "view"):
     return Rp, c, xy[:, :2]
 
 
-def initial_pose(view: View, p: P.Params, theta_max: float):
+def initial_pose(view: View, p: P.Params, theta_max: float, refine: bool = True):
     """Steps 2–3 for one view: the homography on the sphere, then R_j, t_j.
 
     Returns (w (3,) rotation vector, t (3,)).
@@ -92,6 +92,8 @@ def initial_pose(view: View, p: P.Params, theta_max: float):
     Deviations from the paper: NOT IN PAPER — a non-planar target (e.g. Heikkilä's two
     orthogonal planes) is initialised by a DLT on the sphere (``geometry.dlt_sphere``) instead
     of a homography; the sign λ is chosen so that the target lies along the observed rays.
+    ``refine=False`` stops after the linear estimate (item 3), for quick look-ups such as
+    identifying control points (``synthetic.identify_circles``).
     """
     xs = sphere_points(p, theta_max, view.image_points)
     frame = plane_frame(view.object_points, f"view {view.id!r}")
@@ -104,7 +106,8 @@ def initial_pose(view: View, p: P.Params, theta_max: float):
     Rp, tp, xy = frame
     geometry.check_not_collinear(xy, f"view {view.id!r}")
     H = geometry.homography_sphere_linear(xy, xs)
-    H = geometry.refine_homography(H, xy, xs)
+    if refine:
+        H = geometry.refine_homography(H, xy, xs)
     R, t = geometry.pose_from_homography(H, xy, xs)
     # compose with the plane frame: X_c = R (Rpᵀ (X − tp)) + t
     R_full = R @ Rp.T

@@ -323,7 +323,7 @@ def identify_circles(det, X, marks, clicks, p_nominal, theta_max: float, passes:
         return np.zeros(0, int), np.zeros(0, int)
     di, gi = snap, np.asarray(marks)
     for _ in range(passes):
-        w, t = initialization.initial_pose(View("identify", X[gi], det[di]), p_nominal, theta_max)
+        w, t = initialization.initial_pose(View("identify", X[gi], det[di]), p_nominal, theta_max, refine=False)
         Xc = X @ geometry.rotation_matrix(w).T + t
         pred = forward.project(Xc, p_nominal)
         pred[forward.directions(Xc)[0] >= theta_max] = np.nan
