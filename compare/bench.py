@@ -76,12 +76,36 @@ def main(argv=None) -> int:
     run("backward", "cv2.fisheye.undistortPoints (KB4)", lambda: cv2.fisheye.undistortPoints(m9cv, K, D))
     run("backward", "mrcal.unproject (OPENCV4)", lambda: mrcal.unproject(mm, *lens_cv4))
 
+    # whole calibrations on the same real data (JY left, 34 views × 48 corners, p9 ≡ KB4): the
+    # rate is observed points per second of wall time, from each tool's own start
+    from reference import calibration, observations
+    from compare.opencv_fisheye import OpenCVFisheyePython
+    from compare.mrcal_models import Mrcal
+    obs = observations.load(Path(__file__).resolve().parents[1] / "fixtures" / "observations" / "opencv-jy-left.json")
+    seed = calibration.calibrate(obs, "p9", centroid_correction=False)
+    poses = [(np.array(d["rotation_vector"]), np.array(d["translation"])) for d in seed.poses]
+    intr8 = np.zeros(12)
+    intr8[:4] = [obs.nominal.focal_length_px, obs.nominal.focal_length_px, (obs.image_size[0] - 1) / 2,
+                 (obs.image_size[1] - 1) / 2]
+
+    def run_cal(impl, fn, repeat=max(1, a.repeat - 1)):
+        t = _best(fn, repeat)
+        rows.append({"operation": "calibrate", "implementation": impl, "points": obs.n_points, "seconds": t,
+                     "points_per_second": obs.n_points / t})
+        print(f"  {'calibrate':<20} {impl:<38} {t:8.3f} s", flush=True)
+    run_cal("kbref p9 (Steps 1-4)", lambda: calibration.calibrate(obs, "p9", centroid_correction=False))
+    run_cal("cv2.fisheye.calibrate (KB4)", lambda: OpenCVFisheyePython.calibrate(
+        [v.object_points for v in obs.views], [v.image_points for v in obs.views], obs.image_size))
+    run_cal("mrcal.optimize (OPENCV8, kbref poses)", lambda: Mrcal.calibrate(obs, "LENSMODEL_OPENCV8", intr8, poses))
+
     rate = {(r["operation"], r["implementation"]): r["points_per_second"] for r in rows}
     ratios = [
         ("kbref p9 forward / cv2.fisheye.projectPoints", rate["forward", "kbref p9"] / rate["forward", "cv2.fisheye.projectPoints (KB4)"], "> 1"),
         ("kbref p23 forward / mrcal.project", rate["forward", "kbref p23"] / rate["forward", "mrcal.project (OPENCV4)"], ">= 1/3"),
         ("kbref p23 Taylor backward / mrcal.unproject", rate["backward", "kbref p23 Taylor (Eq. 16)"] / rate["backward", "mrcal.unproject (OPENCV4)"], "> 1"),
         ("kbref p9 backward / cv2.fisheye.undistortPoints", rate["backward", "kbref p9 (exact: no asymmetric part)"] / rate["backward", "cv2.fisheye.undistortPoints (KB4)"], "(info)"),
+        ("kbref p9 calibrate / cv2.fisheye.calibrate", rate["calibrate", "kbref p9 (Steps 1-4)"] / rate["calibrate", "cv2.fisheye.calibrate (KB4)"], "(info)"),
+        ("kbref p9 calibrate / mrcal.optimize OPENCV8", rate["calibrate", "kbref p9 (Steps 1-4)"] / rate["calibrate", "mrcal.optimize (OPENCV8, kbref poses)"], "(info)"),
     ]
     print("\nratios (speed of kbref / speed of peer; aim in the last column)")
     for name, r, aim in ratios:

@@ -27,7 +27,7 @@ import numpy as np
 
 from reference import backward, delta8, forward, params as P, radial
 from reference.errors import InputError, KbrefError
-from reference.io import atomic_write_json, atomic_write_text, load_json
+from reference.io import atomic_write_json, atomic_write_text, load_json, read_text
 
 from . import conversions
 
@@ -270,14 +270,7 @@ def _yaml_list(text, key, n, path):
 def read_kalibr(path, camera: str = "cam0"):
     """(p9 Params, image size) from a Kalibr camchain YAML (``pinhole`` + ``equidistant``)."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except OSError as e:
-        raise InputError(f"{path}: cannot read ({e.strerror})") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a text (YAML) file") from None
+    text = read_text(path, "Kalibr camchain YAML")
     block = re.search(rf"^{camera}\s*:\s*\n((?:[ \t]+.*\n?)*)", text, re.M)
     if not block:
         raise InputError(f"{path}: no camera {camera!r} in the camchain")

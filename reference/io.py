@@ -44,15 +44,21 @@ def _reject_constant(token):
     raise ValueError(f"non-standard JSON constant {token}")
 
 
-def load_json(path, what: str = "JSON file"):
-    """Read a JSON file; NaN/Infinity literals are rejected (they are not JSON)."""
+def read_text(path, what: str = "file") -> str:
+    """A text file's contents, or InputError naming the file ("no such file", "cannot read")."""
     path = Path(path)
     try:
-        text = path.read_text()
+        return path.read_text()
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
     except (OSError, UnicodeDecodeError) as e:
         raise InputError(f"{path}: cannot read {what}: {e}") from None
+
+
+def load_json(path, what: str = "JSON file"):
+    """Read a JSON file; NaN/Infinity literals are rejected (they are not JSON)."""
+    path = Path(path)
+    text = read_text(path, what)
     try:
         return json.loads(text, parse_constant=_reject_constant)
     except ValueError as e:

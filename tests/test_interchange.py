@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from compare import interchange
-from reference import delta8, forward, params as P
+from reference import delta8, forward, params as P, radial
 from tests.conftest import CONFORMANCE, ROOT
 
 SIZE = ["1280", "960"]
@@ -87,11 +87,15 @@ def test_mrcal_fitted_export_states_its_error_truthfully(tmp_path):
     uu, vv = np.meshgrid(np.arange(4, 1280, 16.0), np.arange(4, 960, 16.0))
     uv = np.stack([uu.ravel(), vv.ravel()], -1)
     x_d = forward.affine_inverse(uv, p)
-    from reference import radial
     uv = uv[np.hypot(*x_d.T) < 0.98 * radial.r_of_theta(tm, p.k)]      # the region the note states
     th, ph = backward.backproject(uv, p, tm, exact=True)
     e = np.hypot(*(mrcal.project(backward.ray(th, ph), *m.intrinsics()) - uv).T)
     assert float(stated.group(2)) < 0.05                    # useful: well below a typical calibration RMS
+    # and the conformance points (inside the fitted region) reproject within the stated maximum
+    exp = np.array(case["pixels"])
+    inside = np.hypot(*forward.affine_inverse(exp, p).T) < 0.98 * radial.r_of_theta(tm, p.k)
+    ec = np.hypot(*(mrcal.project(X[inside], *m.intrinsics()) - exp[inside]).T)
+    assert inside.sum() > 300 and ec.max() < 2 * float(stated.group(1)) + 1e-3
     assert np.sqrt(np.mean(e ** 2)) < 2 * float(stated.group(2)) + 1e-3
     assert e.max() < 2 * float(stated.group(1)) + 1e-3
 
