@@ -98,3 +98,49 @@ class Mrcal:
                 "rms_mrcal": float(stats.get("rms_reproj_error__pixels", np.nan)), "lensmodel": lensmodel,
                 # mrcal marks the points its outlier rejection drops with a weight <= 0
                 "outliers": [int(i) for i in np.flatnonzero(obs_pt[:, 2] <= 0)]}
+
+
+def calibrate_board(obs, grid, spacing: float, lensmodel: str, intrinsics0, poses0,
+                    regularization: bool = True, outlier_rejection: bool = False):
+    """Calibrate from a planar grid target with mrcal's *board* observations (its natural form
+    for chessboards, and the one its outlier rejection works on: mrcal marks outliers by a
+    weight < 0 in ``observations_board``). ``obs`` views hold points of the ``grid`` = (nx, ny)
+    target centred at the origin (``reference.synthetic.grid_target``); missing points get
+    weight −1. ``poses0`` = [(w, t)] target → camera. Returns intrinsics, frames (rt board →
+    camera, board corner (0, 0) at the origin) and the indices (view, point) mrcal rejected."""
+    mrcal = _mrcal()
+    nx, ny = grid
+    offset = np.array([(nx - 1) / 2 * spacing, (ny - 1) / 2 * spacing, 0.0])
+    board = np.zeros((len(obs.views), ny, nx, 3))
+    board[..., 2] = -1.0
+    where = []
+    for f, v in enumerate(obs.views):
+        ij = np.rint((v.object_points[:, :2] + offset[:2]) / spacing).astype(int)
+        if np.any(ij < 0) or np.any(ij[:, 0] >= nx) or np.any(ij[:, 1] >= ny):
+            raise InputError(f"view {v.id!r}: points outside the {nx}x{ny} grid")
+        board[f, ij[:, 1], ij[:, 0], :2] = v.image_points
+        board[f, ij[:, 1], ij[:, 0], 2] = 1.0
+        where.append(ij)
+    frames = []
+    for w, t in poses0:
+        R = mrcal.R_from_r(np.asarray(w, float))
+        frames.append(np.concatenate([w, np.asarray(t, float) - R @ offset]))
+    frames = np.array(frames)
+    intr = np.array(intrinsics0, float)[None, :].copy()
+    idx = np.array([[f, 0, -1] for f in range(len(obs.views))], np.int32)
+    try:
+        mrcal.optimize(intr, np.zeros((0, 6)), frames, None, board, idx, None, None, lensmodel,
+                       imagersizes=np.array([obs.image_size], np.int32),
+                       calibration_object_spacing=spacing,
+                       do_optimize_intrinsics_core=True, do_optimize_intrinsics_distortions=True,
+                       do_optimize_extrinsics=False, do_optimize_frames=True, do_optimize_calobject_warp=False,
+                       do_apply_outlier_rejection=outlier_rejection,
+                       do_apply_regularization=regularization, verbose=False)
+    except Exception as e:  # noqa: BLE001 - mrcal raises plain exceptions; reported as a row
+        raise InputError(f"mrcal.optimize (board) failed: {e}") from None
+    rejected = [(v.id, k) for f, (v, ij) in enumerate(zip(obs.views, where))
+                for k, (i, j) in enumerate(ij) if board[f, j, i, 2] < 0]
+    # the camera-frame points of every view, in the order of the view's points
+    Xc = [mrcal.transform_point_rt(frames[f], v.object_points + offset) for f, v in enumerate(obs.views)]
+    return {"intrinsics": intr[0], "frames": frames, "camera_points": Xc, "rejected": rejected,
+            "lensmodel": lensmodel}

@@ -19,7 +19,8 @@ converges to the tool's own minimum from the unperturbed start on the same data 
 
 ``results/outliers.csv`` — 3 % of the synthetic fisheye's points moved by 5–30 px in random
 directions: each tool plain, and with outlier handling where it has one (kbref
-``calibrate_robust``, mrcal's ``do_apply_outlier_rejection``; OpenCV has none). Reported: RMS
+``calibrate_robust``, mrcal's ``do_apply_outlier_rejection`` on board observations, the form
+its rejection works on; OpenCV has none). Reported: RMS
 over the clean points, the largest error of the fitted camera over the image against the
 truth, and how many of the injected points were rejected.
 """
@@ -42,12 +43,15 @@ LENS = ("fisheye180", "p9")
 OUTLIER_FRACTION = 0.03
 
 
+GRID, SPACING = (10, 8), 0.04
+
+
 def synthetic_fisheye(seed=5, noise=0.1):
     p, tm = vectors.lens_params(*LENS)
     W, H = int(round(2 * p.u0 + 1)), int(round(2 * p.v0 + 1))
     nom = Nominal("equidistance", float(p.mu * p.k[0]), float(np.degrees(tm)))
     obs = synthetic_observations(lambda X: forward.project(X, p), tm * 0.95, (W, H), nom, n_views=8,
-                                 grid=(10, 8), spacing=0.04, distance=0.4, seed=seed, noise_px=noise,
+                                 grid=GRID, spacing=SPACING, distance=0.4, seed=seed, noise_px=noise,
                                  name="synthetic-fisheye180")
     return obs, p, tm
 
@@ -240,7 +244,9 @@ def outlier_rows(log=print):
         msg = (m.group(0) if m else str(e).strip().splitlines()[-1])[:90]
         rows.append((f"OpenCV fisheye + RECOMPUTE_EXTRINSIC: {type(e).__name__} {msg}", float("nan"), float("nan"),
                      0, 0, n_bad))
-    # mrcal from kbref's p9 seed on the same data (mrcal has no initialisation for point data)
+    # mrcal from kbref's p9 seed on the same data (mrcal has no initialisation of its own here),
+    # with board observations: its outlier rejection works on those
+    from .mrcal_models import calibrate_board
     from .peers import splined_seed
     for label, data, rej in (("reference: mrcal SPLINED_STEREOGRAPHIC on the data without outliers", obs, False),
                              ("mrcal SPLINED_STEREOGRAPHIC", dirty, False),
@@ -249,13 +255,10 @@ def outlier_rows(log=print):
         poses = [(np.array(d["rotation_vector"]), np.array(d["translation"])) for d in seed.poses]
         lens, intr0 = splined_seed(data, seed)
         try:
-            r = Mrcal.calibrate(data, lens, intr0, poses, regularization=True, outlier_rejection=rej)
-            pred = [mrcal.project(mrcal.transform_point_rt(np.concatenate(ps), v.object_points), lens, r["intrinsics"])
-                    for v, ps in zip(dirty.views, r["poses"])]
+            r = calibrate_board(data, GRID, SPACING, lens, intr0, poses, outlier_rejection=rej)
+            pred = [mrcal.project(Xc, lens, r["intrinsics"]) for Xc in r["camera_points"]]
             fe = _field_error(lambda X: mrcal.project(X, lens, r["intrinsics"]), p, tm, obs.image_size)
-            offsets = np.cumsum([0] + [len(v.image_points) for v in data.views])
-            flagged = {(data.views[int(np.searchsorted(offsets, i, "right") - 1)].id,
-                        int(i - offsets[int(np.searchsorted(offsets, i, "right") - 1)])) for i in r["outliers"]}
+            flagged = set(r["rejected"])
             rows.append((label, clean_rms(pred), fe, len(flagged), len(flagged & bad), n_bad))
         except Exception as e:                # noqa: BLE001
             rows.append((f"{label}: {type(e).__name__}", float("nan"), float("nan"), 0, 0, n_bad))
@@ -303,6 +306,9 @@ def markdown(irows, orows) -> str:
         f"({sum(r[5] for r in pert if r[2] == t)}/{sum(1 for r in pert if r[2] == t)})" for t in tools), "",
         f"Outliers: {100 * OUTLIER_FRACTION:.0f} % of the synthetic fisheye's points moved by 5–30 px "
         "(`results/outliers.csv`):", "",
+        "Compare each tool with its own reference row (the same tool on the data without outliers): mrcal's "
+        "splined model is free wherever no point falls, so its largest error over the data's θ range is large "
+        "even without outliers.", "",
         "| tool | RMS over the clean points | largest error vs truth (within the data's θ range) | rejected (injected found / injected) |",
         "|---|---|---|---|"]
     for a, b, c, d, e, f in orows:
