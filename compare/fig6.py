@@ -347,20 +347,10 @@ def without_correction(log=print):
 
 
 def field_error(est, truth, n: int = 41) -> float:
-    """Largest pixel distance, over a grid of the image's pixels, between where the truth and the
-    estimate project the same rays (the truth's exact back-projection of the pixels), after the
-    best-fitting rotation between the two camera frames (as mrcal's projection_diff does)."""
-    from scipy.optimize import least_squares
-    W, H = IMAGE_SIZE
-    u, v = np.meshgrid(np.linspace(0, W - 1, n), np.linspace(0, H - 1, n))
-    uv = np.column_stack([u.ravel(), v.ravel()])
-    th, ph = backward.backproject(uv, truth, _S["theta_range"], exact=True)
-    rays = backward.ray(th, ph)
-
-    def resid(w):
-        return (forward.project(rays @ geometry.rotation_matrix(w).T, est) - uv).ravel()
-    sol = least_squares(resid, np.zeros(3), method="lm")
-    return float(np.max(np.hypot(*resid(sol.x).reshape(-1, 2).T)))
+    """Largest error of the estimated camera against the truth over the whole image
+    (``compare.peers.field_error``; every pixel of the 640×480 image is inside the truth's field)."""
+    from compare import peers
+    return peers.field_error(lambda Xc: forward.project(Xc, est), truth, _S["theta_range"] * 0.999, IMAGE_SIZE, n)
 
 
 def sweep(noise_levels, trials, log=print, n_jobs=None):

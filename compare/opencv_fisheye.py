@@ -42,16 +42,12 @@ class OpenCVFisheyePython:
 
     supports = staticmethod(_supports)
 
-    @staticmethod
-    def project(p: P.Params, X) -> np.ndarray:
-        import cv2
+    @classmethod
+    def project(cls, p: P.Params, X) -> np.ndarray:
         ok, why = _supports(p, X)
         if not ok:
             raise InputError(f"cv::fisheye cannot represent this: {why}")
-        K, D = p9_to_opencv_fisheye(p)
-        X = np.ascontiguousarray(np.asarray(X, float).reshape(-1, 1, 3))
-        uv, _ = cv2.fisheye.projectPoints(X, np.zeros(3), np.zeros(3), K, D)
-        return uv.reshape(-1, 2)
+        return cls.project_raw(p, X)
 
     @staticmethod
     def project_raw(p: P.Params, X) -> np.ndarray:

@@ -242,3 +242,25 @@ def data_theta_max(cal, obs: Observations) -> float:
         Xc = v.object_points @ R.T + np.array(pose["translation"])
         th.append(fw.directions(Xc)[0])
     return float(min(np.concatenate(th).max(), cal.theta_max or np.pi))
+
+
+def field_error(project_est, p_true: P.Params, theta_limit: float, image_size, n: int = 41) -> float:
+    """Largest pixel distance, over an n × n grid of the image's pixels inside r(θ_limit), between
+    a pixel and where the fitted camera ``project_est`` (camera-frame points → pixels) projects
+    the ray the true camera ``p_true`` back-projects from it (exact inverse), after the
+    best-fitting rotation between the two camera frames (as mrcal's projection_diff does).
+    NOT IN PAPER."""
+    from scipy.optimize import least_squares
+    from reference import backward, radial
+    W, H = image_size
+    u, v = np.meshgrid(np.linspace(0, W - 1, n), np.linspace(0, H - 1, n))
+    uv = np.column_stack([u.ravel(), v.ravel()])
+    x_d = forward.affine_inverse(uv, p_true)
+    uv = uv[np.hypot(*x_d.T) < radial.r_of_theta(theta_limit, p_true.k)]
+    th, ph = backward.backproject(uv, p_true, theta_limit, exact=True)
+    rays = backward.ray(th, ph)
+
+    def resid(w):
+        return (project_est(rays @ geometry.rotation_matrix(w).T) - uv).ravel()
+    sol = least_squares(resid, np.zeros(3), method="lm")
+    return float(np.max(np.hypot(*resid(sol.x).reshape(-1, 2).T)))

@@ -169,21 +169,9 @@ def init_rows(log=print):
 
 
 def _field_error(project_est, p_true, tm, image_size, n=31):
-    """Largest pixel error of a fitted camera against the truth over the image, within the field
-    the data cover (θ ≤ ``tm``), after the best rotation between the two camera frames."""
-    from scipy.optimize import least_squares
-    W, H = image_size
-    u, v = np.meshgrid(np.linspace(0, W - 1, n), np.linspace(0, H - 1, n))
-    uv = np.column_stack([u.ravel(), v.ravel()])
-    x_d = forward.affine_inverse(uv, p_true)
-    uv = uv[np.hypot(*x_d.T) < radial.r_of_theta(tm, p_true.k)]
-    th, ph = backward.backproject(uv, p_true, tm, exact=True)
-    rays = backward.ray(th, ph)
-
-    def resid(w):
-        return (project_est(rays @ geometry.rotation_matrix(w).T) - uv).ravel()
-    sol = least_squares(resid, np.zeros(3), method="lm")
-    return float(np.max(np.hypot(*resid(sol.x).reshape(-1, 2).T)))
+    """Largest error of a fitted camera against the truth within the data's θ range."""
+    from .peers import field_error
+    return field_error(project_est, p_true, tm, image_size, n)
 
 
 def inject_outliers(obs, fraction: float, seed: int = 3):
