@@ -2,8 +2,8 @@
 
 NOT IN PAPER. For one fisheye lens (a p9 model) and each tool — kbref (p9 and its p23 form),
 OpenCV's fisheye model (the Python wheel and the C++ library, through the exact p9 → KB4
-conversion), mrcal's SPLINED_STEREOGRAPHIC (fitted to the lens, ``interchange.mrcal_fit``)
-and mrcal's pure STEREOGRAPHIC core — a ray at θ = 0, 60, 89.9, 90, 120, 180, 190° (φ = 30°)
+conversion), mrcal's SPLINED_STEREOGRAPHIC (fitted to the lens, ``interchange.mrcal_fit``),
+mrcal's pinhole-based OPENCV4 (checked against kbref's δ8) and its pure STEREOGRAPHIC core — a ray at θ = 0, 60, 89.9, 90, 120, 180, 190° (φ = 30°)
 is projected, and the lens's pixel of that θ is unprojected. Each outcome is classified:
 
 - ``value``: finite and right (projection within 1e-6 px of the lens's pixel, unprojection
@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, forward, params as P, radial, vectors
+from reference import backward, delta8, forward, params as P, radial, vectors
 from reference.io import atomic_write_text
 
 THETAS_DEG = (0.0, 60.0, 89.9, 90.0, 120.0, 180.0, 190.0)
@@ -59,7 +59,9 @@ def _classify_projection(uv, truth, tol):
     uv = np.asarray(uv, float).reshape(-1)
     if not np.all(np.isfinite(uv)):
         return "nan", ""
-    if truth is not None and np.all(np.isfinite(truth)) and np.abs(uv - truth.reshape(-1)).max() < tol:
+    # absolute tolerance, relative for far-out pixels (a pinhole at 89.9° lands ~1e13 px out)
+    if truth is not None and np.all(np.isfinite(truth)) and \
+            np.abs(uv - truth.reshape(-1)).max() < max(tol, 1e-12 * np.abs(truth).max()):
         return "value", f"{uv[0]:.3f} {uv[1]:.3f}"
     return "wrong", f"{uv[0]:.3f} {uv[1]:.3f}"
 
@@ -112,6 +114,11 @@ def tools(p, tm, image_size):
                 max(0.05, 2 * emax), 1e-4))
     f = p.mu * p.k[0]
     stereo = np.array([f / 2, f / 2, p.u0, p.v0])        # r = 2·(f/2)·tan(θ/2): ≈ fθ/2 near the axis
+    # mrcal's pinhole-based OPENCV4 with kbref's δ8 as the independent truth (a different lens)
+    d8 = np.array([f, f, p.u0, p.v0, -0.05, 0.002, 1e-4, -1e-4])
+    out.append(("mrcal OPENCV4 (a different lens: δ8, pinhole-based)",
+                lambda X: Mrcal.project("LENSMODEL_OPENCV4", d8, X),
+                lambda q: Mrcal.unproject("LENSMODEL_OPENCV4", d8, q).reshape(-1), "delta8", d8))
     out.append(("mrcal STEREOGRAPHIC (a different lens: r = f tan(θ/2))",
                 lambda X: Mrcal.project("LENSMODEL_STEREOGRAPHIC", stereo, X),
                 lambda q: Mrcal.unproject("LENSMODEL_STEREOGRAPHIC", stereo, q).reshape(-1), None, None))
@@ -124,11 +131,18 @@ def atlas_rows():
     rows = []
     ts_lens = radial.stationary_theta(p.k)
     for name, proj, unproj, tol_px, tol_rad in tools(p, tm, (W, H)):
+        pinhole = tol_px == "delta8"
+        d8 = tol_rad if pinhole else None
+        if pinhole:
+            tol_px, tol_rad = 1e-6, 1e-9
         stereo = tol_px is None
         for deg in THETAS_DEG:
             th = math.radians(deg)
             truth = None
-            if stereo:
+            if pinhole:
+                # δ8 (reference.delta8) is defined for Z > 0 only: beyond 90° a pinhole has no pixel
+                truth = delta8.project(_ray(th), d8) if deg < 90 else None
+            elif stereo:
                 fs = p.mu * p.k[0] / 2
                 r = 2 * fs * math.tan(th / 2) if deg < 180 else float("inf")
                 truth = np.array([p.u0 + r * math.cos(PHI), p.v0 + r * math.sin(PHI)]) if math.isfinite(r) else None
@@ -139,7 +153,14 @@ def atlas_rows():
                 outcome, detail = "error", err
             else:
                 outcome, detail = _classify_projection(uv, truth, tol_px if not stereo else 1e-6)
-                if outcome == "wrong" and not stereo:
+                if outcome == "wrong" and pinhole:
+                    if truth is None and deg > 90:
+                        mirror = delta8.project(-_ray(th), d8)
+                        outcome = "fold-back" if np.abs(np.asarray(uv).reshape(-1) - mirror.reshape(-1)).max() < 1e-6 \
+                            else "extrapolated"
+                    elif truth is None:
+                        outcome = "extrapolated"
+                elif outcome == "wrong" and not stereo:
                     back = _theta_of_pixel(p, uv)
                     detail += f" (the lens's pixel of θ = {math.degrees(back):.2f}°)"
                     if truth is None and deg > 90 and abs(back - (math.pi - th)) < 1e-6:
@@ -147,14 +168,18 @@ def atlas_rows():
                     elif truth is None:
                         outcome = "extrapolated"       # a pixel for a ray the lens does not see
             rows.append((name, "project", deg, outcome, detail,
-                         "" if truth is not None else f"beyond the lens's θmax = {math.degrees(tm):.0f}°"))
+                         "" if truth is not None else ("a pinhole model has no pixel at θ ≥ 90°" if pinhole
+                                                       else f"beyond the lens's θmax = {math.degrees(tm):.0f}°")))
             # unprojection of the lens's own pixel of θ (only where the lens has one)
-            if stereo:
+            if stereo or pinhole:
                 q = truth
             else:
                 q = _pixel(p, th) if th <= min(tm, ts_lens) else None
             if q is None:
                 rows.append((name, "unproject", deg, "n/a", "", "no pixel: beyond θmax"))
+                continue
+            if q is None:
+                rows.append((name, "unproject", deg, "n/a", "", "no pixel: a pinhole model images only Z > 0"))
                 continue
             ray, err = _run(lambda: unproj(q))
             if err:

@@ -119,14 +119,15 @@ def write(results: Path, timings: dict, summaries: dict, total_s: float, quick: 
 DOC_FIGURES = ("fig1a.png", "fig2.png", "fig3.png", "fig4.png", "fig5.png", "fig6.png", "atlas.png")
 
 
-def copy_doc_figures(results: Path, docs_figures: Path) -> list[str]:
-    """Copy the figures the docs pages show from results/figures (full runs only), atomically."""
+def copy_doc_figures(results: Path, docs_figures: Path, since: float = 0.0) -> list[str]:
+    """Copy the figures the docs pages show from results/figures, atomically — only those written
+    since ``since`` (a time stamp: this run's figures, never a QUICK run's left in results/)."""
     import shutil
     docs_figures.mkdir(parents=True, exist_ok=True)
     copied = []
     for name in DOC_FIGURES:
         src = Path(results) / "figures" / name
-        if src.exists():
+        if src.exists() and src.stat().st_mtime >= since:
             tmp = docs_figures / f".{name}.tmp"
             shutil.copyfile(src, tmp)
             tmp.replace(docs_figures / name)

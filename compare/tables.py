@@ -82,6 +82,7 @@ def main(argv=None) -> int:
     results.mkdir(parents=True, exist_ok=True)
     timings, summaries = {}, {}
     t_all = time.perf_counter()
+    t_wall0 = time.time()
     selected = [p for p in PARTS if not a.only or p[0] in a.only]
     for n, (key, title, fn) in enumerate(selected, 1):
         print(f"[{n}/{len(selected)}] {title} ...", flush=True)
@@ -96,7 +97,8 @@ def main(argv=None) -> int:
     from compare import report
     report.write(results, timings, summaries, time.perf_counter() - t_all, bool(a.quick))
     if not a.quick:
-        copied = report.copy_doc_figures(results, Path(__file__).resolve().parents[1] / "docs" / "figures")
+        copied = report.copy_doc_figures(results, Path(__file__).resolve().parents[1] / "docs" / "figures",
+                                         since=t_wall0)
         if copied:
             print(f"copied {len(copied)} figures to docs/figures for the per-section pages")
     print(f"wrote {results / 'REPORT.md'} (total {time.perf_counter() - t_all:.1f} s)")

@@ -48,3 +48,19 @@ def test_toolbox_parity_table(tmp_path):
     rows = [ln for ln in (tmp_path / "toolbox_parity.md").read_text().splitlines() if ln.startswith("| ")][1:]
     assert len(rows) == 15
     assert any("artefact" in r for r in rows)          # the fish6 principal point is named
+
+
+def test_docs_figures_come_only_from_this_run(tmp_path):
+    # a QUICK run's figure left in results/ must never replace the committed docs figure
+    import os
+    import time
+    from compare import report
+    figs = tmp_path / "results" / "figures"
+    figs.mkdir(parents=True)
+    (figs / "fig6.png").write_bytes(b"old quick run")
+    os.utime(figs / "fig6.png", (time.time() - 100, time.time() - 100))
+    start = time.time() - 1
+    (figs / "atlas.png").write_bytes(b"this run")
+    copied = report.copy_doc_figures(tmp_path / "results", tmp_path / "docs", since=start)
+    assert copied == ["atlas.png"] and not (tmp_path / "docs" / "fig6.png").exists()
+    assert (tmp_path / "docs" / "atlas.png").read_bytes() == b"this run"
