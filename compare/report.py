@@ -84,11 +84,6 @@ def write(results: Path, timings: dict, summaries: dict, total_s: float, quick: 
                 "fisheye image ships with our fixtures).", "", "![Fig. 4](figures/fig4.png)", ""]
         out += _include(results, "table3.md")
         out += ["", "![Fig. 5](figures/fig5.png)", ""]
-    if "synthetic" not in timings and not quick:
-        out += ["## Section 5.3 — synthetic data, the centroid bias and Fig. 6", "",
-                "Not reproduced in this version: the renderer and the detector exist "
-                "(`reference/synthetic.py`, tests in `tests/test_synthetic_images.py`); the noise sweep of "
-                "Fig. 6 and the 0.45 px centroid-bias figure are still to come.", ""]
     if "synthetic" in timings:
         out += ["## Section 5.3 — synthetic data, the centroid bias and Fig. 6", "",
                 "Command: `make tables` (part `synthetic`; `reference/synthetic.py`, `compare/fig6.py`).", ""]
