@@ -40,6 +40,12 @@ def _ray(theta):
     return np.array([[math.sin(theta) * math.cos(PHI), math.sin(theta) * math.sin(PHI), math.cos(theta)]])
 
 
+def _ray_of_xy(xy):
+    """Unit ray of OpenCV's normalised point x = X/Z (what ``undistortPoints`` returns)."""
+    v = np.array([*np.asarray(xy, float).reshape(-1), 1.0])
+    return v / np.linalg.norm(v)
+
+
 def _pixel(p, theta):
     return forward.project_directions(np.array([theta]), np.array([PHI]), p)
 
@@ -95,19 +101,15 @@ def tools(p, tm, image_size):
         th, ph = backward.backproject(q, model_p, tm, exact=True)
         return backward.ray(th, ph)
 
-    def cv_ray(xy):
-        xy = np.asarray(xy).reshape(-1)
-        v = np.array([xy[0], xy[1], 1.0])
-        return v / np.linalg.norm(v)
     out = [
         ("kbref p9", lambda X: forward.project(X, p, theta_max=tm), lambda q: kb_unproject(q, p), 1e-6, 1e-9),
         ("kbref p23", lambda X: forward.project(X, p23, theta_max=tm), lambda q: kb_unproject(q, p23), 1e-6, 1e-9),
         ("OpenCV fisheye (Python 4.10)", lambda X: ocv.OpenCVFisheyePython.project_raw(p, X),
-         lambda q: cv_ray(ocv.OpenCVFisheyePython.unproject(p, q)), 1e-6, 1e-9),
+         lambda q: _ray_of_xy(ocv.OpenCVFisheyePython.unproject(p, q)), 1e-6, 1e-9),
     ]
     if ocv.available_cpp():
         out.append(("OpenCV fisheye (C++ 4.6)", lambda X: ocv.OpenCVFisheyeCpp.project_raw(p, X),
-                    lambda q: cv_ray(ocv.OpenCVFisheyeCpp.unproject(p, q)), 1e-6, 1e-9))
+                    lambda q: _ray_of_xy(ocv.OpenCVFisheyeCpp.unproject(p, q)), 1e-6, 1e-9))
     lens, intr, emax, _ = mrcal_fit(p, tm, image_size)
     out.append((f"mrcal {lens.split('_order')[0].replace('LENSMODEL_', '')} (fitted, ≤ {emax:.3f} px)",
                 lambda X: Mrcal.project(lens, intr, X), lambda q: Mrcal.unproject(lens, intr, q).reshape(-1),
@@ -199,16 +201,13 @@ def turning_rows():
     ts = float(radial.stationary_theta(p.k))
     tm_before = ts - math.radians(1)
 
-    def cv_ray(xy):
-        v = np.array([*np.asarray(xy).reshape(-1), 1.0])
-        return v / np.linalg.norm(v)
     tools_ = [("kbref p9", lambda X, tm: forward.project(X, p, theta_max=tm),
                lambda q, tm: backward.ray(*backward.backproject(q, p, tm, exact=True)).reshape(-1))]
     tools_.append(("OpenCV fisheye (Python 4.10)", lambda X, tm: ocv.OpenCVFisheyePython.project_raw(p, X),
-                   lambda q, tm: cv_ray(ocv.OpenCVFisheyePython.unproject(p, q))))
+                   lambda q, tm: _ray_of_xy(ocv.OpenCVFisheyePython.unproject(p, q))))
     if ocv.available_cpp():
         tools_.append(("OpenCV fisheye (C++ 4.6)", lambda X, tm: ocv.OpenCVFisheyeCpp.project_raw(p, X),
-                       lambda q, tm: cv_ray(ocv.OpenCVFisheyeCpp.unproject(p, q))))
+                       lambda q, tm: _ray_of_xy(ocv.OpenCVFisheyeCpp.unproject(p, q))))
     r_star = radial.r_of_theta(ts, p.k)
     q_out = np.array([[p.u0 + 1.02 * r_star * p.mu * math.cos(PHI), p.v0 + 1.02 * r_star * p.mv * math.sin(PHI)]])
     rows = []

@@ -98,3 +98,21 @@ def opencv_fisheye_to_p9(K, D) -> P.Params:
         raise InputError(f"OpenCV fisheye K has skew K[0,1] = {K[0, 1]}; the paper's model has none")
     return P.Params.from_named(k1=1.0, k2=D[0], k3=D[1], k4=D[2], k5=D[3],
                                mu=K[0, 0], mv=K[1, 1], u0=K[0, 2], v0=K[1, 2])
+
+
+# ---------------------------------------------------------------------------------------
+# Pixel grids: scaled images and COLMAP's origin
+# ---------------------------------------------------------------------------------------
+#: COLMAP puts (0, 0) at the top-left corner of the top-left pixel; kbref at its centre.
+COLMAP_PIXEL_OFFSET = 0.5
+
+
+def scale_image(p: P.Params, factor: float, shift=(0.0, 0.0)) -> P.Params:
+    """The same camera for an image resampled by ``factor`` (pixel centres at integers, so
+    x′ = (x + ½)·factor − ½), then shifted by ``shift`` pixels (e.g. padding rows)."""
+    d = p.to_dict()
+    d["mu"] *= factor
+    d["mv"] *= factor
+    d["u0"] = (d["u0"] + 0.5) * factor - 0.5 + shift[0]
+    d["v0"] = (d["v0"] + 0.5) * factor - 0.5 + shift[1]
+    return P.Params.from_dict(d)

@@ -79,12 +79,8 @@ def make_truth(path: Path = TRUTH_FILE, log=print) -> dict:
     train, _ = peers.split_views(obs, obs.held_out or None)
     log(f"calibrating p23 on {SOURCE_OBS.name}: {len(train.views)} training views, {train.n_points} points")
     cal = calibration.calibrate(train, "p23", progress=log)
-    v = P.Params.from_dict(cal.params).vector.copy()
-    # image scaled by 1/2 about the pixel grid (pixel centres at integers): x' = (x + ½)/2 − ½
-    v[P.INDEX["mu"]] /= 2
-    v[P.INDEX["mv"]] /= 2
-    v[P.INDEX["u0"]] = (v[P.INDEX["u0"]] + 0.5) / 2 - 0.5
-    v[P.INDEX["v0"]] = (v[P.INDEX["v0"]] + 0.5) / 2 - 0.5 + 40.0
+    from compare.conversions import scale_image
+    v = scale_image(P.Params.from_dict(cal.params), 0.5, (0.0, 40.0)).vector
     d = {"format": "kbref-camera-truth-1",
          "what": "ground truth of the Section 5.3 reproduction (compare/fig6.py)",
          "source": {"observations": "fixtures/observations/opencv-jy-left.json",
@@ -132,13 +128,17 @@ def poses(distance: float = 1.1):
     return out
 
 
+def _boundaries(p, pose, X):
+    """θ (M, 64) and pixels (M, 64, 2) of 64 boundary samples of every circle."""
+    R = geometry.rotation_matrix(pose[0])
+    Xb = C.boundary_points(X[:, :2], RADIUS, 64) @ R.T + pose[1]
+    return forward.directions(Xb)[0], forward.project(Xb, p)
+
+
 def visible(p, pose, X, margin: float = 1.5):
     """Circles wholly inside the image (``margin`` px from the border) and the field θ < 90°."""
     W, H = IMAGE_SIZE
-    R = geometry.rotation_matrix(pose[0])
-    Xb = C.boundary_points(X[:, :2], RADIUS, 64) @ R.T + pose[1]
-    tb, _ = forward.directions(Xb)
-    mb = forward.project(Xb, p)
+    tb, mb = _boundaries(p, pose, X)
     ok = ((mb[..., 0] > margin) & (mb[..., 1] > margin) & (mb[..., 0] < W - 1 - margin)
           & (mb[..., 1] < H - 1 - margin) & (tb < THETA_LIMIT))
     return np.flatnonzero(np.all(ok, axis=1))
@@ -146,9 +146,7 @@ def visible(p, pose, X, margin: float = 1.5):
 
 def in_field(p, pose, X):
     """Circles wholly inside θ < 90° (their centroids are defined), whether or not in the image."""
-    R = geometry.rotation_matrix(pose[0])
-    tb, _ = forward.directions(C.boundary_points(X[:, :2], RADIUS, 64) @ R.T + pose[1])
-    return np.flatnonzero(np.all(tb < THETA_LIMIT, axis=1))
+    return np.flatnonzero(np.all(_boundaries(p, pose, X)[0] < THETA_LIMIT, axis=1))
 
 
 def true_centroids(p, pose, X, K: int = K_TRUE):

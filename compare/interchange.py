@@ -32,7 +32,6 @@ from reference.io import atomic_write_json, atomic_write_text, load_json, read_t
 from . import conversions
 
 FORMATS = ("opencv", "mrcal", "kalibr", "colmap")
-COLMAP_PIXEL_OFFSET = 0.5       # COLMAP: (0, 0) is the top-left corner of the top-left pixel
 
 
 # ---------------------------------------------------------------------------------------
@@ -130,7 +129,7 @@ def kalibr_yaml(p: P.Params, size, source="") -> str:
 def colmap_line(p: P.Params, size, camera_id: int = 1) -> str:
     K, D = conversions.p9_to_opencv_fisheye(p)
     W, H = size
-    vals = [K[0, 0], K[1, 1], K[0, 2] + COLMAP_PIXEL_OFFSET, K[1, 2] + COLMAP_PIXEL_OFFSET, *D]
+    vals = [K[0, 0], K[1, 1], K[0, 2] + conversions.COLMAP_PIXEL_OFFSET, K[1, 2] + conversions.COLMAP_PIXEL_OFFSET, *D]
     return (f"# Camera list with one line of data per camera: CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n"
             f"{camera_id} OPENCV_FISHEYE {W} {H} " + " ".join(repr(float(x)) for x in vals) + "\n")
 

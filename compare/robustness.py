@@ -111,12 +111,9 @@ def _cv(o, pp, recompute):
     K0 = [[f, 0, c[0]], [0, f, c[1]], [0, 0, 1]]
     r = CV.calibrate([v.object_points for v in o.views], [v.image_points for v in o.views], o.image_size,
                      recompute_extrinsic=recompute, K0=K0)
+    from .peers import _rms_per_point
     p = r["params"]
-    d2 = []
-    for v, rv, tv in zip(o.views, r["rvecs"], r["tvecs"]):
-        Xc = v.object_points @ geometry.rotation_matrix(rv).T + tv
-        d2.append(np.sum((forward.project(Xc, p) - v.image_points) ** 2, axis=1))
-    rms = float(np.sqrt(np.mean(np.concatenate(d2))))
+    rms = _rms_per_point(lambda Xc: forward.project(Xc, p), o.views, r["rvecs"], r["tvecs"])
     return rms, bool(np.isfinite(rms))
 
 
