@@ -88,7 +88,7 @@ def _with_nominal(obs, nominal, pp, subset):
         from reference import fits
         tm = math.radians(nom.theta_max_deg)
         k = fits.initial_k(nom.projection, 1.0, tm)
-        rmax = (k[0] * tm + k[1] * tm ** 3) * nom.focal_length_px
+        rmax = radial.r_of_theta(tm, np.array([k[0], k[1], 0, 0, 0])) * nom.focal_length_px
         nom = Nominal(nom.projection, nom.focal_length_px, nom.theta_max_deg,
                       {"u0": pp[0], "v0": pp[1], "a": rmax, "b": rmax})
     o.nominal = nom

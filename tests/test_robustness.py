@@ -27,7 +27,9 @@ def test_outlier_rejection_recovers_the_clean_fit():
     pc, pr, pp_ = (P.Params.from_dict(c.params) for c in (clean, robust, plain))
     d_robust = _max_pixel_difference(pr, pc, tm)
     d_plain = _max_pixel_difference(pp_, pc, tm)
-    assert d_robust < 0.1 < d_plain                                    # rejection restores the clean camera
+    # the reference is the same data without the outliers (clean fit); 0.1 px is the noise σ per
+    # coordinate: rejection must bring the camera within it, the plain fit is pulled beyond it
+    assert d_robust < 0.1 < d_plain
     assert any("outlier rejection" in w for w in robust.warnings)
     with pytest.raises(InputError):
         calibration.calibrate_robust(dirty, "p9", -1.0)

@@ -48,5 +48,7 @@ def test_noise_free_trial_recovers_the_truth(scene):
     # zero noise still has the pixel/quantisation error (the paper says so); the fit must sit at
     # the global minimum: residual below the measurement error, and Pythagoras holding
     m, r, e = row["rms_measurement_px"], row["rms_residual_px"], row["rms_estimation_px"]
+    # r <= m: the truth itself has cost m², so the global minimum cannot cost more; e < m/2: the
+    # paper's "low values of the RMS estimation error" (Fig. 6), made a bound
     assert r <= m and e < 0.5 * m
     assert abs(np.hypot(r, e) / m - 1) < 0.03
