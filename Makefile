@@ -15,7 +15,7 @@ CONSTRAINTS := $(VENV)/constraints.txt
 QUICK       ?= 0
 PYTEST_ARGS ?=
 
-.PHONY: setup test tables bench conformance parity clean
+.PHONY: setup test tables bench conformance fixtures parity clean
 
 setup: $(STAMP) $(HARNESS)
 
@@ -40,7 +40,7 @@ $(STAMP): pyproject.toml Makefile
 	  print('   numpy', numpy.__version__, '| scipy', scipy.__version__, '| opencv', cv2.__version__, '| mrcal ok | matplotlib', matplotlib.__version__)"
 	@touch $@
 
-$(HARNESS): compare/cpp/fisheye_harness.cpp $(STAMP)
+$(HARNESS): compare/peers/cpp/fisheye_harness.cpp $(STAMP)
 	@echo "== kbref setup: C++ harness against Debian's libopencv-dev ($$(pkg-config --modversion opencv4))"
 	@mkdir -p build
 	@g++ -O2 -std=c++17 -o $@ $< $$(pkg-config --cflags --libs opencv4)
@@ -52,15 +52,20 @@ tables: setup
 	$(PY) -m compare.tables --quick $(QUICK)
 
 bench: setup
-	$(PY) -m compare.bench
+	$(PY) -m compare.studies.bench
 
+# Every script that writes fixtures has a target here (tests only check, never write).
 conformance: setup
 	$(PY) -m reference.vectors --write fixtures/conformance
+
+fixtures: setup
+	$(PY) -m compare.common.fixture_import
+	$(PY) -m compare.paper.fig6 --make-truth
 
 # Runs the authors' own toolbox functions on the conformance vectors (users who have it).
 parity: setup
 	@[ -n "$(TOOLBOX)" ] || { echo "usage: make parity TOOLBOX=/path/to/toolbox" >&2; exit 2; }
-	$(PY) -m compare.octave_toolbox --toolbox "$(TOOLBOX)"
+	$(PY) -m compare.peers.octave_toolbox --toolbox "$(TOOLBOX)"
 
 clean:
 	rm -rf $(VENV) build results .pytest_cache .hypothesis

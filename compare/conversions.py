@@ -7,6 +7,9 @@ Peers covered here:
 - the authors' toolbox (Kannala's "Camera Calibration Toolbox for Generic Lenses"): its
   parameter vector order and letters (fixtures/golden/kannala_toolbox/README.md);
 - OpenCV ``cv::fisheye`` (KB4): θ_d = θ(1 + k1θ² + k2θ⁴ + k3θ⁶ + k4θ⁸), u = fx·x' + cx, …
+- OpenCV's standard model and mrcal's LENSMODEL_OPENCV4: δ8 (``reference.delta8``) as (K, D);
+- mrcal's core intrinsics (fx, fy, cx, cy) of a kbref camera, which seed its models;
+- COLMAP's pixel origin.
 """
 from __future__ import annotations
 
@@ -98,6 +101,35 @@ def opencv_fisheye_to_p9(K, D) -> P.Params:
         raise InputError(f"OpenCV fisheye K has skew K[0,1] = {K[0, 1]}; the paper's model has none")
     return P.Params.from_named(k1=1.0, k2=D[0], k3=D[1], k4=D[2], k5=D[3],
                                mu=K[0, 0], mv=K[1, 1], u0=K[0, 2], v0=K[1, 2])
+
+
+# ---------------------------------------------------------------------------------------
+# OpenCV's standard model and mrcal's OPENCV4: δ8
+# ---------------------------------------------------------------------------------------
+def delta8_to_opencv(v):
+    """δ8 (fx, fy, cx, cy, k1, k2, p1, p2) → OpenCV's standard (K 3×3, D (4,) = k1, k2, p1, p2).
+    The same function (reference/delta8.py); mrcal's LENSMODEL_OPENCV4 takes ``v`` as it is."""
+    fx, fy, cx, cy, k1, k2, p1, p2 = np.asarray(v, float)
+    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]), np.array([k1, k2, p1, p2])
+
+
+def opencv_to_delta8(K, D) -> np.ndarray:
+    """OpenCV's standard (K, D with at least k1, k2, p1, p2, the rest zero) → δ8's vector."""
+    K = np.asarray(K, float)
+    D = np.asarray(D, float).ravel()
+    if np.any(D[4:] != 0):
+        raise InputError(f"OpenCV distortion has non-zero terms beyond k1, k2, p1, p2: {D[4:].tolist()}")
+    return np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2], *D[:4]])
+
+
+# ---------------------------------------------------------------------------------------
+# mrcal
+# ---------------------------------------------------------------------------------------
+def mrcal_core(p: P.Params) -> np.ndarray:
+    """mrcal's core intrinsics (fx, fy, cx, cy) matching a kbref camera near the axis:
+    f = mu·k1 (r ≈ k1θ for small θ), the principal point as it is (both put pixel (0, 0) at the
+    centre of the top-left pixel)."""
+    return np.array([p.mu * p.k[0], p.mv * p.k[0], p.u0, p.v0])
 
 
 # ---------------------------------------------------------------------------------------

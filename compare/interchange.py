@@ -25,13 +25,16 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, delta8, forward, params as P, radial
+from reference import backward, models, params as P, radial
 from reference.errors import InputError, KbrefError
 from reference.io import atomic_write_json, atomic_write_text, load_json, read_text
 
 from . import conversions
 
 FORMATS = ("opencv", "mrcal", "kalibr", "colmap")
+#: The mrcal export fits its spline over the pixels whose rays lie within this fraction of
+#: r(θmax) (the asymmetric terms move the boundary a little; the spline is free beyond it).
+MRCAL_FIT_RADIUS_FRACTION = 0.98
 
 
 # ---------------------------------------------------------------------------------------
@@ -44,13 +47,14 @@ def load_calibration(path):
     if not isinstance(d, dict) or "params" not in d:
         raise InputError(f"{path}: expected a JSON object with 'params' (a kbref calibration or model)")
     model = d.get("model", "p23")
-    if model == "delta8":
-        try:
-            v = np.array([float(d["params"][n]) for n in delta8.NAMES])
-        except (KeyError, TypeError, ValueError):
-            raise InputError(f"{path}: params: a delta8 model needs {', '.join(delta8.NAMES)}") from None
-    else:
+    spec = models.get(model, f"{path}: model")
+    if spec.generic:
         v = P.Params.from_dict(d["params"], where=f"{path}: params").vector
+    else:
+        try:
+            v = spec.vector(d["params"], f"{path}: params")
+        except (TypeError, ValueError) as e:
+            raise InputError(f"{path}: params: model {model} needs {', '.join(spec.names)} ({e})") from None
     if not np.all(np.isfinite(v)):
         raise InputError(f"{path}: params: every value must be finite")
     tm = d.get("theta_max")
@@ -93,9 +97,8 @@ def opencv_yaml(model, v, size, source="") -> str:
     """OpenCV FileStorage YAML: fisheye (p6/p9) or the standard model (δ8)."""
     W, H = size
     if model == "delta8":
-        fx, fy, cx, cy, k1, k2, p1, p2 = v
-        K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]
-        D = [[k1, k2, p1, p2]]
+        K, D = conversions.delta8_to_opencv(v)
+        D = D.reshape(1, 4)
         kind = "standard (cv::calibrateCamera, 4 coefficients k1 k2 p1 p2)"
     else:
         K, D = conversions.p9_to_opencv_fisheye(P.Params(v))
@@ -143,17 +146,15 @@ def mrcal_fit(p: P.Params, theta_max: float, size, nx: int = 16, ny: int = 10, s
     W, H = size
     uu, vv = np.meshgrid(np.arange(0, W, step, dtype=float), np.arange(0, H, step, dtype=float))
     uv = np.stack([uu.ravel(), vv.ravel()], -1)
-    x_d = forward.affine_inverse(uv, p)
-    # inside the image of θmax (2 % margin: the asymmetric terms move the boundary a little)
-    keep = np.hypot(x_d[:, 0], x_d[:, 1]) < 0.98 * radial.r_of_theta(theta_max, p.k)
-    uv = uv[keep]
+    theta_fit = float(radial.theta_of_r(MRCAL_FIT_RADIUS_FRACTION * radial.r_of_theta(theta_max, p.k), p.k, theta_max))
+    uv = uv[backward.pixels_in_field(uv, p, theta_fit)]
     th, ph = backward.backproject(uv, p, theta_max, exact=True)
     rays = backward.ray(th, ph)
     fov = float(np.degrees(2 * th.max())) + 5
     lens = f"LENSMODEL_SPLINED_STEREOGRAPHIC_order=3_Nx={nx}_Ny={ny}_fov_x_deg={int(np.ceil(min(fov, 230)))}"
     n = mrcal.lensmodel_num_params(lens)
     x0 = np.zeros(n)
-    x0[:4] = [p.mu * p.k[0], p.mv * p.k[0], p.u0, p.v0]
+    x0[:4] = conversions.mrcal_core(p)
 
     def resid(x):
         return (mrcal.project(rays, lens, x) - uv).ravel()
@@ -176,7 +177,7 @@ def write_mrcal(model, v, theta_max, size, out: Path, source=""):
         tm = theta_max or float(radial.stationary_theta(p.k)) * 0.999
         lens, intr, emax, erms = mrcal_fit(p, tm, size)
         note = (f"kbref export {source}: kbref {model} FITTED by {lens.split('_order')[0]} over the image "
-                f"(pixels every 8 px inside 98 % of r(theta_max = {np.degrees(tm):.2f} deg)): "
+                f"(pixels every 8 px inside {100 * MRCAL_FIT_RADIUS_FRACTION:g} % of r(theta_max = {np.degrees(tm):.2f} deg)): "
                 f"reprojection error max {emax:.4f} px, RMS {erms:.4f} px")
     m = mrcal.cameramodel(intrinsics=(lens, intr), imagersize=np.array([W, H]), extrinsics_rt_fromref=np.zeros(6))
     tmp = out.with_name(out.name + ".tmp")
@@ -295,7 +296,7 @@ def import_model(path, fmt: str, out) -> str:
     else:
         raise InputError(f"--from: unknown format {fmt!r}, expected opencv or kalibr")
     tm = float(radial.stationary_theta(p.k))
-    d = {"model": "p9", "params": {n: float(p.vector[P.INDEX[n]]) for n in P.NAMES if P.MODELS["p9"][P.INDEX[n]]},
+    d = {"model": "p9", "params": {n: float(p.vector[P.INDEX[n]]) for n in P.NAMES if P.MASKS["p9"][P.INDEX[n]]},
          "theta_max": min(tm, np.pi / 2),
          "source": f"imported from {Path(path).name} ({fmt}); theta_max limited to 90 deg, the range "
                    "OpenCV's fisheye model can represent"}

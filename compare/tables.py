@@ -20,63 +20,39 @@ from pathlib import Path
 
 from reference.errors import KbrefError
 
-PARTS = []          # (key, title, function(results, quick, log) -> dict)
-
-
-def part(key, title):
-    def deco(fn):
-        PARTS.append((key, title, fn))
-        return fn
-    return deco
-
-
-@part("table1", "Section 3: Table 1, Figs. 1(a) and 2")
-def _table1(results, quick, log):
-    from compare import table1
-    return table1.write(results, log)
-
-
-@part("toolbox", "Parity with the authors' toolbox (golden files)")
-def _toolbox(results, quick, log):
-    from compare import toolbox_table
-    return toolbox_table.write(results, log)
-
-
-@part("table2", "Section 5.1: Table 2 on Heikkilä's data (Cosmicar), Fig. 3")
-def _table2(results, quick, log):
-    from compare import table2
-    return table2.write(results, log, quick)
-
-
-@part("realdata", "Section 5.2: Table 3, comparisons with OpenCV and mrcal, Figs. 4 and 5")
 def _realdata(results, quick, log):
-    from compare import realdata
-    return realdata.write(results, log, quick)
+    """Section 5.2: the comparison on every real camera, then Table 3 from its calibrations."""
+    from compare.paper import table3
+    from compare.studies import comparison
+    return table3.write(results, comparison.write(results, log, quick), log)
 
 
-@part("robustness", "Robustness: hard initialisations and outliers, kbref against the peers")
-def _robustness(results, quick, log):
-    from compare import robustness
-    return robustness.write(results, log, quick)
+#: The parts in paper order: (key, title, module under compare/ whose ``write(results, log[, quick])``
+#: makes it, or a function (results, quick, log) → summary, and whether it takes ``quick``).
+PARTS = (
+    ("table1", "Section 3: Table 1, Figs. 1(a) and 2", "paper.table1", False),
+    ("toolbox", "Parity with the authors' toolbox (golden files)", "paper.toolbox_parity", False),
+    ("table2", "Section 5.1: Table 2 on Heikkilä's data (Cosmicar), Fig. 3", "paper.table2", True),
+    ("realdata", "Section 5.2: Table 3, comparisons with OpenCV and mrcal, Figs. 4 and 5", _realdata, True),
+    ("robustness", "Robustness: hard initialisations and outliers, kbref against the peers", "studies.robustness", True),
+    ("atlas", "Behaviour atlas: projection and unprojection at the edges of the field", "studies.atlas", False),
+    ("synthetic", "Section 5.3: synthetic circle images, the centroid bias, Fig. 6", "paper.fig6", True),
+)
 
 
-@part("atlas", "Behaviour atlas: projection and unprojection at the edges of the field")
-def _atlas(results, quick, log):
-    from compare import atlas
-    return atlas.write(results, log)
-
-
-@part("synthetic", "Section 5.3: synthetic circle images, the centroid bias, Fig. 6")
-def _synthetic(results, quick, log):
-    from compare import fig6
-    return fig6.write(results, log, quick)
+def run_part(maker, takes_quick, results, quick, log) -> dict:
+    if callable(maker):
+        return maker(results, quick, log)
+    import importlib
+    mod = importlib.import_module(f"compare.{maker}")
+    return mod.write(results, log, quick) if takes_quick else mod.write(results, log)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m compare.tables")
     ap.add_argument("--quick", type=int, default=0, help="1: reduced sweeps")
     ap.add_argument("--results", default="results")
-    ap.add_argument("--only", nargs="*", help="run only these parts: " + ", ".join(k for k, _, _ in PARTS))
+    ap.add_argument("--only", nargs="*", help="run only these parts: " + ", ".join(k for k, *_ in PARTS))
     a = ap.parse_args(argv)
     results = Path(a.results)
     results.mkdir(parents=True, exist_ok=True)
@@ -84,17 +60,17 @@ def main(argv=None) -> int:
     t_all = time.perf_counter()
     t_wall0 = time.time()
     selected = [p for p in PARTS if not a.only or p[0] in a.only]
-    for n, (key, title, fn) in enumerate(selected, 1):
+    for n, (key, title, maker, takes_quick) in enumerate(selected, 1):
         print(f"[{n}/{len(selected)}] {title} ...", flush=True)
         t0 = time.perf_counter()
         try:
-            summaries[key] = fn(results, bool(a.quick), lambda s: print(s, flush=True)) or {}
+            summaries[key] = run_part(maker, takes_quick, results, bool(a.quick), lambda s: print(s, flush=True)) or {}
         except KbrefError as e:
             print(f"make tables: error in {key}: {e}", file=sys.stderr)
             return 2
         timings[key] = time.perf_counter() - t0
         print(f"      done in {timings[key]:.1f} s", flush=True)
-    from compare import report
+    from compare.common import report
     report.write(results, timings, summaries, time.perf_counter() - t_all, bool(a.quick))
     if not a.quick:
         copied = report.copy_doc_figures(results, Path(__file__).resolve().parents[1] / "docs" / "figures",

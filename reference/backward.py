@@ -42,10 +42,11 @@ def F_inverse(x, k, theta_max: float, method: str = "newton", check: bool = True
 
 
 def taylor_matrix(theta, phi, p):
-    """M = (∂S/∂Φ)(∂F/∂Φ)⁻¹ at Φ, the matrix of Eq. (15) less the identity: (...) → (..., 2, 2).
+    """dS_dx = (∂S/∂Φ)(∂F/∂Φ)⁻¹ at Φ, the matrix of Eq. (15) less the identity: (...) → (..., 2, 2).
 
-    Paper: Eq. (15). With ∂F/∂Φ = [r' u_r, r u_φ] (columns ∂/∂θ, ∂/∂φ),
-    (∂F/∂Φ)⁻¹ has rows u_rᵀ/r' and u_φᵀ/r, so M = (∂S/∂θ) u_rᵀ / r' + (∂S/∂φ / θ)(θ/r) u_φᵀ.
+    Paper: Eq. (15). With ∂F/∂Φ = [r' u_r, r u_φ] (columns ∂/∂θ, ∂/∂φ), (∂F/∂Φ)⁻¹ has rows
+    u_rᵀ/r' and u_φᵀ/r, so dS_dx = (∂S/∂θ) u_rᵀ / r' + (∂S/∂φ / θ)(θ/r) u_φᵀ — the derivative of
+    the shift S ∘ F⁻¹ with respect to the ideal point x.
 
     Deviations from the paper: written in the quotient form above so that it is finite at
     θ = 0, where ∂F/∂Φ itself is singular.
@@ -63,8 +64,7 @@ def _newton_step(x, x_d, p, theta_max):
     """One step of Newton for G(x) = x + S(F⁻¹(x)) − x_d: returns the new x and |step|."""
     theta, phi = F_inverse(x, p.k, theta_max, check=False)
     G = x + shift(theta, phi, p) - x_d
-    Mx = taylor_matrix(theta, phi, p)
-    A = np.eye(2) + Mx
+    A = np.eye(2) + taylor_matrix(theta, phi, p)
     step = np.linalg.solve(A, G[..., None])[..., 0]
     return x - step, np.hypot(step[..., 0], step[..., 1])
 
@@ -110,6 +110,47 @@ def D_inverse_exact(x_d, p, theta_max: float, tol: float = 1e-15, max_iter: int 
                       "invertible at these pixels (asymmetric terms too large?)")
 
 
+#: A pixel is inside the field of view when its undistorted radius |x| = |D⁻¹(A⁻¹(m))| is at most
+#: r(θmax)·(1 − FIELD_EDGE_REL). Why a margin at all: the pixel of a ray at exactly θmax comes back
+#: to r(θmax) only up to rounding, and rounding must not decide whether the boundary itself is
+#: in; 1e-9 is far below a pixel (1e-6 px on a 1000-px radius). The one answer to "is this pixel
+#: inside r(θmax)?" — every caller asks ``pixels_in_field`` or ``inside_field``.
+FIELD_EDGE_REL = 1e-9
+
+
+def undistort(m, p, theta_max: float, exact: bool = False):
+    """x = D⁻¹(A⁻¹(m)), the ideal sensor-plane points of pixels: m (..., 2) → x (..., 2).
+
+    Paper: Section 2.3 (A⁻¹ of Eq. 11, D⁻¹ by Eq. 16). Deviations from the paper: ``exact=True``
+    uses ``D_inverse_exact`` (NOT IN PAPER).
+    """
+    p = as_params(p)
+    x_d = affine_inverse(m, p)
+    if not p.has_asymmetric:
+        return x_d
+    return D_inverse_exact(x_d, p, theta_max) if exact else D_inverse_taylor(x_d, p, theta_max)
+
+
+def inside_field(x, k, theta_max: float):
+    """Which ideal points x (..., 2) lie inside r(θmax) (``FIELD_EDGE_REL``): (...) bool.
+
+    NOT IN PAPER (the paper does not define the boundary of the field of view in the image).
+    """
+    x = np.asarray(x, float)
+    return np.hypot(x[..., 0], x[..., 1]) <= radial.r_of_theta(theta_max, k) * (1 - FIELD_EDGE_REL)
+
+
+def pixels_in_field(m, p, theta_max: float, exact: bool = False):
+    """Which pixels m (..., 2) see rays with θ ≤ θmax: ``inside_field`` of their ``undistort``.
+
+    NOT IN PAPER. The shift is removed by the paper's Eq. (16) unless ``exact``: Eq. (16) is
+    defined at every pixel, where the exact inverse may not converge far outside the field
+    (it raises there), and the two differ by less than 1e-5 of r(θmax) on real lenses.
+    """
+    p = as_params(p)
+    return inside_field(undistort(m, p, theta_max, exact), p.k, theta_max)
+
+
 def backproject(m, p, theta_max: float, exact: bool = False, method: str = "newton"):
     """Φ = P_c⁻¹(m): ray directions (θ, φ) of pixels.
 
@@ -124,12 +165,7 @@ def backproject(m, p, theta_max: float, exact: bool = False, method: str = "newt
     """
     p = as_params(p)
     radial.check_monotonic(p.k, theta_max)
-    x_d = affine_inverse(m, p)
-    if p.has_asymmetric:
-        x = D_inverse_exact(x_d, p, theta_max) if exact else D_inverse_taylor(x_d, p, theta_max)
-    else:
-        x = x_d
-    return F_inverse(x, p.k, theta_max, method=method)
+    return F_inverse(undistort(m, p, theta_max, exact), p.k, theta_max, method=method)
 
 
 def ray(theta, phi):
@@ -162,23 +198,18 @@ def backward_model_error(p, theta_max: float, image_size, exact: bool = False, c
     The maximum displacement in the reprojection was …". For circular-image fisheyes the
     paper uses the pixels "within the circular images".
 
-    Deviations from the paper: a pixel counts as inside the field of view when its
-    undistorted radius |D⁻¹(A⁻¹(m))| ≤ r(θmax); NOT IN PAPER, which does not define the
-    boundary. Pixels within a relative 1e-9 of that boundary are left out.
+    Deviations from the paper: a pixel counts as inside the field of view by ``inside_field``
+    of its undistorted point under the inverse being tested (NOT IN PAPER, which does not
+    define the boundary).
     """
     p = as_params(p)
     radial.check_monotonic(p.k, theta_max)
     grid = pixel_grid(image_size)
-    rmax = radial.r_of_theta(theta_max, p.k)
     errs, kept = [], []
     for a in range(0, len(grid), chunk):
         m = grid[a:a + chunk]
-        x_d = affine_inverse(m, p)
-        if p.has_asymmetric:
-            x = D_inverse_exact(x_d, p, theta_max) if exact else D_inverse_taylor(x_d, p, theta_max)
-        else:
-            x = x_d
-        inside = np.hypot(x[:, 0], x[:, 1]) <= rmax * (1 - 1e-9)
+        x = undistort(m, p, theta_max, exact)
+        inside = inside_field(x, p.k, theta_max)
         th, ph = F_inverse(x[inside], p.k, theta_max)
         back = project_directions(th, ph, p)
         errs.append(np.hypot(*(back - m[inside]).T))

@@ -18,6 +18,7 @@ import sys
 
 import numpy as np
 
+from . import models
 from .errors import KbrefError
 
 
@@ -51,26 +52,24 @@ def cmd_project(a) -> int:
 
 
 def cmd_backproject(a) -> int:
-    from . import backward, forward, radial
+    from . import backward, forward
     from .io import format_csv, load_model, read_csv
     p, tm, _, size = load_model(a.model)
     uv = read_csv(a.pixels, ("u", "v"))
     if len(uv) == 0:
         raise KbrefError(f"{a.pixels}: no pixels (expected at least one row after the header)")
     if size is not None:
-        out = np.flatnonzero((uv[:, 0] < -0.5) | (uv[:, 1] < -0.5)
-                             | (uv[:, 0] > size[0] - 0.5) | (uv[:, 1] > size[1] - 0.5))
+        out = np.flatnonzero(forward.outside_image(uv, size))
         if out.size:
             i = out[0]
             raise KbrefError(f"{a.pixels}: line {i + 2}: pixel ({uv[i, 0]:g}, {uv[i, 1]:g}) is outside "
                              f"the {size[0]}x{size[1]} image of {a.model}")
-    # pixels outside the image of the field of view: name the first one
-    x_d = forward.affine_inverse(uv, p)
-    rmax = radial.r_of_theta(tm, p.k)
     try:
         theta, phi = backward.backproject(uv, p, tm, exact=a.exact)
     except KbrefError as e:
-        far = np.flatnonzero(np.hypot(x_d[:, 0], x_d[:, 1]) > rmax * 0.999)
+        # pixels outside the image of the field of view: name the first one (Eq. 16's inverse
+        # is used to find it: the exact one may be what failed)
+        far = np.flatnonzero(~backward.pixels_in_field(uv, p, tm, exact=False))
         where = f"line {far[0] + 2}: pixel ({uv[far[0], 0]:g}, {uv[far[0], 1]:g}) is outside the field of view " \
                 f"(θmax = {np.degrees(tm):g}°): " if far.size else ""
         raise KbrefError(f"{a.pixels}: {where}{e}") from None
@@ -143,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("calibrate", help="calibrate a camera from kbref-observations-1 JSON (Section 4)")
     sp.add_argument("observations", help="OBS.json (docs/formats.md)")
-    sp.add_argument("--model", required=True, choices=("p6", "p9", "p23", "delta8"))
+    sp.add_argument("--model", required=True, choices=models.names())
     sp.add_argument("--no-centroid-correction", action="store_true",
                     help="fit projected circle centres instead of centroids (Section 4.2 off)")
     sp.add_argument("--out", help="RESULT.json (written atomically); default stdout")

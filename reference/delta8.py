@@ -16,9 +16,31 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import DomainError
+from .params import ParamSpec
 
-NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2")
-N_PARAMS = 8
+#: δ8's parameter layout: the single source of its names, units and Jacobian column order
+#: (the same ``ParamSpec`` table as the generic model's ``params.LAYOUT``).
+LAYOUT: tuple[ParamSpec, ...] = (
+    ParamSpec("fx", "f_x", "pinhole", "px", "focal length, horizontal"),
+    ParamSpec("fy", "f_y", "pinhole", "px", "focal length, vertical"),
+    ParamSpec("cx", "c_x", "pinhole", "px", "principal point, column"),
+    ParamSpec("cy", "c_y", "pinhole", "px", "principal point, row"),
+    ParamSpec("k1", "k_1", "radial", "1", "radial distortion, r² (Heikkilä's k1)"),
+    ParamSpec("k2", "k_2", "radial", "1", "radial distortion, r⁴ (Heikkilä's k2)"),
+    ParamSpec("p1", "p_1", "tangential", "1", "decentring distortion p1"),
+    ParamSpec("p2", "p_2", "tangential", "1", "decentring distortion p2"),
+)
+NAMES: tuple[str, ...] = tuple(s.name for s in LAYOUT)
+N_PARAMS = len(NAMES)
+
+
+def initial_vector(focal_length_px: float, centre) -> np.ndarray:
+    """δ8's start for Step 4: the nominal focal length, the given principal point, no distortion.
+
+    NOT IN PAPER (Section 5.1 does not say how δ8 was initialised; Heikkilä's own method starts
+    from a DLT). kbref's calibration passes Step 1's principal point.
+    """
+    return np.array([focal_length_px, focal_length_px, centre[0], centre[1], 0.0, 0.0, 0.0, 0.0])
 
 
 def project(X, v, jacobians: bool = False):

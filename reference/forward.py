@@ -52,6 +52,23 @@ def directions(X):
     return theta, phi
 
 
+def image_centre(image_size) -> tuple[float, float]:
+    """The centre ((W − 1)/2, (H − 1)/2) of a W×H image in kbref's pixel convention (pixel (0, 0)
+    is the centre of the top-left pixel; module docstring). NOT IN PAPER: Step 1 takes the
+    principal point at "the image centre" for a full-frame lens (Section 4.1) without a pixel
+    convention."""
+    W, H = image_size
+    return (W - 1) / 2, (H - 1) / 2
+
+
+def outside_image(m, image_size):
+    """Which pixels m (..., 2) fall outside a W×H image, whose pixels (centres at integers)
+    cover [−0.5, W − 0.5] × [−0.5, H − 0.5]: (...) bool. NOT IN PAPER (kbref's pixel convention)."""
+    m = np.asarray(m, float)
+    W, H = image_size
+    return (m[..., 0] < -0.5) | (m[..., 1] < -0.5) | (m[..., 0] > W - 0.5) | (m[..., 1] > H - 0.5)
+
+
 def unit_vectors(phi):
     """u_r(φ) = (cos φ, sin φ) and u_φ(φ) = (−sin φ, cos φ): (...) → two (..., 2) arrays.
 
@@ -86,22 +103,23 @@ def shift(theta, phi, p):
 def shift_partials(theta, phi, p):
     """∂S/∂θ and (∂S/∂φ)/θ, each (..., 2); the latter has a finite limit at θ = 0.
 
-    Paper: the Jacobian ∂S/∂Φ of Eq. (15), "computed from (14)".
-      ∂S/∂θ = L'(θ) F_i(φ) u_r + M'(θ) F_j(φ) u_φ
-      ∂S/∂φ = L(θ)(F_i' u_r + F_i u_φ) + M(θ)(F_j' u_φ − F_j u_r)
-    with L, M the θ-polynomials and F_i, F_j the Fourier factors of Eqs. (8)–(9).
+    Paper: the Jacobian ∂S/∂Φ of Eq. (15), "computed from (14)". Writing Δr = poly_l(θ)·four_i(φ)
+    and Δt = poly_m(θ)·four_j(φ) — poly_l = l1θ + l2θ³ + l3θ⁵ and four_i = i1 cos φ + … + i4 sin 2φ
+    as in Eq. (8), poly_m and four_j as in Eq. (9) — and using ∂u_r/∂φ = u_φ, ∂u_φ/∂φ = −u_r:
+      ∂S/∂θ = poly_l′ four_i u_r + poly_m′ four_j u_φ
+      ∂S/∂φ = poly_l (four_i′ u_r + four_i u_φ) + poly_m (four_j′ u_φ − four_j u_r)
 
-    Deviations from the paper: ∂S/∂φ is returned divided by θ (L/θ, M/θ are polynomials),
-    so that quotients by r(θ) stay finite on the optical axis.
+    Deviations from the paper: ∂S/∂φ is returned divided by θ (poly_l/θ, poly_m/θ are
+    polynomials), so that quotients by r(θ) stay finite on the optical axis.
     """
     p = as_params(p)
     ur, uphi = unit_vectors(phi)
-    Fi, Fj = asym.fourier(phi, p.i)[..., None], asym.fourier(phi, p.j)[..., None]
-    dFi, dFj = asym.dfourier_dphi(phi, p.i)[..., None], asym.dfourier_dphi(phi, p.j)[..., None]
-    dS_dtheta = (asym.dpoly_dtheta(theta, p.l)[..., None] * Fi * ur
-                 + asym.dpoly_dtheta(theta, p.m)[..., None] * Fj * uphi)
-    dS_dphi_over_theta = (asym.poly_over_theta(theta, p.l)[..., None] * (dFi * ur + Fi * uphi)
-                          + asym.poly_over_theta(theta, p.m)[..., None] * (dFj * uphi - Fj * ur))
+    four_i, four_j = asym.fourier(phi, p.i)[..., None], asym.fourier(phi, p.j)[..., None]
+    dfour_i, dfour_j = asym.dfourier_dphi(phi, p.i)[..., None], asym.dfourier_dphi(phi, p.j)[..., None]
+    dS_dtheta = (asym.dpoly_dtheta(theta, p.l)[..., None] * four_i * ur
+                 + asym.dpoly_dtheta(theta, p.m)[..., None] * four_j * uphi)
+    dS_dphi_over_theta = (asym.poly_over_theta(theta, p.l)[..., None] * (dfour_i * ur + four_i * uphi)
+                          + asym.poly_over_theta(theta, p.m)[..., None] * (dfour_j * uphi - four_j * ur))
     return dS_dtheta, dS_dphi_over_theta
 
 
@@ -190,8 +208,8 @@ def project(X, p, theta_max: float | None = None, jacobians: bool = False):
         return m
 
     ur, uphi = unit_vectors(phi)
-    Fi, Fj = asym.fourier(phi, p.i), asym.fourier(phi, p.j)
-    Lt, Mt = asym.poly(theta, p.l), asym.poly(theta, p.m)
+    four_i, four_j = asym.fourier(phi, p.i), asym.fourier(phi, p.j)          # Fourier factors, Eqs. (8)–(9)
+    poly_l, poly_m = asym.poly(theta, p.l), asym.poly(theta, p.m)            # θ-polynomials, Eqs. (8)–(9)
 
     # ---- ∂x_d/∂Φ -------------------------------------------------------------------------
     dS_dtheta, dS_dphi_over_theta = shift_partials(theta, phi, p)
@@ -221,10 +239,10 @@ def project(X, p, theta_max: float | None = None, jacobians: bool = False):
     dxd_dp[..., :, P.K] = ur[..., :, None] * radial.dr_dk(theta)[..., None, :]
     tb = asym.poly_basis(theta)                                    # (..., 3)
     fb = asym.fourier_basis(phi)                                   # (..., 4)
-    dxd_dp[..., :, P.L] = ur[..., :, None] * (tb * Fi[..., None])[..., None, :]
-    dxd_dp[..., :, P.I] = ur[..., :, None] * (fb * Lt[..., None])[..., None, :]
-    dxd_dp[..., :, P.M] = uphi[..., :, None] * (tb * Fj[..., None])[..., None, :]
-    dxd_dp[..., :, P.J] = uphi[..., :, None] * (fb * Mt[..., None])[..., None, :]
+    dxd_dp[..., :, P.L] = ur[..., :, None] * (tb * four_i[..., None])[..., None, :]
+    dxd_dp[..., :, P.I] = ur[..., :, None] * (fb * poly_l[..., None])[..., None, :]
+    dxd_dp[..., :, P.M] = uphi[..., :, None] * (tb * four_j[..., None])[..., None, :]
+    dxd_dp[..., :, P.J] = uphi[..., :, None] * (fb * poly_m[..., None])[..., None, :]
     duv_dp = scale[:, None] * dxd_dp
     duv_dp[..., 0, P.INDEX["mu"]] = x_d[..., 0]
     duv_dp[..., 1, P.INDEX["mv"]] = x_d[..., 1]

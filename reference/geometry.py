@@ -112,9 +112,11 @@ def homography_sphere_linear(xp, xs):
     """H with s·x̃ = H x_p from plane points x_p (N, 2) and unit-sphere points x̃ (N, 3).
 
     Paper: Step 2, item 3 of Section 4.1 ("the linear algorithm with data normalization
-    [18]"). Deviations from the paper: the sphere points are normalised in the plane z = 1
-    only when all have z > 0; otherwise the 3-vectors are used directly (each row of the
-    DLT is x̃ × H x_p = 0, valid for any direction, including rays beyond 90°). NOT IN PAPER.
+    [18]"). Deviations from the paper: only the plane points are normalised (Hartley's
+    similarity, ``normalising_transform``); the sphere points are used as the unit 3-vectors
+    they are, never divided by z, so that each row of the DLT, x̃ × H x_p = 0, holds for any
+    direction, including rays at and beyond 90° (NOT IN PAPER: the paper does not say how its
+    normalisation treats such points).
     """
     xp = np.asarray(xp, float)
     xs = np.asarray(xs, float)

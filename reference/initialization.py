@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import backward, fits, geometry, params as P, radial
+from . import backward, fits, forward, geometry, params as P, radial
 from .errors import DegenerateError
 from .observations import Observations, View
 
@@ -26,8 +26,7 @@ def initial_internal(obs: Observations) -> tuple[P.Params, float]:
     the image centre and mu, mv follow from the nominal focal length in pixels.
 
     Deviations from the paper: the ellipse is an input (``nominal.image_circle``), not
-    estimated from an image here; the image centre is ((W − 1)/2, (H − 1)/2) in kbref's pixel
-    convention.
+    estimated from an image here; the image centre is ``forward.image_centre``.
     """
     nom = obs.nominal
     tmax = np.radians(nom.theta_max_deg)
@@ -37,9 +36,9 @@ def initial_internal(obs: Observations) -> tuple[P.Params, float]:
         c = nom.image_circle
         p = P.Params.from_named(k1=k[0], k2=k[1], mu=c["a"] / rmax, mv=c["b"] / rmax, u0=c["u0"], v0=c["v0"])
     else:
-        W, H = obs.image_size
         f = nom.focal_length_px
-        p = P.Params.from_named(k1=k[0], k2=k[1], mu=f, mv=f, u0=(W - 1) / 2, v0=(H - 1) / 2)
+        u0, v0 = forward.image_centre(obs.image_size)
+        p = P.Params.from_named(k1=k[0], k2=k[1], mu=f, mv=f, u0=u0, v0=v0)
     # the cubic may stop increasing before θmax (e.g. nominal perspective): keep the valid part
     tmax_valid = min(tmax, radial.stationary_theta(p.k) * (1 - 1e-9))
     return p, tmax_valid

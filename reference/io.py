@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import params as P
+from . import models, params as P
 from . import radial
 from .errors import InputError, KbrefError
 
@@ -80,8 +80,9 @@ def load_model(path):
         if key not in d:
             raise InputError(f"{path}: missing field {key!r}")
     model = d["model"]
-    if model not in P.MODELS:
-        raise InputError(f"{path}: field 'model' is {model!r}, expected one of {sorted(P.MODELS)}")
+    if not isinstance(model, str) or model not in models.names(generic=True):
+        raise InputError(f"{path}: field 'model' is {model!r}, expected one of "
+                         f"{', '.join(models.names(generic=True))}")
     try:
         p = P.Params.from_dict(d["params"], model, where=f"{path}: params")
         tm = d.get("theta_max")

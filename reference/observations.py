@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .forward import outside_image
 from .io import load_json
 from .projections import PROJECTIONS
 
@@ -163,7 +164,7 @@ def parse(d, path="observations") -> Observations:
             dup = sorted(set(range(len(X))) - set(first))[0]
             raise InputError(f"{where}: object_points[{dup}] repeats an earlier point {X[dup].tolist()}")
         W, H = size
-        outside = np.flatnonzero((m[:, 0] < -0.5) | (m[:, 1] < -0.5) | (m[:, 0] > W - 0.5) | (m[:, 1] > H - 0.5))
+        outside = np.flatnonzero(outside_image(m, size))
         if outside.size:
             i = outside[0]
             raise InputError(f"{where}.image_points[{i}] = ({m[i, 0]:g}, {m[i, 1]:g}) is outside the "

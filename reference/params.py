@@ -16,14 +16,10 @@ Gauges (Section 2.2 notes p9 has 9 parameters but 8 degrees of freedom):
 2. Δr = (l1θ + l2θ³ + l3θ⁵)(i1 cos φ + …): (l, i) → (s·l, i/s) leaves Δr unchanged.
 3. The same for Δt with (m, j).
 
-kbref fixes them during calibration by holding ``GAUGE_FIXED = ("k1", "l1", "m1")`` at
-their current values: k1 at its Step-1 value, l1 = m1 = 1 (so that the Fourier factors i, j
-carry the asymmetric distortion's size). NOT IN PAPER: the paper does not say how the
-gauges are fixed; its additional parameters "are initialized to zero", which for the
-products of Eqs. (8)–(9) is a saddle point (zero gradient in both factors). With l1 = m1 = 1
-and i = j = 0 the initial function is the same (Δr = Δt = 0) but the gradient is not zero.
-``tests/test_jacobians.py`` proves the choice: the Jacobian ∂m/∂p over generic data has
-rank 20 = 23 − 3, and rank 20 on the 20 free columns.
+How kbref fixes them is declared once, with the models, in ``reference.models`` (``gauge_kb``):
+k1 is held at its Step-1 value, and in p23 the dominant term of each θ-polynomial is held at 1
+(re-chosen during Step 4; docs/errata.md E2). NOT IN PAPER: the paper does not say how the
+gauges are fixed. ``tests/test_models.py`` proves the choice by the rank of ∂m/∂p.
 """
 from __future__ import annotations
 
@@ -93,13 +89,13 @@ def _mask(names) -> np.ndarray:
     return m
 
 
-MODELS: dict[str, np.ndarray] = {
+#: The reduced models as masks over the 23-vector (Section 2.2). The model registry
+#: (``reference.models``) is the one list of model names; these are its p6/p9/p23 layouts.
+MASKS: dict[str, np.ndarray] = {
     "p6": _mask(_P6),
     "p9": _mask(_P9),
     "p23": _mask(NAMES),
 }
-
-GAUGE_FIXED: tuple[str, ...] = ("k1", "l1", "m1")
 
 
 class Params:
@@ -127,14 +123,14 @@ class Params:
         Every parameter of ``model`` must be present; parameters outside the model may be
         omitted (taken as 0) but, if present, must be 0. Unknown names are an error.
         """
-        if model not in MODELS:
-            raise InputError(f"{where}: unknown model {model!r}, expected one of {sorted(MODELS)}")
+        if model not in MASKS:
+            raise InputError(f"{where}: unknown model {model!r}, expected one of {sorted(MASKS)}")
         if not isinstance(d, Mapping):
             raise InputError(f"{where}: expected an object of parameter names, got {type(d).__name__}")
         unknown = sorted(set(d) - set(NAMES))
         if unknown:
             raise InputError(f"{where}: unknown parameter(s) {unknown}; expected names {list(NAMES)}")
-        mask = MODELS[model]
+        mask = MASKS[model]
         v = np.zeros(N_PARAMS)
         for idx, name in enumerate(NAMES):
             if name not in d:
@@ -176,13 +172,13 @@ class Params:
 
     def restricted(self, model: str) -> "Params":
         """This camera with the parameters outside ``model`` set to zero."""
-        return Params(np.where(MODELS[model], self.vector, 0.0))
+        return Params(np.where(MASKS[model], self.vector, 0.0))
 
     def smallest_model(self) -> str:
         """The smallest of p6, p9, p23 whose mask covers every non-zero entry."""
         nz = self.vector != 0
         for name in ("p6", "p9", "p23"):
-            if not np.any(nz & ~MODELS[name]):
+            if not np.any(nz & ~MASKS[name]):
                 return name
         return "p23"  # unreachable
 

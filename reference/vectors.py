@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import backward, forward, params as P, radial
+from . import backward, forward, models, params as P, radial
 from .io import atomic_write_json, load_json
 
 FORMAT = "kbref-conformance-1"
@@ -53,7 +53,9 @@ LENSES = {
              m1=0.003, m2=-0.0007, m3=0.0001, j1=0.4, j2=0.5, j3=-0.3, j4=0.25,
              mu=236.0, mv=235.2, u0=511.7, v0=383.4)),
 }
-MODEL_NAMES = ("p6", "p9", "p23")
+#: Random query pixels are drawn inside this fraction of r(θmax) (``sample_query_pixels``).
+QUERY_RADIUS_FRACTION = 0.98
+MODEL_NAMES = models.names(generic=True)      # p6, p9, p23: the registry's Kannala–Brandt models
 
 
 def lens_params(lens: str, model: str) -> tuple[P.Params, float]:
@@ -84,10 +86,11 @@ def sample_points(theta_max: float, seed: int):
 def sample_query_pixels(p: P.Params, theta_max: float, X, pixels, seed: int):
     """Query pixels: the forward pixels of rays up to 0.998·θmax (beyond that the Taylor
     inverse of Eq. 16 can land just outside r's range), the principal point, and 200 random
-    pixels whose undistorted radius lies inside 0.98·r(θmax)."""
+    pixels whose undistorted radius lies inside QUERY_RADIUS_FRACTION·r(θmax) (a sampling region,
+    not an in-field test: the Taylor inverse needs room at the edge)."""
     rng = np.random.default_rng(seed + 1)
     rmax = radial.r_of_theta(theta_max, p.k)
-    rad = 0.98 * rmax * np.sqrt(rng.uniform(0, 1, 200))
+    rad = QUERY_RADIUS_FRACTION * rmax * np.sqrt(rng.uniform(0, 1, 200))
     ang = rng.uniform(-np.pi, np.pi, 200)
     th = radial.theta_of_r(rad, p.k, theta_max)
     rand = forward.project_directions(th, ang, p)

@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from compare import atlas, opencv_fisheye as ocv
+from compare.studies import atlas
+from compare.peers import opencv_fisheye as ocv
 from reference import forward, vectors
 
 

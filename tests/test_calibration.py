@@ -6,7 +6,9 @@ import copy
 import numpy as np
 import pytest
 
-from reference import calibration as cal, delta8, forward, geometry, initialization, params as P, vectors
+from reference import calibration as cal, delta8, forward, geometry, initialization, models, params as P, vectors
+from reference.prediction import problem_from
+from reference.solver import fit_spec, optimise
 from reference.errors import DegenerateError, InputError
 from reference.observations import Nominal
 from reference.synthetic import synthetic_observations
@@ -24,7 +26,7 @@ def _ray_grid(tm):
 
 
 def _params_of(c):
-    return P.Params(np.array([c.params[n] for n in P.NAMES]))
+    return c.camera
 
 
 @pytest.mark.parametrize("model", ["p6", "p9", "p23"])
@@ -166,11 +168,12 @@ def test_solvers_agree():
     from tests.conftest import ROOT
     obs = observations.load(ROOT / "fixtures" / "observations" / "heikkila-cosmicar.json")
     p0, tmax, poses = cal.initial_parameters(obs)
-    prob = cal.problem_from(obs, False)
-    a = cal.optimise(cal.kb_spec("p6"), p0.vector, poses, prob, solver="schur")
-    b = cal.optimise(cal.kb_spec("p6"), p0.vector, poses, prob, solver="minpack")
-    a9 = cal.optimise(cal.kb_spec("p9"), a.v, a.poses, prob, solver="schur")
-    b9 = cal.optimise(cal.kb_spec("p9"), b.v, b.poses, prob, solver="minpack")
+    prob = problem_from(obs, False)
+    p6, p9 = (fit_spec(models.get(m), ("k1",)) for m in ("p6", "p9"))
+    a = optimise(p6, p0.vector, poses, prob, solver="schur")
+    b = optimise(p6, p0.vector, poses, prob, solver="minpack")
+    a9 = optimise(p9, a.v, a.poses, prob, solver="schur")
+    b9 = optimise(p9, b.v, b.poses, prob, solver="minpack")
     assert a.success and b.success and a9.success and b9.success
     assert abs(a.rms_px - b.rms_px) < 1e-10 and abs(a9.rms_px - b9.rms_px) < 1e-10
     th, ph = np.meshgrid(np.linspace(0, 0.45, 10), np.linspace(-np.pi, np.pi, 12))
@@ -207,7 +210,7 @@ def test_polynomial_gauge_keeps_the_function_and_fixes_the_dominant_term():
     p, tm = vectors.lens_params("fisheye190", "p23")
     v = p.vector.copy()
     v[P.L] = [0.002, -48.0, 16.6]                  # almost no linear term (like JY's p23 fit)
-    v2, names = cal.polynomial_gauge(v, tm)
+    v2, names = models.gauge_kb(v, tm, "p23")
     th, ph = _ray_grid(tm)
     a = forward.project_directions(th, ph, P.Params(v))
     b = forward.project_directions(th, ph, P.Params(v2))
@@ -219,7 +222,7 @@ def test_polynomial_gauge_keeps_the_function_and_fixes_the_dominant_term():
     rng = np.random.default_rng(0)
     Xc = rng.normal(size=(400, 3)) * [1, 1, 0.3] + [0, 0, 0.6]
     _, _, dp = forward.project(Xc, P.Params(v2), jacobians=True)
-    free = cal.kb_spec("p23", names).free
+    free = models.get("p23").free(names)
     Jf = dp.reshape(-1, P.N_PARAMS)[:, free]
     s = np.linalg.svd(Jf / np.linalg.norm(Jf, axis=0), compute_uv=False)
     assert free.sum() == 20 and s[-1] > 1e-9 * s[0]

@@ -9,8 +9,9 @@ import pytest
 
 from tests.conftest import ROOT
 
-PAPER_MODULES = ["projections", "radial", "asymmetric", "forward", "backward", "fits",
-                 "geometry", "initialization", "calibration", "centroid", "delta8", "synthetic"]
+PAPER_MODULES = ["params", "models", "projections", "radial", "asymmetric", "forward", "backward", "fits",
+                 "geometry", "initialization", "prediction", "solver", "calibration", "result", "centroid",
+                 "delta8", "synthetic"]
 ROW = re.compile(r"^\|\s*\((\d+)\)\s*\|(.*?)\|(.*?)\|(.*?)\|\s*$")
 CITE = re.compile(r"\((\d+)\)(?:\s*[–-]\s*\((\d+)\))?")
 

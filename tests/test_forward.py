@@ -67,7 +67,7 @@ def test_exact_reductions(lens):
     X = vectors.sample_points(tm, 5)
     full = P.Params(p.vector)
     np.testing.assert_allclose(forward.project(X, full.restricted("p9")),
-                               forward.project(X, P.Params(np.where(P.MODELS["p9"], full.vector, 0))), rtol=0, atol=1e-12)
+                               forward.project(X, P.Params(np.where(P.MASKS["p9"], full.vector, 0))), rtol=0, atol=1e-12)
     p6 = full.restricted("p6")
     v = full.vector.copy()
     v[P.K][2:] = 0
@@ -106,4 +106,4 @@ def test_params_validation():
         P.Params.from_dict({"k1": 1, "kk": 0}, "p6")
     with pytest.raises(InputError, match="finite"):
         P.Params.from_dict({"k1": float("nan"), "k2": 0, "mu": 1, "mv": 1, "u0": 0, "v0": 0}, "p6")
-    assert len(P.NAMES) == 23 and P.MODELS["p6"].sum() == 6 and P.MODELS["p9"].sum() == 9
+    assert len(P.NAMES) == 23 and P.MASKS["p6"].sum() == 6 and P.MASKS["p9"].sum() == 9

@@ -1,4 +1,5 @@
-"""Analytic Jacobians ∂m/∂X and ∂m/∂p against central differences; the gauges (params.py)."""
+"""Analytic Jacobians ∂m/∂X and ∂m/∂p against central differences on every conformance lens
+(the gauges and the registry-wide Jacobian tests: tests/test_models.py)."""
 import numpy as np
 import pytest
 
@@ -56,23 +57,3 @@ def test_on_axis_jacobian_is_the_limit():
     p, _ = vectors.lens_params("fisheye180", "p9")
     _, dX, _ = forward.project(np.array([[0.0, 0.0, 2.0]]), p, jacobians=True)
     np.testing.assert_allclose(dX[0], [[p.mu * p.k[0] / 2, 0, 0], [0, p.mv * p.k[0] / 2, 0]], atol=1e-12)
-
-
-@pytest.mark.parametrize("model,rank", [("p6", 5), ("p9", 8), ("p23", 20)])
-def test_gauge_rank(model, rank):
-    # params.py: the scale gauge k ↔ (mu, mv) and, for p23, the two factor-scale gauges
-    # (l ↔ i, m ↔ j) leave rank(∂m/∂p) = #params − #gauges; fixing GAUGE_FIXED removes them.
-    p, tm = vectors.lens_params("fisheye180", model)
-    X = _points(tm, 400)
-    _, _, dp = forward.project(X, p, jacobians=True)
-    mask = P.MODELS[model].copy()
-    Jm = dp.reshape(-1, P.N_PARAMS)[:, mask]
-    s = np.linalg.svd(Jm / np.linalg.norm(Jm, axis=0), compute_uv=False)
-    assert int(np.sum(s > 1e-9 * s[0])) == rank
-    assert mask.sum() - rank == (3 if model == "p23" else 1)
-    free = mask.copy()
-    for g in P.GAUGE_FIXED:
-        free[P.INDEX[g]] = False
-    Jf = dp.reshape(-1, P.N_PARAMS)[:, free]
-    s = np.linalg.svd(Jf / np.linalg.norm(Jf, axis=0), compute_uv=False)
-    assert free.sum() == rank and s[-1] > 1e-9 * s[0]

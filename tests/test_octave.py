@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from compare.octave_toolbox import OctaveKB
+from compare.peers.octave_toolbox import OctaveKB
 from reference import vectors
 from tests.conftest import CONFORMANCE, load_golden
 

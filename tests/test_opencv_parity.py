@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from compare import conversions as cv
-from compare.opencv_fisheye import OpenCVFisheyeCpp, OpenCVFisheyePython
+from compare.peers.opencv_fisheye import OpenCVFisheyeCpp, OpenCVFisheyePython
 from reference import backward, forward, vectors
 from tests.conftest import CONFORMANCE
 

@@ -4,8 +4,8 @@ per point from the parameters each tool returns."""
 import numpy as np
 import pytest
 
-from compare.mrcal_models import Mrcal
-from compare.opencv_fisheye import OpenCVFisheyePython
+from compare.peers.mrcal_models import Mrcal
+from compare.peers.opencv_fisheye import OpenCVFisheyePython
 from reference import calibration, delta8, forward, geometry, observations, params as P
 from tests.conftest import ROOT
 
@@ -25,23 +25,22 @@ def jy():
 
 @pytest.mark.slow
 def test_opencv_fisheye_calibrate_reaches_kbref_p9_minimum(jy):
-    r = OpenCVFisheyePython.calibrate([v.object_points for v in jy.views], [v.image_points for v in jy.views],
-                                      jy.image_size, recompute_extrinsic=True, max_iter=200, eps=1e-14)
+    r = OpenCVFisheyePython.calibrate(jy, recompute_extrinsic=True, max_iter=200, eps=1e-14)
     ours = calibration.calibrate(jy, "p9")
-    rms_cv = _rms_p9(jy, r["params"], r["rvecs"], r["tvecs"])
-    assert abs(rms_cv - ours.rms_px) <= 1e-6
+    # the RMS recomputed here, independently of the adapter's own figure
+    rms_cv = _rms_p9(jy, r.params, *zip(*r.poses))
+    assert abs(rms_cv - ours.rms_px) <= 1e-6 and abs(r.rms_px - rms_cv) <= 1e-12
     # parameters equal after conversion: compare the gauge-free k·mu, u0, v0
-    q = P.Params(np.array([ours.params[n] for n in P.NAMES]))
-    np.testing.assert_allclose(r["params"].k * r["params"].mu, q.k * q.mu, rtol=1e-5, atol=1e-5)
-    np.testing.assert_allclose([r["params"].u0, r["params"].v0], [q.u0, q.v0], atol=1e-5)
+    q = ours.camera
+    np.testing.assert_allclose(r.params.k * r.params.mu, q.k * q.mu, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose([r.params.u0, r.params.v0], [q.u0, q.v0], atol=1e-5)
 
 
 @pytest.mark.slow
 def test_opencv_without_recompute_extrinsic_stays_far_off(jy):
     # the known pitfall: without CALIB_RECOMPUTE_EXTRINSIC the first-guess poses are kept
-    r = OpenCVFisheyePython.calibrate([v.object_points for v in jy.views], [v.image_points for v in jy.views],
-                                      jy.image_size, recompute_extrinsic=False, max_iter=200, eps=1e-14)
-    assert _rms_p9(jy, r["params"], r["rvecs"], r["tvecs"]) > 10
+    r = OpenCVFisheyePython.calibrate(jy, recompute_extrinsic=False, max_iter=200, eps=1e-14)
+    assert _rms_p9(jy, r.params, *zip(*r.poses)) > 10
 
 
 def test_mrcal_opencv4_projection_parity():
@@ -55,8 +54,20 @@ def test_mrcal_opencv4_projection_parity():
 def test_mrcal_opencv4_calibration_reaches_kbref_delta8(fixture):
     obs = observations.load(OBS / f"{fixture}.json")
     ours = calibration.calibrate(obs, "delta8", centroid_correction=False)
-    v = np.array([ours.params[n] for n in delta8.NAMES])
-    poses = [(np.array(p["rotation_vector"]), np.array(p["translation"])) for p in ours.poses]
+    v = ours.vector
     # seed mrcal away from our optimum (1 % on the intrinsics) and let it converge
-    r = Mrcal.calibrate(obs, "LENSMODEL_OPENCV4", v * np.array([1.01, 0.99, 1.01, 0.99, 1, 1, 1, 1]), poses)
-    assert abs(r["rms_px"] - ours.rms_px) <= 1e-6
+    r = Mrcal.calibrate(obs, "LENSMODEL_OPENCV4", v * np.array([1.01, 0.99, 1.01, 0.99, 1, 1, 1, 1]), ours.pose_pairs)
+    assert abs(r.rms_px - ours.rms_px) <= 1e-6
+
+
+def test_opencv_standard_calibration_reaches_kbref_delta8():
+    # OpenCV's standard model with k3 = 0 is δ8's function (mathematics; projection parity in
+    # tests/test_opencv_parity.py style below): on the same planar views both reach one minimum
+    from compare.peers.opencv_standard import OpenCVStandard
+    obs = observations.load(OBS / "heikkila-pulnix.json")
+    ours = calibration.calibrate(obs, "delta8", centroid_correction=False)
+    r = OpenCVStandard.calibrate(obs)
+    assert abs(r.rms_px - ours.rms_px) <= 1e-6
+    rng = np.random.default_rng(1)
+    X = np.column_stack([rng.uniform(-0.4, 0.4, (500, 2)), rng.uniform(0.8, 3, 500)])
+    assert np.abs(OpenCVStandard.project(r.intrinsics, X) - delta8.project(X, r.intrinsics)).max() <= 1e-9

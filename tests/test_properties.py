@@ -65,7 +65,7 @@ def test_jacobians_against_central_differences(model, dirs):
         fd = (forward.project(X + e, p) - forward.project(X - e, p)) / (2 * h)
         assert np.abs(fd - dX[..., c]).max() <= 1e-5 * max(1.0, np.abs(dX).max())
     assert np.abs(np.einsum("nij,nj->ni", dX, X)).max() <= 1e-8 * np.abs(dX).max()
-    for c in np.flatnonzero(P.MODELS["p23"]):
+    for c in np.flatnonzero(P.MASKS["p23"]):
         hh = 1e-3 * max(1.0, abs(p.vector[c]))          # m is affine in each single parameter
         v1, v2 = p.vector.copy(), p.vector.copy()
         v1[c] += hh

@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from compare import peers, report
+from compare.common import report
+from compare.studies import comparison
 from reference import forward, vectors
 from reference.observations import Nominal
 from reference.synthetic import synthetic_observations
@@ -14,7 +15,7 @@ def test_comparison_rows_are_complete_and_consistent():
     obs = synthetic_observations(lambda X: forward.project(X, p), np.radians(45), (1280, 960),
                                  Nominal("equidistance", 330.0, 90.0), n_views=8, seed=4, noise_px=0.1)
     res = {}
-    rows = peers.compare_camera(obs, wide=True, log=lambda s: None, kbref_results=res, include_splined=False)
+    rows = comparison.compare_camera(obs, wide=True, log=lambda s: None, kbref_results=res, include_splined=False)
     by = {r["model"]: r for r in rows}
     for name in ("kbref delta8", "kbref p6", "kbref p9", "kbref p23", "OpenCV fisheye (KB4)",
                  "OpenCV standard (k1,k2,p1,p2)", "mrcal OPENCV4", "mrcal OPENCV8"):
@@ -43,7 +44,7 @@ def test_report_header_has_date_versions_and_times(tmp_path):
 
 
 def test_toolbox_parity_table(tmp_path):
-    from compare import toolbox_table
+    from compare.paper import toolbox_parity as toolbox_table
     toolbox_table.write(tmp_path, log=lambda s: None)
     rows = [ln for ln in (tmp_path / "toolbox_parity.md").read_text().splitlines() if ln.startswith("| ")][1:]
     assert len(rows) == 15
@@ -54,7 +55,7 @@ def test_docs_figures_come_only_from_this_run(tmp_path):
     # a QUICK run's figure left in results/ must never replace the committed docs figure
     import os
     import time
-    from compare import report
+    from compare.common import report
     figs = tmp_path / "results" / "figures"
     figs.mkdir(parents=True)
     (figs / "fig6.png").write_bytes(b"old quick run")

@@ -5,7 +5,7 @@ start (the same cost function has the same minimum: mathematics)."""
 import numpy as np
 import pytest
 
-from compare import robustness as R
+from compare.studies import robustness as R
 from reference import calibration, forward, params as P
 from reference.errors import InputError
 

@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from compare import fig6
+from compare.paper import fig6
 from reference import backward, forward, params as P
 
 

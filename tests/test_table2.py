@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from compare import fixture_import
+from compare.common import fixture_import
 from reference import calibration, observations
 from tests.conftest import ROOT
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from compare import conversions as cv
-from compare.octave_toolbox import golden_observations, golden_result_lines
+from compare.peers.octave_toolbox import golden_observations, golden_result_lines
 from reference import calibration, forward, params as P
 from tests.conftest import load_golden
 

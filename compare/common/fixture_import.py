@@ -1,9 +1,11 @@
 """Convert the real fixtures (fixtures/real/*, copied from their sources with PROVENANCE.md)
 into kbref-observations-1 files under fixtures/observations/.
 
-``python -m compare.fixture_import`` rewrites them; tests/test_fixtures.py checks that the
-committed files equal a fresh conversion. Nominal values (focal length, field of view) come
-from each PROVENANCE.md; the conversions' choices are documented in fixtures/observations/README.md.
+``make fixtures`` (``python -m compare.common.fixture_import``) rewrites them;
+tests/test_table2.py::test_committed_observations_equal_a_fresh_conversion checks that the
+committed files equal a fresh conversion. Nominal
+values (focal length, field of view) come from each fixtures/real/*/PROVENANCE.md; each
+conversion's choices (pixel origin, units, split) are in its function's docstring below.
 """
 from __future__ import annotations
 
@@ -16,9 +18,9 @@ import numpy as np
 from reference.io import atomic_write_json
 from reference.observations import FORMAT
 
-ROOT = Path(__file__).resolve().parent.parent
+from .experiments import OBSERVATIONS as OUT, ROOT
+
 REAL = ROOT / "fixtures" / "real"
-OUT = ROOT / "fixtures" / "observations"
 
 
 def _obs(name, size, target, radius, projection, f_px, tmax_deg, views):
@@ -66,7 +68,8 @@ def opencv_jy() -> dict:
     """OpenCV's fisheye test data "calib-3_stereo_from_JY": 1280×800, 34 chessboard views per
     camera (8×6 corners, 24.4 mm; object points in metres). The lens is undocumented: the
     nominal values (equidistance, f = 500 px, θmax = 90°) are a rough guess, which Step 1 only
-    needs to start from (tests/test_initialisation.py varies them)."""
+    needs to start from (the robustness study varies them: results/init_robustness.csv,
+    tests/test_robustness.py)."""
     obj = _opencv_xml(REAL / "opencv-fisheye-jy" / "object.xml", 3)
     out = {}
     for side in ("left", "right"):
@@ -173,7 +176,7 @@ def convert_all() -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m compare.fixture_import")
+    ap = argparse.ArgumentParser(prog="python -m compare.common.fixture_import")
     ap.parse_args(argv)
     for name, obs in convert_all().items():
         path = OUT / f"{name}.json"

@@ -1,7 +1,7 @@
 """Adapter: GNU Octave — kbref's second implementation (compare/octave/*.m) and, for users who
 have it, the authors' own MATLAB toolbox (``make parity TOOLBOX=/path``).
 
-Same contract as the other adapters: ``name``, ``version()``, ``supports``, ``project``.
+The contract of compare/peers/base.py: ``name``, ``version()``, ``supports``, ``project``.
 The Octave code uses the toolbox's parameter layout and pixel origin (1, 1); conversions
 come from compare/conversions.py.
 """
@@ -16,12 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .conversions import params_to_toolbox, pixels_from_toolbox, pixels_to_toolbox
-from .opencv_fisheye import PeerUnavailable
+from ..conversions import params_to_toolbox, pixels_from_toolbox, pixels_to_toolbox
+from .base import PeerUnavailable
 
 HERE = Path(__file__).resolve().parent
 OCTAVE_DIR = HERE / "octave"
-ROOT = HERE.parent
+ROOT = HERE.parents[1]
 
 
 def run_octave(code: str, paths=(OCTAVE_DIR,), timeout: int = 600) -> str:
@@ -135,7 +135,7 @@ def toolbox_parity(toolbox: Path) -> int:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m compare.octave_toolbox")
+    ap = argparse.ArgumentParser(prog="python -m compare.peers.octave_toolbox")
     ap.add_argument("--toolbox", required=True, help="folder with the authors' toolbox .m files")
     a = ap.parse_args(argv)
     tb = Path(a.toolbox)

@@ -1,9 +1,10 @@
-"""Section 5 on every real camera we have: Table 3 (fisheyes), the per-camera comparison with
-the peers, the p23 backward-model error, Figs. 4 and 5, and the OpenCV undistortion table.
+"""Section 5.2 on the fisheye cameras we have: Table 3, the p23 backward-model error of every
+camera (Sections 5.1–5.2), Figs. 4 and 5, and two tables that go with them (OpenCV's
+undistortion against the exact inverse; our Bouguet corner detection).
 
-Only runs reference/ and the adapters, and tabulates. Writes into results/:
-table3.csv, table3.md, comparison_<camera>.csv, comparison.md, backward_error.csv,
-opencv_undistort.csv, figures/fig4.png, figures/fig5.png, calibrations/<fixture>/*.json.
+Only tabulates: the calibrations are the comparison's (compare/studies/comparison.py), made on
+each camera's training views. Writes into results/: table3.csv, table3.md, backward_error.csv,
+opencv_undistort.csv, bouguet_corners.{csv,md}, figures/fig4.png, figures/fig5.png.
 """
 from __future__ import annotations
 
@@ -13,83 +14,27 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, calibration, forward, observations, params as P, radial
-from reference.io import atomic_write_json, atomic_write_text
+from reference import backward, forward
+from reference.io import atomic_write_text
+from reference.result import data_theta_max
 
-from . import peers
-
-ROOT = Path(__file__).resolve().parent.parent
-OBS = ROOT / "fixtures" / "observations"
+from ..common.experiments import beyond_p9, residuals
 
 #: Table 3 of the paper (RMS residual, px): cameras we do not have.
 PAPER_TABLE3 = {"Watec": {"p6": "0.146", "p9": "0.094", "p23": "0.089"},
                 "ORIFL": {"p6": "0.491", "p9": "0.167", "p23": "0.137"}}
 PAPER_BACKWARD = {"Watec": "9.7e-6", "ORIFL": "3.4e-3"}
-#: fisheye cameras of ours: (label, fixture)
-FISHEYES = [("OpenCV JY left", "opencv-jy-left"), ("OpenCV JY right", "opencv-jy-right"),
-            ("BabelCalib OV", "babelcalib-ov")]
-#: every camera for the comparison tables: (label, fixture, wide)
-CAMERAS = [("Cosmicar (Heikkilä)", "heikkila-cosmicar", False), ("Pulnix (Heikkilä)", "heikkila-pulnix", False),
-           ("Bouguet calib_example", "bouguet-detected", False)] + \
-          [(label, fx, True) for label, fx in FISHEYES]
+#: The fisheye cameras of ours, by their comparison label.
+FISHEYES = ("OpenCV JY left", "OpenCV JY right", "BabelCalib OV")
 
 
 def _fmt(x, d=4):
     return "—" if x is None or (isinstance(x, float) and not np.isfinite(x)) else f"{x:.{d}f}"
 
 
-def write(results: Path, log=print, quick=False) -> dict:
+def write(results: Path, kb: dict, log=print) -> dict:
+    """``kb``: the comparison's {label: (training Observations, kbref results, rows)}."""
     summary = {}
-    all_rows = {}
-    kb = {}
-    cams = CAMERAS if not quick else [c for c in CAMERAS if c[1] in ("heikkila-cosmicar", "opencv-jy-left")]
-    for label, fixture, wide in cams:
-        obs = observations.load(OBS / f"{fixture}.json")
-        log(f"  {label}: {len(obs.views)} views, {obs.n_points} points")
-        held = obs.held_out or None
-        res = {}
-        pre = {}
-        train0, test0 = peers.split_views(obs, held)
-        if test0 is None:          # the same views as Table 2's calibrations: reuse them
-            import json
-            for model in ("delta8", "p6", "p9", "p23"):
-                f = results / "calibrations" / fixture / f"{model}.json"
-                if f.exists():
-                    pre[model] = calibration.Calibration.from_json(json.loads(f.read_text()))
-        rows = peers.compare_camera(obs, held_out_ids=held, wide=wide, log=log, kbref_results=res,
-                                    include_splined=wide, precomputed=pre)
-        for model, c in res.items():
-            d = c.to_json()
-            d["observations"] = f"fixtures/observations/{fixture}.json"
-            atomic_write_json(results / "calibrations" / fixture / f"{model}_train.json", d)
-        all_rows[label] = rows
-        train, _ = peers.split_views(obs, held)
-        kb[label] = (train, res, rows)
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(["camera", "model", "n_params", "rms_px", "heldout_rms_px", "wall_s", "status"])
-        for r in rows:
-            w.writerow([label, r["model"], r["n_params"], _fmt(r.get("rms_px"), 6), _fmt(r.get("heldout_rms_px"), 6),
-                        f"{r['wall_s']:.2f}", r["status"]])
-        atomic_write_text(results / f"comparison_{fixture}.csv", buf.getvalue())
-
-    # ---- comparison.md ----------------------------------------------------------------
-    md = ["# Every model on every camera", "",
-          "RMS residual on the calibration views and on held-out views (intrinsics fixed, only each "
-          "held-out view's pose fitted: the paper's \"additional image\" protocol), recomputed per point "
-          "by kbref from the parameters each tool returned. Held-out views: BabelCalib's own test split; "
-          "otherwise every 5th view when there are ≥ 6 views (none for Heikkilä's sets). Circle targets use "
-          "the centroid correction in kbref's models only (the peers have none). Wall time: kbref's calibration "
-          "as its result reports it; a peer's call including its held-out fit.", ""]
-    for label, rows in all_rows.items():
-        md += [f"## {label}", "", "| model | params | RMS (px) | held-out RMS (px) | wall time (s) | status |",
-               "|---|---|---|---|---|---|"]
-        for r in rows:
-            md.append(f"| {r['model']} | {r['n_params']} | {_fmt(r.get('rms_px'))} | {_fmt(r.get('heldout_rms_px'))} | "
-                      f"{r['wall_s']:.1f} | {r['status'][:90]} |")
-        md.append("")
-    atomic_write_text(results / "comparison.md", "\n".join(md) + "\n")
-
     # ---- Table 3 --------------------------------------------------------------------------
     rows3 = []
     md3 = ["# Table 3 — RMS residual error (px), fish-eye lenses", "",
@@ -100,7 +45,7 @@ def write(results: Path, log=print, quick=False) -> dict:
         md3.append(f"| {cam} (paper; not available) | {vals['p6']} | {vals['p9']} | {vals['p23']} | — |")
         for m in ("p6", "p9", "p23"):
             rows3.append([cam, m, False, "", vals[m]])
-    for label, fixture in FISHEYES:
+    for label in FISHEYES:
         if label not in kb:
             continue
         obs, res, rows = kb[label]
@@ -125,9 +70,8 @@ def write(results: Path, log=print, quick=False) -> dict:
         if "p23" not in res:
             continue
         c = res["p23"]
-        p = P.Params(np.array([c.params[n] for n in P.NAMES]))
-        tdata = peers.data_theta_max(c, obs)
-        e = backward.backward_model_error(p, tdata, obs.image_size)
+        tdata = data_theta_max(c, obs)
+        e = backward.backward_model_error(c.camera, tdata, obs.image_size)
         bk.append(f"{label},{e['max_px']:.3e},{e['rms_px']:.3e},{e['n_pixels']},")
         md3.append(f"- {label}: max {e['max_px']:.2e} px over the {e['n_pixels']} pixels within the data's "
                    f"field of view (θ ≤ {np.degrees(tdata):.1f}°), largest at pixel "
@@ -138,31 +82,6 @@ def write(results: Path, log=print, quick=False) -> dict:
             "first-order inverse of Eq. (16) to fail; kbref's exact inverse (`--exact`) has no such error."]
     atomic_write_text(results / "backward_error.csv", "\n".join(bk) + "\n")
     atomic_write_text(results / "table3.md", "\n".join(md3) + "\n")
-
-    # ---- p23 against mrcal's richest model, over the image --------------------------------
-    diff_lines = []
-    for label, (obs, res, rows) in kb.items():
-        best = [r for r in rows if r["model"].startswith("mrcal") and r["status"] == "ok" and "intrinsics" in r]
-        if "p23" not in res or not best:
-            continue
-        r = min(best, key=lambda r: r["rms_px"])
-        c = res["p23"]
-        p = P.Params(np.array([c.params[n] for n in P.NAMES]))
-        lens = "LENSMODEL_" + r["model"].replace("mrcal ", "")
-        try:
-            tdata = peers.data_theta_max(c, obs)
-            mx, rms = peers.projection_difference(p, tdata, lens, r["intrinsics"], obs.image_size)
-            diff_lines.append(f"- {label}: kbref p23 vs {r['model']}: max {mx:.3f} px, RMS {rms:.3f} px "
-                              f"over a 16-px grid within θ ≤ {np.degrees(tdata):.1f}°")
-        except Exception as e:  # noqa: BLE001
-            diff_lines.append(f"- {label}: kbref p23 vs {r['model']}: could not compare ({e})")
-    if diff_lines:
-        with open(results / "comparison.md", "a") as f:
-            f.write("## kbref p23 against mrcal's best model, across the image\n\n"
-                    "Each pixel of a 16-px grid within the data's field of view is back-projected by kbref p23, "
-                    "rotated by the best rotation between the two calibrations' camera frames, and projected "
-                    "by the mrcal model.\n\n"
-                    + "\n".join(diff_lines) + "\n")
 
     undistort_table(results)
     corner_table(results)
@@ -175,7 +94,7 @@ def write(results: Path, log=print, quick=False) -> dict:
 
 def corner_table(results: Path) -> None:
     """Our corners (OpenCV's detector + cornerSubPix) against the provided Bouguet corners."""
-    from .fixture_import import detect_bouguet
+    from ..common.fixture_import import detect_bouguet
     _, rep = detect_bouguet()
     lines = ["image,median_distance_px,max_distance_px,status"]
     lines += [f"{n},{'' if a is None else f'{a:.5f}'},{'' if b is None else f'{b:.5f}'},{st}" for n, a, b, st in rep]
@@ -192,7 +111,7 @@ def corner_table(results: Path) -> None:
 
 def undistort_table(results: Path) -> None:
     """cv2.fisheye.undistortPoints against kbref's exact inverse as θ grows (not pass/fail)."""
-    from .opencv_fisheye import OpenCVFisheyeCpp, OpenCVFisheyePython
+    from ..peers.opencv_fisheye import OpenCVFisheyeCpp, OpenCVFisheyePython
     from reference import vectors
     p, tm = vectors.lens_params("fisheye190", "p9")        # a 190° lens (conformance case)
     lines = ["theta_deg,opencv_python_theta_error_rad,opencv_cpp_theta_error_rad,note"]
@@ -220,15 +139,12 @@ def fig5(results: Path, obs, cal) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from compare.plotting import save_figure
-    from compare.table2 import beyond_p9, residuals
-    p = P.Params(np.array([cal.params[n] for n in P.NAMES]))
+    from ..common.plotting import save_figure
+    p = cal.camera
     W, H = obs.image_size
     uu, vv = np.meshgrid(np.linspace(20, W - 20, 27), np.linspace(20, H - 20, 17))
     uv = np.stack([uu.ravel(), vv.ravel()], -1)
-    x_d = forward.affine_inverse(uv, p)
-    keep = np.hypot(*x_d.T) < 0.999 * radial.r_of_theta(peers.data_theta_max(cal, obs), p.k)
-    uv = uv[keep]
+    uv = uv[backward.pixels_in_field(uv, p, data_theta_max(cal, obs))]
     s = beyond_p9(p, uv, cal.theta_max) / np.array([p.mu, p.mv])
     res, pred = residuals(obs, cal)
     m = np.concatenate(pred)
@@ -256,15 +172,14 @@ def fig4(results: Path, obs, cal) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from compare.plotting import save_figure
-    p = P.Params(np.array([cal.params[n] for n in P.NAMES]))
+    from ..common.plotting import save_figure
+    p = cal.camera
     W, H = obs.image_size
     tm = cal.theta_max
     # (a) the fisheye image: back-project every pixel, intersect with the plane Z = 1, draw lines
     uu, vv = np.meshgrid(np.arange(0, W, 2.0), np.arange(0, H, 2.0))
     uv = np.stack([uu.ravel(), vv.ravel()], -1)
-    x_d = forward.affine_inverse(uv, p)
-    inside = np.hypot(*x_d.T) < 0.995 * radial.r_of_theta(tm, p.k)
+    inside = backward.pixels_in_field(uv, p, tm)
     img = np.full(len(uv), 0.35)
     th, ph = backward.backproject(uv[inside], p, tm, exact=True)
     ray = backward.ray(th, ph)

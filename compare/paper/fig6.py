@@ -8,7 +8,7 @@ centre of mass; 10 calibrations at each noise level from 0 to 15 gray levels.
 What kbref's set-up is (the paper gives only the numbers above; docs/section5.md):
 - Truth: ``fixtures/synthetic/section53_truth.json`` — kbref's p23 calibration of OpenCV's JY
   left fisheye camera (``fixtures/observations/opencv-jy-left.json``, training views, made by
-  ``python -m compare.fig6 --make-truth``), its pixel scale halved (1280×800 → 640×400) and
+  ``make fixtures``: ``python -m compare.paper.fig6 --make-truth``), its pixel scale halved (1280×800 → 640×400) and
   the principal point moved down by 40 px to fit a 640×480 image. The paper used its own
   fisheye camera (Fig. 5), whose parameters it does not list.
 - Target: 12 × 8 circles of radius 60 mm at 250 mm spacing (2.75 m × 1.75 m of centres) on a
@@ -19,8 +19,8 @@ What kbref's set-up is (the paper gives only the numbers above; docs/section5.md
   true projected centres of four extreme circles plus a uniform ±2 px error).
 - Calibration: ``calibration.calibrate(model="p23")`` from the nominal lens (equidistance,
   f = 280 px, θmax = 90°) with the centroid correction (Eq. 19) on the last stage
-  (``centroid_stages="last"``), the relaxed p23 start only, K = 16 boundary samples
-  (its quadrature error is measured and reported).
+  (``centroid_stages="last"``), both p23 starts (relaxed and zero, the better kept:
+  ``P23_STARTS``), K = 16 boundary samples (its quadrature error is measured and reported).
 - Errors per trial (pixels, per point, √ of the mean squared distance): measurement =
   detected vs true centroid (Eq. 19 under the truth); residual = detected vs fitted; estimation
   = true vs fitted centroid, each under its own camera and poses. At a least-squares optimum
@@ -39,13 +39,15 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, calibration, forward, geometry, radial, synthetic
+from reference import backward, calibration, forward, geometry, models, radial, synthetic
 from reference import centroid as C
 from reference import params as P
 from reference.io import atomic_write_json, atomic_write_text
 from reference.observations import Nominal, Observations, View
+from reference.prediction import predict, problem_from
+from reference.result import pose_pairs
 
-ROOT = Path(__file__).resolve().parents[1]
+from ..common.experiments import ROOT, field_error as field_error_of, split_views
 TRUTH_FILE = ROOT / "fixtures" / "synthetic" / "section53_truth.json"
 SOURCE_OBS = ROOT / "fixtures" / "observations" / "opencv-jy-left.json"
 IMAGE_SIZE = (640, 480)
@@ -72,21 +74,20 @@ PAPER_RMS_BIAS_PX = 0.45
 # ---------------------------------------------------------------------------------------
 def make_truth(path: Path = TRUTH_FILE, log=print) -> dict:
     """Calibrate p23 on JY left (training views, as in Section 5.2's comparison), scale it to
-    640×480 and write the truth file. Run by hand: ``python -m compare.fig6 --make-truth``."""
-    from compare import peers
+    640×480 and write the truth file. Run by ``make fixtures`` (``python -m compare.paper.fig6 --make-truth``)."""
     from reference import observations
     obs = observations.load(SOURCE_OBS)
-    train, _ = peers.split_views(obs, obs.held_out or None)
+    train, _ = split_views(obs, obs.held_out or None)
     log(f"calibrating p23 on {SOURCE_OBS.name}: {len(train.views)} training views, {train.n_points} points")
     cal = calibration.calibrate(train, "p23", progress=log)
-    from compare.conversions import scale_image
+    from ..conversions import scale_image
     v = scale_image(P.Params.from_dict(cal.params), 0.5, (0.0, 40.0)).vector
     d = {"format": "kbref-camera-truth-1",
-         "what": "ground truth of the Section 5.3 reproduction (compare/fig6.py)",
+         "what": "ground truth of the Section 5.3 reproduction (compare/paper/fig6.py)",
          "source": {"observations": "fixtures/observations/opencv-jy-left.json",
                     "calibration": "kbref calibrate p23 on its training views (every 5th view held out)",
                     "calibration_rms_px": cal.rms_px, "calibration_params_1280x800": cal.params,
-                    "command": "python -m compare.fig6 --make-truth"},
+                    "command": "make fixtures (python -m compare.paper.fig6 --make-truth)"},
          "transform": "pixel scale halved (1280x800 -> 640x400: mu, mv / 2; u0, v0 -> (x + 0.5)/2 - 0.5), "
                       "then v0 + 40 px to centre it in a 640x480 image",
          "image_size": list(IMAGE_SIZE), "model": "p23",
@@ -188,8 +189,9 @@ def observe_images(images, rng, p_nominal=None):
     """Detect and identify the control points of every view: an Observations and the list of
     (det_index, circle_index) per view."""
     X = _S["X"]
+    u0, v0 = forward.image_centre(IMAGE_SIZE)
     p_nominal = p_nominal or P.Params.from_named(k1=1.0, mu=NOMINAL.focal_length_px, mv=NOMINAL.focal_length_px,
-                                                 u0=(IMAGE_SIZE[0] - 1) / 2, v0=(IMAGE_SIZE[1] - 1) / 2)
+                                                 u0=u0, v0=v0)
     views, ids = [], []
     for j, img in enumerate(images):
         det, _ = synthetic.detect_centroids(img, THRESHOLD, min_area=MIN_AREA, drop_border=True)
@@ -201,11 +203,10 @@ def observe_images(images, rng, p_nominal=None):
     return Observations("section53", IMAGE_SIZE, "circles", RADIUS, NOMINAL, views), ids
 
 
-def _predicted_centroids(params: dict, pose_list, obs, K=K_TRUE):
-    spec = calibration.kb_spec("p23")
-    prob = calibration.problem_from(obs, True, K)
-    ps = [(np.array(d["rotation_vector"]), np.array(d["translation"])) for d in pose_list]
-    return calibration.predict(spec, P.Params.from_dict(params).vector, ps, prob)
+def _predicted(cal, obs, centroids: bool, K=K_TRUE):
+    """The fitted camera's predictions for ``obs``: centroids (Eq. 19, K samples) or centres."""
+    return predict(models.get("p23"), P.Params.from_dict(cal.params).vector, pose_pairs(cal.poses),
+                   problem_from(obs, centroids, K))
 
 
 def errors(cal, obs, ids, centroid_model: bool = True):
@@ -213,13 +214,7 @@ def errors(cal, obs, ids, centroid_model: bool = True):
     true = [_S["centroids"][j][gi] for j, gi in enumerate(ids)]
     meas = np.concatenate([v.image_points for v in obs.views])
     tru = np.concatenate(true)
-    if centroid_model:
-        fit = np.concatenate(_predicted_centroids(cal.params, cal.poses, obs))
-    else:
-        spec = calibration.kb_spec("p23")
-        prob = calibration.problem_from(obs, False)
-        ps = [(np.array(d["rotation_vector"]), np.array(d["translation"])) for d in cal.poses]
-        fit = np.concatenate(calibration.predict(spec, P.Params.from_dict(cal.params).vector, ps, prob))
+    fit = np.concatenate(_predicted(cal, obs, centroid_model))
 
     def rms(a, b):
         return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
@@ -346,9 +341,9 @@ def without_correction(log=print):
 
 def field_error(est, truth, n: int = 41) -> float:
     """Largest error of the estimated camera against the truth over the whole image
-    (``compare.peers.field_error``; every pixel of the 640×480 image is inside the truth's field)."""
-    from compare import peers
-    return peers.field_error(lambda Xc: forward.project(Xc, est), truth, _S["theta_range"] * 0.999, IMAGE_SIZE, n)
+    (``common.experiments.field_error``; every pixel of the 640×480 image is inside the truth's
+    field: the field's limit is 0.999 of its back-projection range, r(θ)'s turning point)."""
+    return field_error_of(lambda Xc: forward.project(Xc, est), truth, _S["theta_range"] * 0.999, IMAGE_SIZE, n)
 
 
 def sweep(noise_levels, trials, log=print, n_jobs=None):
@@ -390,7 +385,7 @@ def plot(summary, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from compare.plotting import save_figure
+    from ..common.plotting import save_figure
     s = np.array([d["noise_std"] for d in summary])
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     for k, label, mk in (("rms_measurement_px", "RMS measurement error", "o"),
@@ -464,7 +459,7 @@ def markdown(summary, bias, samples, quick) -> str:
     out = ["Truth: kbref's p23 calibration of OpenCV's JY left fisheye (`fixtures/synthetic/section53_truth.json`, "
            "scaled to 640×480; the paper used its own fisheye camera). 12 views of 12 × 8 circles (r = 60 mm), "
            f"{bias['n_circles']} circles wholly inside the images (paper: 680). Set-up and every choice the paper "
-           "leaves open: `compare/fig6.py`'s docstring.", "",
+           "leaves open: `compare/paper/fig6.py`'s docstring.", "",
            "### The centroid bias (Section 5.3, first experiment)", "",
            "| quantity | kbref | paper |", "|---|---|---|",
            f"| RMS distance, centroid of the projected circle (Eq. 19) − projected centre | {bias['rms_bias_px']:.3f} px "
@@ -504,7 +499,7 @@ def markdown(summary, bias, samples, quick) -> str:
 
 def main(argv=None) -> int:
     import argparse
-    ap = argparse.ArgumentParser(prog="python -m compare.fig6")
+    ap = argparse.ArgumentParser(prog="python -m compare.paper.fig6")
     ap.add_argument("--make-truth", action="store_true", help="regenerate fixtures/synthetic/section53_truth.json")
     ap.add_argument("--results", default="results")
     ap.add_argument("--quick", type=int, default=0)

@@ -1,7 +1,7 @@
 """Adapter: mrcal (Debian python3-mrcal 2.2).
 
-Same contract as compare/opencv_fisheye.py: ``name``, ``version()``, ``supports``,
-``project``, ``calibrate``. mrcal has no Kannala–Brandt model; δ8 is exactly
+The contract of compare/peers/base.py: ``name``, ``version()``, ``supports``, ``project``,
+``unproject``, ``calibrate(obs, …)`` → ``PeerFit`` (and ``calibrate_board`` for planar grids). mrcal has no Kannala–Brandt model; δ8 is exactly
 ``LENSMODEL_OPENCV4`` (fx, fy, cx, cy, k1, k2, p1, p2). Calibrations use mrcal's
 *point* observations with every target point fixed and one camera pose per view (the
 structure-from-motion form of ``mrcal.optimize``), so any target — partial boards,
@@ -14,7 +14,7 @@ import numpy as np
 
 from reference.errors import InputError
 
-from .opencv_fisheye import PeerUnavailable
+from .base import PeerFit, PeerUnavailable
 
 
 def _mrcal():
@@ -53,12 +53,12 @@ class Mrcal:
 
     @staticmethod
     def calibrate(obs, lensmodel: str, intrinsics0, poses0, regularization: bool = False,
-                  outlier_rejection: bool = False, fix_intrinsics: bool = False):
+                  outlier_rejection: bool = False, fix_intrinsics: bool = False) -> PeerFit:
         """Calibrate with ``mrcal.optimize`` from a seed (intrinsics0, poses0 = [(w, t)…]).
         ``fix_intrinsics=True`` fits only the poses (the held-out protocol).
 
-        Returns {"intrinsics", "poses", "rms_px" (ours, per point), "rms_mrcal" (mrcal's own
-        figure, for the record), "lensmodel"}.
+        Returns a PeerFit (``peer_rms_px``: mrcal's own figure, for the record;
+        ``extra["outliers"]``: indices of the points its outlier rejection dropped).
         """
         mrcal = _mrcal()
         # the target points of all views, deduplicated, in the target (reference) frame
@@ -89,25 +89,23 @@ class Mrcal:
         except Exception as e:  # noqa: BLE001 - mrcal raises plain exceptions; reported as a row
             raise InputError(f"mrcal.optimize failed: {e}") from None
         poses = [(extr[j, :3].copy(), extr[j, 3:].copy()) for j in range(len(obs.views))]
-        d2 = []
-        for j, v in enumerate(obs.views):
-            Xc = mrcal.transform_point_rt(extr[j], v.object_points)
-            d2.append(np.sum((mrcal.project(Xc, lensmodel, intr[0]) - v.image_points) ** 2, axis=1))
-        rms = float(np.sqrt(np.mean(np.concatenate(d2))))
-        return {"intrinsics": intr[0], "poses": poses, "rms_px": rms,
-                "rms_mrcal": float(stats.get("rms_reproj_error__pixels", np.nan)), "lensmodel": lensmodel,
-                # mrcal marks the points its outlier rejection drops with a weight <= 0
-                "outliers": [int(i) for i in np.flatnonzero(obs_pt[:, 2] <= 0)]}
+        fitted = intr[0].copy()
+        return PeerFit.measured("mrcal", lensmodel, fitted, poses, lambda Xc: mrcal.project(Xc, lensmodel, fitted),
+                                obs.views, peer_rms_px=float(stats.get("rms_reproj_error__pixels", np.nan)),
+                                # mrcal marks the points its outlier rejection drops with a weight <= 0
+                                extra={"outliers": [int(i) for i in np.flatnonzero(obs_pt[:, 2] <= 0)]})
 
 
 def calibrate_board(obs, grid, spacing: float, lensmodel: str, intrinsics0, poses0,
-                    regularization: bool = True, outlier_rejection: bool = False):
+                    regularization: bool = True, outlier_rejection: bool = False) -> PeerFit:
     """Calibrate from a planar grid target with mrcal's *board* observations (its natural form
     for chessboards, and the one its outlier rejection works on: mrcal marks outliers by a
     weight < 0 in ``observations_board``). ``obs`` views hold points of the ``grid`` = (nx, ny)
     target centred at the origin (``reference.synthetic.grid_target``); missing points get
-    weight −1. ``poses0`` = [(w, t)] target → camera. Returns intrinsics, frames (rt board →
-    camera, board corner (0, 0) at the origin) and the indices (view, point) mrcal rejected."""
+    weight −1. ``poses0`` = [(w, t)] target → camera. Returns a PeerFit (poses target → camera)
+    whose ``extra`` holds ``frames`` (rt board → camera, board corner (0, 0) at the origin),
+    ``camera_points`` (each view's points in the camera frame) and ``rejected`` [(view id,
+    point index)] — the points mrcal's outlier rejection dropped."""
     mrcal = _mrcal()
     nx, ny = grid
     offset = np.array([(nx - 1) / 2 * spacing, (ny - 1) / 2 * spacing, 0.0])
@@ -142,5 +140,7 @@ def calibrate_board(obs, grid, spacing: float, lensmodel: str, intrinsics0, pose
                 for k, (i, j) in enumerate(ij) if board[f, j, i, 2] < 0]
     # the camera-frame points of every view, in the order of the view's points
     Xc = [mrcal.transform_point_rt(frames[f], v.object_points + offset) for f, v in enumerate(obs.views)]
-    return {"intrinsics": intr[0], "frames": frames, "camera_points": Xc, "rejected": rejected,
-            "lensmodel": lensmodel}
+    fitted = intr[0].copy()
+    poses = [(fr[:3].copy(), fr[3:] + mrcal.R_from_r(fr[:3]) @ offset) for fr in frames]
+    return PeerFit.measured("mrcal", lensmodel, fitted, poses, lambda X: mrcal.project(X, lensmodel, fitted),
+                            obs.views, extra={"frames": frames, "camera_points": Xc, "rejected": rejected})

@@ -31,14 +31,14 @@ def _best(fn, repeat):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m compare.bench")
+    ap = argparse.ArgumentParser(prog="python -m compare.studies.bench")
     ap.add_argument("--n", type=int, default=1_000_000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--out", default="results/bench.csv")
     a = ap.parse_args(argv)
     import cv2
     import mrcal
-    from compare.conversions import p9_to_opencv_fisheye
+    from ..conversions import p9_to_opencv_fisheye
 
     n = a.n
     p9, tm = vectors.lens_params("fisheye180", "p9")
@@ -78,15 +78,15 @@ def main(argv=None) -> int:
 
     # whole calibrations on the same real data (JY left, 34 views × 48 corners, p9 ≡ KB4): the
     # rate is observed points per second of wall time, from each tool's own start
-    from reference import calibration, observations
-    from compare.opencv_fisheye import OpenCVFisheyePython
-    from compare.mrcal_models import Mrcal
-    obs = observations.load(Path(__file__).resolve().parents[1] / "fixtures" / "observations" / "opencv-jy-left.json")
+    from reference import calibration
+    from ..common.experiments import load_fixture
+    from ..peers.mrcal_models import Mrcal
+    from ..peers.opencv_fisheye import OpenCVFisheyePython
+    obs = load_fixture("opencv-jy-left")
     seed = calibration.calibrate(obs, "p9", centroid_correction=False)
-    poses = [(np.array(d["rotation_vector"]), np.array(d["translation"])) for d in seed.poses]
+    poses = seed.pose_pairs
     intr8 = np.zeros(12)
-    intr8[:4] = [obs.nominal.focal_length_px, obs.nominal.focal_length_px, (obs.image_size[0] - 1) / 2,
-                 (obs.image_size[1] - 1) / 2]
+    intr8[:4] = [obs.nominal.focal_length_px, obs.nominal.focal_length_px, *forward.image_centre(obs.image_size)]
 
     def run_cal(impl, fn, repeat=max(1, a.repeat - 1)):
         t = _best(fn, repeat)
@@ -94,8 +94,7 @@ def main(argv=None) -> int:
                      "points_per_second": obs.n_points / t})
         print(f"  {'calibrate':<20} {impl:<38} {t:8.3f} s", flush=True)
     run_cal("kbref p9 (Steps 1-4)", lambda: calibration.calibrate(obs, "p9", centroid_correction=False))
-    run_cal("cv2.fisheye.calibrate (KB4)", lambda: OpenCVFisheyePython.calibrate(
-        [v.object_points for v in obs.views], [v.image_points for v in obs.views], obs.image_size))
+    run_cal("cv2.fisheye.calibrate (KB4)", lambda: OpenCVFisheyePython.calibrate(obs))
     run_cal("mrcal.optimize (OPENCV8, kbref poses)", lambda: Mrcal.calibrate(obs, "LENSMODEL_OPENCV8", intr8, poses))
 
     rate = {(r["operation"], r["implementation"]): r["points_per_second"] for r in rows}

@@ -3,7 +3,7 @@ correction; the p23 backward-model error; Fig. 3. Only runs reference/ and tabul
 
 Writes results/calibrations/<fixture>/<model>[_no_centroid_correction].json,
 results/table2.csv (camera,model,centroid_correction,rms_px,paper_rms_px), results/table2.md,
-results/backward_error.csv and results/figures/fig3.png.
+results/backward_error_table2.csv and results/figures/fig3.png.
 """
 from __future__ import annotations
 
@@ -13,12 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, calibration, forward, geometry, observations, params as P
+from reference import backward, calibration, models
 from reference.io import atomic_write_json, atomic_write_text
+from reference.result import data_theta_max
 
-ROOT = Path(__file__).resolve().parent.parent
-OBS = ROOT / "fixtures" / "observations"
-MODELS = ("delta8", "p6", "p9", "p23")
+from ..common.experiments import beyond_p9, load_fixture, residuals
+
+MODELS = models.names()           # δ8, p6, p9, p23: Table 2's columns
 #: Table 2 of the paper (RMS residual, px). Cosmicar is Heikkilä's data3d; Sony is not available.
 PAPER = {"Cosmicar": {"delta8": "0.061", "p6": "0.107", "p9": "0.055", "p23": "0.052"},
          "Sony": {"delta8": "0.124", "p6": "0.234", "p9": "0.092", "p23": "0.057"}}
@@ -28,10 +29,10 @@ CAMERAS = [("Cosmicar", "heikkila-cosmicar"), ("Pulnix (Heikkilä's planar set; 
            ("Bouguet (calib_example, our detected corners; not in the paper)", "bouguet-detected")]
 
 
-def calibrate_fixture(results: Path, fixture: str, models, log, corrections=(True, False)):
-    obs = observations.load(OBS / f"{fixture}.json")
+def calibrate_fixture(results: Path, fixture: str, model_names, log, corrections=(True, False)):
+    obs = load_fixture(fixture)
     out = {}
-    for model in models:
+    for model in model_names:
         for cc in corrections:
             if cc and obs.target_type != "circles":
                 continue
@@ -44,10 +45,6 @@ def calibrate_fixture(results: Path, fixture: str, models, log, corrections=(Tru
             log(f"  {fixture:<18} {model:<6} centroid correction {'on ' if cc else 'off'}: "
                 f"RMS {cal.rms_px:.4f} px ({'converged' if cal.converged else 'NOT CONVERGED'}, {cal.wall_s:.1f} s)")
     return obs, out
-
-
-def params_of(cal) -> P.Params:
-    return P.Params(np.array([cal.params[n] for n in P.NAMES]))
 
 
 def write(results: Path, log=print, quick=False) -> dict:
@@ -73,8 +70,7 @@ def write(results: Path, log=print, quick=False) -> dict:
     back = []
     for label, (obs, out) in cals.items():
         cal = out.get(("p23", True)) or out[("p23", False)]
-        from compare.peers import data_theta_max
-        e = backward.backward_model_error(params_of(cal), data_theta_max(cal, obs), obs.image_size)
+        e = backward.backward_model_error(cal.camera, data_theta_max(cal, obs), obs.image_size)
         back.append((label.split(" ")[0], e))
     buf = io.StringIO()
     buf.write("camera,max_displacement_px,rms_displacement_px,n_pixels,paper_max_displacement_px\n")
@@ -117,34 +113,16 @@ def write(results: Path, log=print, quick=False) -> dict:
     return {"cosmicar": {m: cals["Cosmicar"][1][(m, True)].rms_px for m in MODELS}}
 
 
-def residuals(obs, cal):
-    """Per-point residual vectors (measured − modelled) of a calibration, in pixels."""
-    spec = calibration.delta8_spec() if cal.model == "delta8" else calibration.kb_spec(cal.model)
-    names = spec.names
-    v = np.array([cal.params[n] for n in names])
-    poses = [(np.array(p["rotation_vector"]), np.array(p["translation"])) for p in cal.poses]
-    prob = calibration.problem_from(obs, cal.centroid_correction)
-    pred = calibration.predict(spec, v, poses, prob)
-    return [m - p for m, p in zip(prob.m, pred)], pred
-
-
-def beyond_p9(p: P.Params, uv, theta_max):
-    """The asymmetric distortion a radially symmetric model cannot absorb, at pixels uv:
-    uv − P_p9(P_p23⁻¹(uv)) with p9 the best p9 fit to p23 at those rays (errata E7: the raw
-    Δr u_r + Δt u_φ is dominated by a near-gauge). Returns (N, 2) pixels. Used by Figs. 3, 5."""
-    th, ph = backward.backproject(uv, p, theta_max, exact=True)
-    p9 = calibration.fit_to_directions(th, ph, uv, p, "p9")
-    return uv - forward.project_directions(th, ph, p9)
-
-
 def fig3(results: Path, obs, out) -> None:
-    """Fig. 3: (a) the estimated asymmetric distortion Δr u_r + Δt u_φ of p23, (b) residuals, ×150."""
+    """Fig. 3 (kbref's version): (a) the asymmetric distortion of p23 that its best p9 fit cannot
+    absorb (``common.experiments.beyond_p9``; NOT the paper's Δr u_r + Δt u_φ, which errata E7
+    explains), (b) residuals, ×150."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from compare.plotting import save_figure
+    from ..common.plotting import save_figure
     cal = out[("p23", True)]
-    p = params_of(cal)
+    p = cal.camera
     W, H = obs.image_size
     uu, vv = np.meshgrid(np.linspace(20, W - 20, 25), np.linspace(20, H - 20, 19))
     uv = np.stack([uu.ravel(), vv.ravel()], -1)

@@ -32,13 +32,14 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, calibration, forward, geometry, initialization, params as P, radial, vectors
-from reference.errors import KbrefError
+from reference import backward, calibration, forward, geometry, initialization, radial, vectors
 from reference.io import atomic_write_text
 from reference.observations import Nominal, Observations, View
 from reference.synthetic import synthetic_observations
 
-ROOT = Path(__file__).resolve().parents[1]
+from ..common.experiments import field_error, load_fixture
+from .comparison import splined_seed
+
 LENS = ("fisheye180", "p9")
 OUTLIER_FRACTION = 0.03
 
@@ -57,15 +58,13 @@ def synthetic_fisheye(seed=5, noise=0.1):
 
 
 def jy_left():
-    from reference import observations
-    return observations.load(ROOT / "fixtures" / "observations" / "opencv-jy-left.json")
+    return load_fixture("opencv-jy-left")
 
 
 def perturbations(obs):
     """(label, nominal, principal-point guess or None, view subset or None)."""
     nom = obs.nominal
-    W, H = obs.image_size
-    c = ((W - 1) / 2, (H - 1) / 2)
+    c = forward.image_centre(obs.image_size)
     n = len(obs.views)
     rng = np.random.default_rng(7)
     out = [("baseline", nom, None, None),
@@ -104,30 +103,24 @@ def _kbref(o):
 
 
 def _cv(o, pp, recompute):
-    from .opencv_fisheye import OpenCVFisheyePython as CV
+    from ..peers.opencv_fisheye import OpenCVFisheyePython as CV
     f = o.nominal.focal_length_px
-    W, H = o.image_size
-    c = pp or ((W - 1) / 2, (H - 1) / 2)
+    c = pp or forward.image_centre(o.image_size)
     K0 = [[f, 0, c[0]], [0, f, c[1]], [0, 0, 1]]
-    r = CV.calibrate([v.object_points for v in o.views], [v.image_points for v in o.views], o.image_size,
-                     recompute_extrinsic=recompute, K0=K0)
-    from .peers import _rms_per_point
-    p = r["params"]
-    rms = _rms_per_point(lambda Xc: forward.project(Xc, p), o.views, r["rvecs"], r["tvecs"])
-    return rms, bool(np.isfinite(rms))
+    r = CV.calibrate(o, recompute_extrinsic=recompute, K0=K0)
+    return r.rms_px, bool(np.isfinite(r.rms_px))
 
 
 def _mrcal(o, pp):
-    from .mrcal_models import Mrcal
+    from ..peers.mrcal_models import Mrcal
     f = o.nominal.focal_length_px
-    W, H = o.image_size
-    c = pp or ((W - 1) / 2, (H - 1) / 2)
+    c = pp or forward.image_centre(o.image_size)
     p0, tmax = initialization.initial_internal(o)
     poses = [initialization.initial_pose(v, p0, tmax) for v in o.views]
     intr = np.zeros(12)
     intr[:4] = [f, f, c[0], c[1]]
     r = Mrcal.calibrate(o, "LENSMODEL_OPENCV8", intr, poses)
-    return r["rms_px"], bool(np.isfinite(r["rms_px"]))
+    return r.rms_px, bool(np.isfinite(r.rms_px))
 
 
 TOOLS = (("kbref p9", lambda o, pp: _kbref(o)),
@@ -167,7 +160,6 @@ def init_rows(log=print):
 
 def _field_error(project_est, p_true, tm, image_size, n=31):
     """Largest error of a fitted camera against the truth within the data's θ range."""
-    from .peers import field_error
     return field_error(project_est, p_true, tm, image_size, n)
 
 
@@ -187,8 +179,8 @@ def inject_outliers(obs, fraction: float, seed: int = 3):
 
 
 def outlier_rows(log=print):
-    from .mrcal_models import Mrcal
-    from .opencv_fisheye import OpenCVFisheyePython as CV
+    from ..peers.mrcal_models import calibrate_board
+    from ..peers.opencv_fisheye import OpenCVFisheyePython as CV
     import mrcal
     obs, p, tm = synthetic_fisheye(seed=11)
     dirty, bad = inject_outliers(obs, OUTLIER_FRACTION, seed=3)
@@ -204,8 +196,8 @@ def outlier_rows(log=print):
     rows = []
 
     def kb_row(label, cal):
-        q = P.Params.from_dict(cal.params)
-        by = {d["id"]: (np.array(d["rotation_vector"]), np.array(d["translation"])) for d in cal.poses}
+        q = cal.camera
+        by = cal.poses_by_id()
         pred = [forward.project(v.object_points @ geometry.rotation_matrix(by[v.id][0]).T + by[v.id][1], q)
                 for v in dirty.views]
         found = len({(o["view"], o["index"]) for o in cal.outliers} & bad)
@@ -216,11 +208,10 @@ def outlier_rows(log=print):
     kb_row("kbref p9 (all points, the paper's fit)", calibration.calibrate(dirty, "p9", centroid_correction=False))
     kb_row("kbref p9 + reject_outliers 5σ", calibration.calibrate_robust(dirty, "p9", 5.0, centroid_correction=False))
     try:
-        r = CV.calibrate([v.object_points for v in dirty.views], [v.image_points for v in dirty.views],
-                         dirty.image_size, recompute_extrinsic=True)
-        q = r["params"]
+        r = CV.calibrate(dirty, recompute_extrinsic=True)
+        q = r.params
         pred = [forward.project(v.object_points @ geometry.rotation_matrix(rv).T + tv, q)
-                for v, rv, tv in zip(dirty.views, r["rvecs"], r["tvecs"])]
+                for v, (rv, tv) in zip(dirty.views, r.poses)]
         rows.append(("OpenCV fisheye + RECOMPUTE_EXTRINSIC (no outlier option)", clean_rms(pred),
                      _field_error(lambda X: forward.project(X, q), p, tm, obs.image_size), 0, 0, n_bad))
     except Exception as e:                    # noqa: BLE001
@@ -231,19 +222,16 @@ def outlier_rows(log=print):
                      0, 0, n_bad))
     # mrcal from kbref's p9 seed on the same data (mrcal has no initialisation of its own here),
     # with board observations: its outlier rejection works on those
-    from .mrcal_models import calibrate_board
-    from .peers import splined_seed
     for label, data, rej in (("reference: mrcal SPLINED_STEREOGRAPHIC on the data without outliers", obs, False),
                              ("mrcal SPLINED_STEREOGRAPHIC", dirty, False),
                              ("mrcal SPLINED_STEREOGRAPHIC + do_apply_outlier_rejection", dirty, True)):
         seed = calibration.calibrate(data, "p9", centroid_correction=False)
-        poses = [(np.array(d["rotation_vector"]), np.array(d["translation"])) for d in seed.poses]
         lens, intr0 = splined_seed(data, seed)
         try:
-            r = calibrate_board(data, GRID, SPACING, lens, intr0, poses, outlier_rejection=rej)
-            pred = [mrcal.project(Xc, lens, r["intrinsics"]) for Xc in r["camera_points"]]
-            fe = _field_error(lambda X: mrcal.project(X, lens, r["intrinsics"]), p, tm, obs.image_size)
-            flagged = set(r["rejected"])
+            r = calibrate_board(data, GRID, SPACING, lens, intr0, seed.pose_pairs, outlier_rejection=rej)
+            pred = [mrcal.project(Xc, lens, r.intrinsics) for Xc in r.extra["camera_points"]]
+            fe = _field_error(r.project, p, tm, obs.image_size)
+            flagged = set(r.extra["rejected"])
             rows.append((label, clean_rms(pred), fe, len(flagged), len(flagged & bad), n_bad))
         except Exception as e:                # noqa: BLE001
             rows.append((f"{label}: {type(e).__name__}", float("nan"), float("nan"), 0, 0, n_bad))

@@ -69,7 +69,7 @@ def _figures(folder: Path, t) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from compare.plotting import save_figure
+    from ..common.plotting import save_figure
     folder.mkdir(parents=True, exist_ok=True)
 
     # Fig. 1(a): projections (1)–(5) with f = 1

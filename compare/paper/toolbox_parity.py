@@ -10,8 +10,8 @@ import numpy as np
 from reference import backward, centroid as C, fits, forward, radial, vectors
 from reference.io import atomic_write_text
 
-from . import conversions as cv
-from .octave_toolbox import GOLDEN
+from .. import conversions as cv
+from ..peers.octave_toolbox import GOLDEN
 
 NAMES = ["conv9", "conv23", "fish6", "fish9", "fish23"]
 

@@ -1,8 +1,8 @@
 """Adapter: OpenCV ``cv::fisheye`` (KB4) — the Python wheel and Debian's C++ library.
 
-Contract (shared by every adapter in compare/): ``name``, ``version()``, ``supports(p)`` →
-(bool, reason), ``project(p, X)`` → (N, 2) pixels, and, where the peer can, ``unproject``
-and ``calibrate``. Conversions come from ``compare.conversions`` only.
+The contract of compare/peers/base.py: ``name``, ``version()``, ``supports(p)`` → (bool, reason),
+``project(p, X)`` → (N, 2) pixels, ``unproject``, and (Python) ``calibrate(obs)`` → ``PeerFit``.
+Conversions come from ``compare.conversions`` only.
 """
 from __future__ import annotations
 
@@ -12,16 +12,13 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import params as P
+from reference import forward, params as P
 from reference.errors import InputError
 
-from .conversions import OPENCV_FISHEYE_LIMITS, opencv_fisheye_to_p9, p9_to_opencv_fisheye
+from ..conversions import OPENCV_FISHEYE_LIMITS, opencv_fisheye_to_p9, p9_to_opencv_fisheye
+from .base import PeerFit, PeerUnavailable
 
-HARNESS = Path(__file__).resolve().parent.parent / "build" / "kbref_ocv_harness"
-
-
-class PeerUnavailable(RuntimeError):
-    """The peer is not installed or cannot run here; callers turn this into a skip or an error row."""
+HARNESS = Path(__file__).resolve().parents[2] / "build" / "kbref_ocv_harness"
 
 
 def _supports(p: P.Params, X=None):
@@ -68,13 +65,12 @@ class OpenCVFisheyePython:
         return cv2.fisheye.undistortPoints(uv, K, D).reshape(-1, 2)
 
     @staticmethod
-    def calibrate(object_points, image_points, image_size, recompute_extrinsic=True,
-                  max_iter=100, eps=1e-12, K0=None):
-        """``cv2.fisheye.calibrate`` on per-view (N, 3) / (N, 2) arrays; with ``K0`` (3×3) the
-        intrinsic guess is used (``CALIB_USE_INTRINSIC_GUESS``, D from zero), else OpenCV's own.
+    def calibrate(obs, recompute_extrinsic=True, max_iter=100, eps=1e-12, K0=None) -> PeerFit:
+        """``cv2.fisheye.calibrate`` on the views of ``obs``; with ``K0`` (3×3) the intrinsic guess
+        is used (``CALIB_USE_INTRINSIC_GUESS``, D from zero), else OpenCV's own. Skew fixed at 0.
 
-        Returns a dict: params (p9, gauge k1 = 1), rms_px (OpenCV's own figure), rvecs, tvecs,
-        flags; or raises ``cv2.error`` as OpenCV does.
+        Returns a PeerFit (``params``: p9 in the gauge k1 = 1; ``peer_rms_px``: OpenCV's own
+        figure; ``extra["flags"]``), or raises ``cv2.error`` as OpenCV does.
         """
         import cv2
         flags = cv2.fisheye.CALIB_FIX_SKEW
@@ -84,15 +80,16 @@ class OpenCVFisheyePython:
         if K0 is not None:
             flags |= cv2.fisheye.CALIB_USE_INTRINSIC_GUESS
             K_init, D_init = np.array(K0, float), np.zeros((4, 1))
-        obj = [np.ascontiguousarray(o, np.float64).reshape(-1, 1, 3) for o in object_points]
-        img = [np.ascontiguousarray(i, np.float64).reshape(-1, 1, 2) for i in image_points]
+        obj = [np.ascontiguousarray(v.object_points, np.float64).reshape(-1, 1, 3) for v in obs.views]
+        img = [np.ascontiguousarray(v.image_points, np.float64).reshape(-1, 1, 2) for v in obs.views]
         crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, max_iter, eps)
-        rms, K, D, rvecs, tvecs = cv2.fisheye.calibrate(obj, img, tuple(image_size), K_init,
+        rms, K, D, rvecs, tvecs = cv2.fisheye.calibrate(obj, img, tuple(obs.image_size), K_init,
                                                         None if K_init is None else D_init,
                                                         flags=flags, criteria=crit)
-        return {"params": opencv_fisheye_to_p9(K, D), "rms_opencv": float(rms),
-                "rvecs": [np.asarray(r).ravel() for r in rvecs],
-                "tvecs": [np.asarray(t).ravel() for t in tvecs], "flags": int(flags)}
+        p = opencv_fisheye_to_p9(K, D)
+        return PeerFit.measured("opencv-fisheye-python", "KB4", [K[0, 0], K[1, 1], K[0, 2], K[1, 2], *np.ravel(D)],
+                                list(zip(rvecs, tvecs)), lambda Xc: forward.project(Xc, p), obs.views,
+                                peer_rms_px=float(rms), params=p, extra={"flags": int(flags)})
 
 
 class OpenCVFisheyeCpp:

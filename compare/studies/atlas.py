@@ -2,7 +2,7 @@
 
 NOT IN PAPER. For one fisheye lens (a p9 model) and each tool — kbref (p9 and its p23 form),
 OpenCV's fisheye model (the Python wheel and the C++ library, through the exact p9 → KB4
-conversion), mrcal's SPLINED_STEREOGRAPHIC (fitted to the lens, ``interchange.mrcal_fit``),
+conversion), mrcal's SPLINED_STEREOGRAPHIC (fitted to the lens, ``compare.interchange.mrcal_fit``),
 mrcal's pinhole-based OPENCV4 (checked against kbref's δ8) and its pure STEREOGRAPHIC core — a ray at θ = 0, 60, 89.9, 90, 120, 180, 190° (φ = 30°)
 is projected, and the lens's pixel of that θ is unprojected. Each outcome is classified:
 
@@ -17,7 +17,7 @@ is projected, and the lens's pixel of that θ is unprojected. Each outcome is cl
 - ``n/a``: no pixel to unproject (beyond θmax).
 
 Further rows probe r(θ)'s turning point θ* (where dr/dθ = 0) of a lens whose polynomial
-turns at 74.5°: projection just before θ* and 5° beyond it, and unprojection of a pixel just
+turns at θ* = √(1/0.6) rad = 73.97° (r = θ − 0.2θ³): projection just before θ* and 5° beyond it, and unprojection of a pixel just
 outside r(θ*), which no ray reaches.
 """
 from __future__ import annotations
@@ -92,9 +92,9 @@ def _run(fn):
 
 def tools(p, tm, image_size):
     """(name, project(X) → uv, unproject(uv) → unit ray, projection tolerance, ray tolerance)."""
-    from . import opencv_fisheye as ocv
-    from .mrcal_models import Mrcal
-    from .interchange import mrcal_fit
+    from ..interchange import mrcal_fit
+    from ..peers import opencv_fisheye as ocv
+    from ..peers.mrcal_models import Mrcal
     p23 = P.Params(p.vector.copy())          # the same lens written as p23 (zero asymmetric terms)
 
     def kb_unproject(q, model_p):
@@ -194,9 +194,9 @@ def atlas_rows():
 
 
 def turning_rows():
-    """A lens whose r(θ) = θ − 0.2θ³ turns at θ* = 74.5° (as OpenCV fits often do just past their
+    """A lens whose r(θ) = θ − 0.2θ³ turns at θ* = 73.97° (as OpenCV fits often do just past their
     data): just before θ*, 5° beyond it, and the pixel 2 % outside r(θ*), which no ray reaches."""
-    from . import opencv_fisheye as ocv
+    from ..peers import opencv_fisheye as ocv
     p = TURNING
     ts = float(radial.stationary_theta(p.k))
     tm_before = ts - math.radians(1)
@@ -279,7 +279,7 @@ def plot(rows, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
-    from .plotting import save_figure
+    from ..common.plotting import save_figure
     kinds = ["value", "n/a", "error", "extrapolated", "nan", "fold-back", "wrong"]
     colours = ["#4caf50", "#e0e0e0", "#2196f3", "#fff176", "#ff9800", "#ef9a9a", "#e53935"]
     labels = [f"{r[0]} · {r[1]}" for r in rows if "turning" not in r[0]]

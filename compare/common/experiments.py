@@ -1,0 +1,111 @@
+"""What the experiments in compare/paper/ and compare/studies/ share: fixture paths, the
+train/held-out split, the held-out RMS, and the measures that compare two cameras.
+
+NOT IN PAPER, except where a function says so. Experiments import these public names and
+nothing private of each other.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from reference import backward, calibration, forward, geometry, initialization, models, observations, params as P
+from reference.errors import KbrefError
+from reference.observations import Observations
+from reference.prediction import predict, problem_from
+from reference.solver import FitSpec, optimise
+
+ROOT = Path(__file__).resolve().parents[2]
+OBSERVATIONS = ROOT / "fixtures" / "observations"
+
+
+def load_fixture(name: str) -> Observations:
+    """``fixtures/observations/<name>.json``."""
+    return observations.load(OBSERVATIONS / f"{name}.json")
+
+
+def split_views(obs: Observations, held_out_ids=None):
+    """(train, test) Observations. Default: every 5th view held out when there are ≥ 6 views;
+    otherwise no held-out views (NOT IN PAPER: the paper took one additional image)."""
+    if held_out_ids is None:
+        held_out_ids = [v.id for k, v in enumerate(obs.views) if len(obs.views) >= 6 and k % 5 == 4]
+    test = [v.id for v in obs.views if v.id in set(held_out_ids)]
+    train = [v.id for v in obs.views if v.id not in set(test)]
+    return obs.subset(train), (obs.subset(test) if test else None)
+
+
+def heldout_rms(model: str, v, obs: Observations, centroid: bool) -> float:
+    """RMS on held-out views: the intrinsics ``v`` of ``model`` fixed, only each view's pose
+    fitted (Eq. 18 over the poses), the paper's "additional image" protocol (Section 5.2).
+    Poses start from Steps 2–3 with the camera itself when it is a generic one (θmax: the
+    nominal × ``calibration.THETA_MAX_MARGIN``, at most π), else with Step 1's p6."""
+    spec = models.get(model)
+    fixed = FitSpec(spec, np.zeros(len(spec.names), bool))
+    p0, tmax, poses = calibration.initial_parameters(obs)
+    if spec.generic:
+        pp = P.Params(v)
+        tm = min(tmax * calibration.THETA_MAX_MARGIN, np.pi)
+        try:
+            poses = [initialization.initial_pose(view, pp, tm) for view in obs.views]
+        except KbrefError:
+            pass
+    return optimise(fixed, v, poses, problem_from(obs, centroid)).rms_px
+
+
+def residuals(obs: Observations, cal):
+    """Per view, (measured − modelled) residual vectors (px) and the modelled points."""
+    prob = problem_from(obs, cal.centroid_correction)
+    pred = predict(cal.spec, cal.vector, cal.pose_pairs, prob)
+    return [m - p for m, p in zip(prob.m, pred)], pred
+
+
+def beyond_p9(p: P.Params, uv, theta_max):
+    """The asymmetric distortion a radially symmetric model cannot absorb, at pixels uv:
+    uv − P_p9(P_p23⁻¹(uv)) with p9 the best p9 fit to p23 at those rays (errata E7: the raw
+    Δr u_r + Δt u_φ is dominated by a near-gauge). Returns (N, 2) pixels. Used by Figs. 3, 5."""
+    th, ph = backward.backproject(uv, p, theta_max, exact=True)
+    p9 = calibration.fit_to_directions(th, ph, uv, p, "p9")
+    return uv - forward.project_directions(th, ph, p9)
+
+
+def _rotation_fitted_errors(project_est, uv, rays):
+    """|project_est(R rays) − uv| per pixel after the rotation R best aligning the two camera
+    frames (as mrcal's projection_diff does)."""
+    from scipy.optimize import least_squares
+
+    def resid(w):
+        return (project_est(rays @ geometry.rotation_matrix(w).T) - uv).ravel()
+    sol = least_squares(resid, np.zeros(3), method="lm")
+    return np.hypot(*resid(sol.x).reshape(-1, 2).T)
+
+
+def field_error(project_est, p_true: P.Params, theta_limit: float, image_size, n: int = 41) -> float:
+    """Largest pixel distance, over an n × n grid of the image's pixels in the field up to
+    θ_limit (``backward.pixels_in_field``), between a pixel and where the fitted camera
+    ``project_est`` (camera-frame points → pixels) projects the ray the true camera ``p_true``
+    back-projects from it (exact inverse), after the best rotation between the frames."""
+    W, H = image_size
+    u, v = np.meshgrid(np.linspace(0, W - 1, n), np.linspace(0, H - 1, n))
+    uv = np.column_stack([u.ravel(), v.ravel()])
+    uv = uv[backward.pixels_in_field(uv, p_true, theta_limit)]
+    th, ph = backward.backproject(uv, p_true, theta_limit, exact=True)
+    return float(np.max(_rotation_fitted_errors(project_est, uv, backward.ray(th, ph))))
+
+
+def projection_difference(p23: P.Params, theta_max, project_peer, image_size, front_only: bool, step=16):
+    """Max and RMS pixel distance between kbref's p23 and a peer's camera (``project_peer``)
+    over a ``step``-pixel grid of the image in the field up to ``theta_max`` (the data's): each
+    pixel back-projected by p23 (exact inverse), rotated by the best rotation between the two
+    frames, projected by the peer. ``front_only`` keeps rays with z > 1e-3 (a pinhole peer)."""
+    W, H = image_size
+    uu, vv = np.meshgrid(np.arange(0, W, step, dtype=float), np.arange(0, H, step, dtype=float))
+    uv = np.stack([uu.ravel(), vv.ravel()], -1)
+    uv = uv[backward.pixels_in_field(uv, p23, theta_max)]
+    th, ph = backward.backproject(uv, p23, theta_max, exact=True)
+    rays = backward.ray(th, ph)
+    if front_only:
+        front = rays[:, 2] > 1e-3
+        rays, uv = rays[front], uv[front]
+    e = _rotation_fitted_errors(project_peer, uv, rays)
+    return float(np.nanmax(e)), float(np.sqrt(np.nanmean(e ** 2)))

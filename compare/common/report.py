@@ -1,0 +1,139 @@
+"""results/REPORT.md: the paper's tables and figures in order, ours beside the paper's."""
+from __future__ import annotations
+
+import datetime
+import subprocess
+from pathlib import Path
+
+from reference.io import atomic_write_text
+
+
+def versions() -> dict:
+    import cv2
+    import numpy
+    import scipy
+    import reference
+    v = {"kbref": reference.__version__, "numpy": numpy.__version__, "scipy": scipy.__version__,
+         "OpenCV (Python wheel)": cv2.__version__}
+    try:
+        from ..peers.opencv_fisheye import OpenCVFisheyeCpp
+        v["OpenCV (C++, Debian)"] = OpenCVFisheyeCpp.version()
+    except Exception as e:  # noqa: BLE001 - reported, not hidden
+        v["OpenCV (C++, Debian)"] = f"unavailable ({e})"
+    try:
+        out = subprocess.run(["dpkg-query", "-W", "-f=${Version}", "python3-mrcal"],
+                             capture_output=True, text=True)
+        v["mrcal"] = out.stdout.strip() or "unknown"
+    except OSError:
+        v["mrcal"] = "unknown"
+    try:
+        out = subprocess.run(["octave-cli", "--version"], capture_output=True, text=True)
+        v["GNU Octave"] = out.stdout.splitlines()[0].replace("GNU Octave, version ", "") if out.stdout else "unknown"
+    except OSError:
+        v["GNU Octave"] = "not installed"
+    try:
+        v["git commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                         text=True).stdout.strip() or "unknown"
+    except OSError:
+        pass
+    return v
+
+
+def _include(results: Path, name: str) -> list[str]:
+    path = results / name
+    if not path.exists():
+        return [f"*{name} was not produced in this run.*"]
+    lines = path.read_text().splitlines()
+    if lines and lines[0].startswith("# "):
+        lines[0] = "#" + lines[0]             # demote the part's title one level
+    return lines
+
+
+#: The report's sections in order: (part of make tables, title, intro, items). An item is the name
+#: of a Markdown file the part wrote (included), ("figure", caption, file under figures/), or
+#: ("code", heading, intro, file) for a CSV shown as it is.
+SECTIONS = (
+    ("table1", "Section 3 — Table 1 and Figs. 1–2",
+     "Command: `make tables` (part `table1`; code `reference/fits.py`, tabulated by `compare/paper/table1.py`). "
+     "Fixture: none (the projections are analytic).",
+     ("table1.md", ("figure", "Fig. 1(a)", "fig1a.png"), ("figure", "Fig. 2", "fig2.png"))),
+    ("toolbox", "The authors' toolbox, parity",
+     "Command: `make tables` (part `toolbox`; `compare/paper/toolbox_parity.py`). Fixture: "
+     "`fixtures/golden/kannala_toolbox` (README: provenance).",
+     ("toolbox_parity.md",)),
+    ("table2", "Section 5.1 — Table 2 and Fig. 3",
+     "Command: `make tables` (part `table2`; `compare/paper/table2.py`, `kbref calibrate` on "
+     "`fixtures/observations/heikkila-cosmicar.json`, converted from Heikkilä's `cademo.mat`: "
+     "see `fixtures/real/heikkila-cademo/PROVENANCE.md`). Calibrations: `results/calibrations/`.",
+     ("table2.md", ("figure", "Fig. 3", "fig3.png"), "bouguet_corners.md")),
+    ("realdata", "Section 5.1–5.2 — backward-model error, Fig. 4, Table 3 and Fig. 5",
+     "Command: `make tables` (part `realdata`; `compare/paper/table3.py` on the calibrations of "
+     "`compare/studies/comparison.py`). Fixtures: `fixtures/real/opencv-fisheye-jy` (OpenCV's fisheye test data), "
+     "`fixtures/real/babelcalib-ov-plane` (BabelCalib's OV camera, its own train/test split), "
+     "`fixtures/real/heikkila-cademo`; each folder's PROVENANCE.md gives source, commit and licence. Fig. 4 uses a "
+     "RENDERED fisheye image (no real fisheye image ships with our fixtures).",
+     (("figure", "Fig. 4", "fig4.png"), "table3.md", ("figure", "Fig. 5", "fig5.png"))),
+    ("synthetic", "Section 5.3 — synthetic data, the centroid bias and Fig. 6",
+     "Command: `make tables` (part `synthetic`; `reference/synthetic.py`, `compare/paper/fig6.py`).",
+     ("fig6.md", ("figure", "Fig. 6", "fig6.png"))),
+    ("robustness", "Robustness — hard initialisations and outliers (NOT IN PAPER)",
+     "Command: `make tables` (part `robustness`; `compare/studies/robustness.py`, whose docstring says what each "
+     "tool is given).",
+     ("robustness.md",)),
+    ("atlas", "Behaviour atlas — what each tool does at the edges of the field",
+     "Command: `make tables` (part `atlas`; `compare/studies/atlas.py`). `value` = right, `wrong` = a finite "
+     "but wrong answer (silent), `nan`, `error` = refused with a message (`results/atlas.csv` has the "
+     "values and messages).",
+     ("atlas.md", ("figure", "atlas", "atlas.png"))),
+    ("realdata", None, None,
+     ("comparison.md",
+      ("code", "OpenCV's `cv2.fisheye.undistortPoints` against kbref's exact inverse",
+       "θ error of OpenCV's undistortion (Python wheel and C++ harness) for a 190° lens converted to KB4 "
+       "(`results/opencv_undistort.csv`); not a pass/fail:", "opencv_undistort.csv"))),
+)
+
+
+def _item(results: Path, item) -> list[str]:
+    if isinstance(item, str):
+        return _include(results, item) + [""]
+    if item[0] == "figure":
+        return [f"![{item[1]}](figures/{item[2]})", ""]
+    _, heading, intro, name = item
+    return [f"### {heading}", "", intro, "", "```"] + (results / name).read_text().splitlines() + ["```", ""]
+
+
+def write(results: Path, timings: dict, summaries: dict, total_s: float, quick: bool) -> None:
+    v = versions()
+    out = ["# kbref report — Kannala & Brandt (TPAMI 2006) reproduced", "",
+           f"- date: {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M UTC}",
+           "- versions: " + "; ".join(f"{k} {val}" for k, val in v.items()),
+           "- wall time: " + "; ".join(f"{k} {t:.1f} s" for k, t in timings.items()) + f"; total {total_s:.1f} s",
+           f"- mode: {'QUICK (reduced sweeps: not the paper in full)' if quick else 'full'}",
+           "- made by: `make tables` (python -m compare.tables)", ""]
+    for part, title, intro, items in SECTIONS:
+        if part not in timings:
+            continue
+        if title:
+            out += [f"## {title}", "", intro, ""]
+        for item in items:
+            out += _item(results, item)
+    atomic_write_text(results / "REPORT.md", "\n".join(out) + "\n")
+
+
+DOC_FIGURES = ("fig1a.png", "fig2.png", "fig3.png", "fig4.png", "fig5.png", "fig6.png", "atlas.png")
+
+
+def copy_doc_figures(results: Path, docs_figures: Path, since: float = 0.0) -> list[str]:
+    """Copy the figures the docs pages show from results/figures, atomically — only those written
+    since ``since`` (a time stamp: this run's figures, never a QUICK run's left in results/)."""
+    import shutil
+    docs_figures.mkdir(parents=True, exist_ok=True)
+    copied = []
+    for name in DOC_FIGURES:
+        src = Path(results) / "figures" / name
+        if src.exists() and src.stat().st_mtime >= since:
+            tmp = docs_figures / f".{name}.tmp"
+            shutil.copyfile(src, tmp)
+            tmp.replace(docs_figures / name)
+            copied.append(name)
+    return copied

@@ -1,0 +1,257 @@
+"""Every model, ours and the peers', on one camera's observations; and on every real camera.
+
+NOT IN PAPER. Rows: kbref δ8/p6/p9/p23, OpenCV fisheye (KB4, Python wheel), OpenCV's standard
+model (k1, k2, p1, p2 — the function of δ8), mrcal OPENCV4, OPENCV8 and (for wide lenses)
+SPLINED_STEREOGRAPHIC. Each row: RMS residual (recomputed per point from the returned
+parameters, ``peers.base.rms_per_point``), RMS on held-out views (intrinsics fixed, only each
+held-out view's pose fitted: ``common.experiments.heldout_rms``), parameter count, wall time,
+and a status (ok / failed: reason). A peer that is missing or fails gives an error row; one
+row's failure never removes another's numbers.
+
+How each peer is seeded (the same start for everyone where a peer needs one): OpenCV fisheye
+from its own initialisation with ``CALIB_RECOMPUTE_EXTRINSIC``; OpenCV standard from its own
+(non-planar targets: nominal focal length, image centre); mrcal OPENCV4/OPENCV8 from kbref's δ8
+intrinsics and poses; mrcal's splined model from kbref's p9 (``splined_seed``).
+
+``write`` (part ``realdata`` of make tables) writes results/comparison_<fixture>.csv,
+results/comparison.md and results/calibrations/<fixture>/<model>_train.json, and returns the
+per-camera results that Table 3 (compare/paper/table3.py) tabulates.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from reference import backward, calibration, delta8, forward, models
+from reference.errors import KbrefError
+from reference.io import atomic_write_json, atomic_write_text
+from reference.observations import Observations
+from reference.result import Calibration, data_theta_max
+
+from .. import conversions
+from ..common.experiments import heldout_rms, load_fixture, projection_difference, split_views
+
+#: Every real camera of the comparison: (label, fixture, wide lens).
+CAMERAS = [("Cosmicar (Heikkilä)", "heikkila-cosmicar", False), ("Pulnix (Heikkilä)", "heikkila-pulnix", False),
+           ("Bouguet calib_example", "bouguet-detected", False), ("OpenCV JY left", "opencv-jy-left", True),
+           ("OpenCV JY right", "opencv-jy-right", True), ("BabelCalib OV", "babelcalib-ov", True)]
+QUICK_CAMERAS = ("heikkila-cosmicar", "opencv-jy-left")
+#: A peer that "succeeds" this far above the best row (and above 5 px) has diverged.
+DIVERGED_FACTOR, DIVERGED_MIN_PX = 100, 5.0
+
+
+def _row(name, n_params, fn):
+    t0 = time.perf_counter()
+    try:
+        out = fn()
+        out.update({"model": name, "n_params": n_params,
+                    "wall_s": out.pop("calib_wall_s", time.perf_counter() - t0),
+                    "status": "ok" if out.get("status", "ok") == "ok" else out["status"]})
+        return out
+    except Exception as e:  # noqa: BLE001 - every failure becomes a visible error row
+        text = str(e).strip().splitlines()
+        last = text[-1] if text else ""
+        msg = " ".join(f"{type(e).__name__}: {last}".split())[:200]
+        return {"model": name, "n_params": n_params, "rms_px": float("nan"), "heldout_rms_px": float("nan"),
+                "wall_s": time.perf_counter() - t0, "status": f"failed: {msg}",
+                "trace": traceback.format_exc(limit=2)}
+
+
+def compare_camera(obs: Observations, held_out_ids=None, wide: bool = False, log=print,
+                   kbref_results: dict | None = None, include_splined: bool = True,
+                   precomputed: dict | None = None):
+    """All rows for one camera. ``wide``: also mrcal's splined model, and OpenCV fisheye.
+    ``precomputed``: kbref calibrations of exactly these training views, reused (not redone)."""
+    from ..peers.mrcal_models import Mrcal
+    from ..peers.opencv_fisheye import OpenCVFisheyePython
+    from ..peers.opencv_standard import OpenCVStandard
+    train, test = split_views(obs, held_out_ids)
+    centroid = obs.target_type == "circles"
+    rows = []
+
+    def log_row(held=True):
+        r = rows[-1]
+        log(f"    {r['model']:<28} RMS {r['rms_px']:.4f} px" + (f"  held-out {r['heldout_rms_px']:.4f} px" if held else "")
+            + f"  {r['status'][:60]}")
+
+    def kb(model):
+        def fn():
+            c = (precomputed or {}).get(model) or calibration.calibrate(train, model, centroid_correction=centroid)
+            held = heldout_rms(model, c.vector, test, centroid) if test else float("nan")
+            if kbref_results is not None:
+                kbref_results[model] = c
+            return {"rms_px": c.rms_px, "heldout_rms_px": held, "calib_wall_s": c.wall_s,
+                    "status": "ok" if c.converged else f"not converged: {c.termination}"}
+        return fn
+
+    for model, spec in models.REGISTRY.items():
+        rows.append(_row(f"kbref {model}", spec.n_params, kb(model)))
+        log_row()
+
+    # seeds for the peers: kbref's p9 / δ8 poses and intrinsics (the same start for everyone)
+    seed9 = kbref_results.get("p9") if kbref_results else calibration.calibrate(train, "p9", centroid_correction=False)
+    seed8 = kbref_results.get("delta8") if kbref_results else None
+
+    def ocv_fisheye():
+        r = OpenCVFisheyePython.calibrate(train, recompute_extrinsic=True, max_iter=200, eps=1e-14)
+        held = heldout_rms("p9", r.params.vector, test, False) if test else float("nan")
+        return {"rms_px": r.rms_px, "heldout_rms_px": held}
+
+    def ocv_standard():
+        r = OpenCVStandard.calibrate(train)
+        held = heldout_rms("delta8", r.intrinsics, test, False) if test else float("nan")
+        return {"rms_px": r.rms_px, "heldout_rms_px": held}
+
+    def mrcal_row(lensmodel, intr0, poses0):
+        def fn():
+            regularize = "SPLINED" in lensmodel
+            r = Mrcal.calibrate(train, lensmodel, intr0, poses0, regularization=regularize)
+            held = mrcal_heldout(test, lensmodel, r.intrinsics, seed9) if test else float("nan")
+            return {"rms_px": r.rms_px, "heldout_rms_px": held, "intrinsics": r.intrinsics}
+        return fn
+
+    if wide:
+        rows.append(_row("OpenCV fisheye (KB4)", 8, ocv_fisheye))
+        log_row(held=False)
+    rows.append(_row("OpenCV standard (k1,k2,p1,p2)", 8, ocv_standard))
+    log_row(held=False)
+    if seed8:
+        v8, p8 = seed8.vector, seed8.pose_pairs
+    else:
+        v8 = delta8.initial_vector(train.nominal.focal_length_px, forward.image_centre(train.image_size))
+        p8 = seed9.pose_pairs
+    rows.append(_row("mrcal OPENCV4", 8, mrcal_row("LENSMODEL_OPENCV4", v8, p8)))
+    log_row(held=False)
+    rows.append(_row("mrcal OPENCV8", 12, mrcal_row("LENSMODEL_OPENCV8", np.concatenate([v8, np.zeros(4)]), p8)))
+    log_row(held=False)
+    if wide and include_splined:
+        lens, intr = splined_seed(train, seed9)
+        rows.append(_row(f"mrcal {lens.replace('LENSMODEL_', '')}", len(intr), mrcal_row(lens, intr, seed9.pose_pairs)))
+        log_row(held=False)
+    # a tool that "succeeds" with an absurd residual has diverged: say so in its row
+    best = min((r["rms_px"] for r in rows if r["status"] == "ok" and np.isfinite(r["rms_px"])), default=np.nan)
+    for r in rows:
+        if (r["status"] == "ok" and np.isfinite(best) and r["rms_px"] > DIVERGED_FACTOR * best
+                and r["rms_px"] > DIVERGED_MIN_PX):
+            r["status"] = f"diverged: returned without error, RMS {r['rms_px']:.3g} px"
+    return rows
+
+
+def splined_seed(obs: Observations, seed9: Calibration):
+    """A LENSMODEL_SPLINED_STEREOGRAPHIC seed: the stereographic core matched to kbref's p9
+    focal length (r ≈ 2f tan(θ/2) ≈ fθ near the axis), zero spline, field of view from p9."""
+    import mrcal
+    p = seed9.camera
+    W, H = obs.image_size
+    tm = seed9.theta_max or np.pi / 2
+    edge = np.array([[0.0, p.v0], [W - 1.0, p.v0]])
+    try:
+        th, _ = backward.backproject(edge, p, tm)
+        fov = float(np.degrees(th.sum())) + 10
+    except KbrefError:
+        fov = float(np.degrees(2 * tm))
+    fov = min(fov, 179.0) if tm < np.pi / 2 else min(fov, 200.0)
+    lens = f"LENSMODEL_SPLINED_STEREOGRAPHIC_order=3_Nx=16_Ny=10_fov_x_deg={int(round(fov))}"
+    intr = np.zeros(mrcal.lensmodel_num_params(lens))
+    intr[:4] = conversions.mrcal_core(p)
+    return lens, intr
+
+
+def mrcal_heldout(test: Observations, lensmodel, intrinsics, seed9: Calibration) -> float:
+    """Held-out RMS for a mrcal model: mrcal.optimize with the intrinsics fixed, poses seeded
+    by Steps 2–3 with kbref's p9."""
+    from reference import initialization
+    from ..peers.mrcal_models import Mrcal
+    p = seed9.camera
+    tm = seed9.theta_max or np.pi / 2
+    poses = [initialization.initial_pose(v, p, tm) for v in test.views]
+    return Mrcal.calibrate(test, lensmodel, intrinsics, poses, fix_intrinsics=True).rms_px
+
+
+def _fmt(x, d=4):
+    return "—" if x is None or (isinstance(x, float) and not np.isfinite(x)) else f"{x:.{d}f}"
+
+
+COLUMNS = ("camera", "model", "n_params", "rms_px", "heldout_rms_px", "wall_s", "status")
+
+
+def write(results: Path, log=print, quick=False) -> dict:
+    """Every camera of ``CAMERAS``: {label: (training Observations, kbref results, rows)}."""
+    out = {}
+    cams = CAMERAS if not quick else [c for c in CAMERAS if c[1] in QUICK_CAMERAS]
+    for label, fixture, wide in cams:
+        obs = load_fixture(fixture)
+        log(f"  {label}: {len(obs.views)} views, {obs.n_points} points")
+        held = obs.held_out or None
+        res, pre = {}, {}
+        train, test = split_views(obs, held)
+        if test is None:          # the same views as Table 2's calibrations: reuse them
+            for model in models.names():
+                f = results / "calibrations" / fixture / f"{model}.json"
+                if f.exists():
+                    pre[model] = Calibration.from_json(json.loads(f.read_text()))
+        rows = compare_camera(obs, held_out_ids=held, wide=wide, log=log, kbref_results=res,
+                              include_splined=wide, precomputed=pre)
+        for model, c in res.items():
+            d = c.to_json()
+            d["observations"] = f"fixtures/observations/{fixture}.json"
+            atomic_write_json(results / "calibrations" / fixture / f"{model}_train.json", d)
+        out[label] = (train, res, rows)
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(COLUMNS)
+        for r in rows:
+            w.writerow([label, r["model"], r["n_params"], _fmt(r.get("rms_px"), 6), _fmt(r.get("heldout_rms_px"), 6),
+                        f"{r['wall_s']:.2f}", r["status"]])
+        atomic_write_text(results / f"comparison_{fixture}.csv", buf.getvalue())
+
+    md = ["# Every model on every camera", "",
+          "RMS residual on the calibration views and on held-out views (intrinsics fixed, only each "
+          "held-out view's pose fitted: the paper's \"additional image\" protocol), recomputed per point "
+          "by kbref from the parameters each tool returned. Held-out views: BabelCalib's own test split; "
+          "otherwise every 5th view when there are ≥ 6 views (none for Heikkilä's sets). Circle targets use "
+          "the centroid correction in kbref's models only (the peers have none). Wall time: kbref's calibration "
+          "as its result reports it; a peer's call including its held-out fit.", ""]
+    for label, (_, _, rows) in out.items():
+        md += [f"## {label}", "", "| model | params | RMS (px) | held-out RMS (px) | wall time (s) | status |",
+               "|---|---|---|---|---|---|"]
+        for r in rows:
+            md.append(f"| {r['model']} | {r['n_params']} | {_fmt(r.get('rms_px'))} | {_fmt(r.get('heldout_rms_px'))} | "
+                      f"{r['wall_s']:.1f} | {r['status'][:90]} |")
+        md.append("")
+    diff = p23_against_mrcal(out)
+    if diff:
+        md += ["## kbref p23 against mrcal's best model, across the image", "",
+               "Each pixel of a 16-px grid within the data's field of view is back-projected by kbref p23, "
+               "rotated by the best rotation between the two calibrations' camera frames, and projected "
+               "by the mrcal model.", ""] + diff
+    atomic_write_text(results / "comparison.md", "\n".join(md) + "\n")
+    return out
+
+
+def p23_against_mrcal(cameras: dict) -> list[str]:
+    """One line per camera: kbref p23 against the mrcal row with the lowest RMS, over the image."""
+    import mrcal
+    lines = []
+    for label, (obs, res, rows) in cameras.items():
+        best = [r for r in rows if r["model"].startswith("mrcal") and r["status"] == "ok" and "intrinsics" in r]
+        if "p23" not in res or not best:
+            continue
+        r = min(best, key=lambda r: r["rms_px"])
+        c = res["p23"]
+        lens = "LENSMODEL_" + r["model"].replace("mrcal ", "")
+        try:
+            tdata = data_theta_max(c, obs)
+            mx, rms = projection_difference(c.camera, tdata, lambda X: mrcal.project(X, lens, np.asarray(r["intrinsics"], float)),
+                                            obs.image_size, front_only="SPLINED" not in lens)
+            lines.append(f"- {label}: kbref p23 vs {r['model']}: max {mx:.3f} px, RMS {rms:.3f} px "
+                         f"over a 16-px grid within θ ≤ {np.degrees(tdata):.1f}°")
+        except Exception as e:  # noqa: BLE001 - reported in the table, not hidden
+            lines.append(f"- {label}: kbref p23 vs {r['model']}: could not compare ({e})")
+    return lines
