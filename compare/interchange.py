@@ -68,8 +68,8 @@ def load_calibration(path):
 
 
 def _p9(model, v, path, what):
-    if model == "delta8":
-        raise InputError(f"{path}: {what} needs a p6/p9 calibration, got delta8 (export it with --to opencv or mrcal)")
+    if not models.get(model).generic:
+        raise InputError(f"{path}: {what} needs a p6/p9 calibration, got {model} (export it with --to opencv or mrcal)")
     p = P.Params(v)
     if p.has_asymmetric:
         raise InputError(f"{path}: {what} needs a p6/p9 calibration; this p23 one has asymmetric terms "
@@ -96,7 +96,7 @@ def _cv_matrix(name, M):
 def opencv_yaml(model, v, size, source="") -> str:
     """OpenCV FileStorage YAML: fisheye (p6/p9) or the standard model (δ8)."""
     W, H = size
-    if model == "delta8":
+    if not models.get(model).generic:
         K, D = conversions.delta8_to_opencv(v)
         D = D.reshape(1, 4)
         kind = "standard (cv::calibrateCamera, 4 coefficients k1 k2 p1 p2)"
@@ -106,7 +106,7 @@ def opencv_yaml(model, v, size, source="") -> str:
         kind = "fisheye (cv::fisheye, D = k1 k2 k3 k4)"
     return ("%YAML:1.0\n---\n"
             f"# kbref export {source}\n# OpenCV camera model: {kind}; pixel (0, 0) = centre of the top-left pixel\n"
-            f"image_width: {W}\nimage_height: {H}\nmodel: {'fisheye' if model != 'delta8' else 'standard'}\n"
+            f"image_width: {W}\nimage_height: {H}\nmodel: {'fisheye' if models.get(model).generic else 'standard'}\n"
             + _cv_matrix("camera_matrix", K) + _cv_matrix("distortion_coefficients", D))
 
 
@@ -170,7 +170,7 @@ def mrcal_fit(p: P.Params, theta_max: float, size, nx: int = 16, ny: int = 10, s
 def write_mrcal(model, v, theta_max, size, out: Path, source=""):
     import mrcal
     W, H = size
-    if model == "delta8":
+    if not models.get(model).generic:
         lens, intr, note = "LENSMODEL_OPENCV4", np.asarray(v, float), f"kbref export {source}: delta8 = LENSMODEL_OPENCV4 exactly"
     else:
         p = P.Params(v)
@@ -196,10 +196,10 @@ def export(path, fmt: str, out, image_size=None) -> str:
     out = Path(out)
     src = Path(path).name
     if fmt == "opencv":
-        if model != "delta8":
+        if models.get(model).generic:
             _p9(model, v, path, "the OpenCV fisheye export")
         atomic_write_text(out, opencv_yaml(model, v, size, src))
-        return f"wrote {out} (OpenCV {'standard' if model == 'delta8' else 'fisheye'} model)"
+        return f"wrote {out} (OpenCV {'fisheye' if models.get(model).generic else 'standard'} model)"
     if fmt == "mrcal":
         return f"wrote {out}: " + write_mrcal(model, v, tm, size, out, src)
     p = _p9(model, v, path, f"the {fmt} export")
@@ -307,9 +307,9 @@ def import_model(path, fmt: str, out) -> str:
 
 
 def main(argv=None) -> int:
-    from reference.cli import _Parser
-    ap = _Parser(prog="python -m compare.interchange")
-    sub = ap.add_subparsers(dest="verb", required=True, parser_class=_Parser)
+    from reference.cli import OneLineParser
+    ap = OneLineParser(prog="python -m compare.interchange")
+    sub = ap.add_subparsers(dest="verb", required=True, parser_class=OneLineParser)
     e = sub.add_parser("export", help="write a kbref calibration in a peer's format")
     e.add_argument("calibration")
     e.add_argument("--to", required=True, choices=FORMATS)

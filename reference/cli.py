@@ -114,7 +114,7 @@ def cmd_check(a) -> int:
     return run_check(a.vectors, a.output, a.what, a.require_all)
 
 
-class _Parser(argparse.ArgumentParser):
+class OneLineParser(argparse.ArgumentParser):
     """argparse with one-line errors (exit status 2), like every other kbref error."""
 
     def error(self, message):
@@ -123,7 +123,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog="kbref", description="Kannala–Brandt generic camera model (TPAMI 2006), reference implementation.")
+    ap = OneLineParser(prog="kbref", description="Kannala–Brandt generic camera model (TPAMI 2006), reference implementation.")
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     sp = sub.add_parser("project", help="project camera-frame points (CSV X,Y,Z) to pixels (u,v)")

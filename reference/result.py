@@ -107,7 +107,7 @@ def diagnose(obs: Observations, model: str, poses, theta_nominal: float) -> list
     from . import initialization
     warnings = []
     planar = [initialization.plane_frame(v.object_points) is not None for v in obs.views]
-    if len(obs.views) == 1 and planar[0] and model in ("p9", "p23", "delta8"):
+    if len(obs.views) == 1 and planar[0] and not models.get(model).one_planar_view:
         raise DegenerateError(f"a single view of a planar target cannot determine model {model} "
                               "(the focal length trades against distance and distortion); use p6, as the "
                               "paper does for its one-view fisheye example (Section 5.2), or add views")

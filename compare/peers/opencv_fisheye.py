@@ -29,14 +29,9 @@ def _supports(p: P.Params, X=None):
     return True, ""
 
 
-class OpenCVFisheyePython:
-    name = "opencv-fisheye-python"
-
-    @staticmethod
-    def version() -> str:
-        import cv2
-        return cv2.__version__
-
+class _Guarded:
+    """``project`` = kbref's guard (``supports``: what KB4 cannot represent is refused) + the
+    subclass's ``project_raw`` (OpenCV as it is)."""
     supports = staticmethod(_supports)
 
     @classmethod
@@ -46,10 +41,19 @@ class OpenCVFisheyePython:
             raise InputError(f"cv::fisheye cannot represent this: {why}")
         return cls.project_raw(p, X)
 
+
+class OpenCVFisheyePython(_Guarded):
+    name = "opencv-fisheye-python"
+
+    @staticmethod
+    def version() -> str:
+        import cv2
+        return cv2.__version__
+
     @staticmethod
     def project_raw(p: P.Params, X) -> np.ndarray:
         """``cv2.fisheye.projectPoints`` without kbref's guard (rays at or beyond 90° go in as they
-        are): what OpenCV itself does with them (the behaviour atlas, compare/atlas.py)."""
+        are): what OpenCV itself does with them (the behaviour atlas, compare/studies/atlas.py)."""
         import cv2
         K, D = p9_to_opencv_fisheye(p)
         X = np.ascontiguousarray(np.asarray(X, float).reshape(-1, 1, 3))
@@ -92,7 +96,7 @@ class OpenCVFisheyePython:
                                 peer_rms_px=float(rms), params=p, extra={"flags": int(flags)})
 
 
-class OpenCVFisheyeCpp:
+class OpenCVFisheyeCpp(_Guarded):
     """The same model through Debian's libopencv (C++), via build/kbref_ocv_harness."""
     name = "opencv-fisheye-cpp"
 
@@ -109,20 +113,11 @@ class OpenCVFisheyeCpp:
     def version(cls) -> str:
         return cls._run("version").strip()
 
-    supports = staticmethod(_supports)
-
     @classmethod
     def _header(cls, p: P.Params, n: int) -> str:
         K, D = p9_to_opencv_fisheye(p)
         vals = [K[0, 0], K[1, 1], K[0, 2], K[1, 2], *D]
         return " ".join(f"{v:.17g}" for v in vals) + f" {n}\n"
-
-    @classmethod
-    def project(cls, p: P.Params, X) -> np.ndarray:
-        ok, why = _supports(p, X)
-        if not ok:
-            raise InputError(f"cv::fisheye cannot represent this: {why}")
-        return cls.project_raw(p, X)
 
     @classmethod
     def project_raw(cls, p: P.Params, X) -> np.ndarray:
