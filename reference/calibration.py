@@ -7,11 +7,18 @@ from Eqs. (17), (7) or (10), (11), or for circles the centroid of Eq. (19) (``pr
 δ8 (Heikkilä's model, Section 5.1) is calibrated by the same machinery, its poses from Steps
 1–3 of the generic model.
 
-Deviations from the paper (NOT IN PAPER, each named where it is done):
-- Staging. The paper's Step 4 is one LM run of the chosen model, the parameters beyond p6
-  "initialized to zero". kbref runs the stages the registry declares for the model
-  (``models.REGISTRY``: p6 → p9 → p23), each from the previous one's result, and for p23 also
-  a relaxed start of the asymmetric terms (``initial_asymmetric``), keeping the better.
+Step 4 comes in two forms (``step4=``):
+- ``"paper"`` — as printed: one LM run of the chosen model from Steps 1–3, "the additional
+  camera parameters [beyond p6] initialized to zero" (the authors' toolbox log
+  ``calib_synthfish_log_asis.txt`` shows one run with 53 unknowns). For p23 the zero start is
+  i = j = 0 with the θ-polynomials at (1, 0, 0) in kbref's gauge (errata E2).
+- ``"staged"`` (default; NOT IN PAPER) — the stages the registry declares for the model
+  (``models.REGISTRY``: p6 → p9 → p23), each from the previous one's result, and for p23 two
+  starts of the asymmetric terms (a relaxed one, ``initial_asymmetric``, and the zero one),
+  keeping the better. Every table except the Step 4 columns of Tables 2 and 3 uses it: on
+  p23 it reaches lower minima than the single run (results/table2.md).
+
+Deviations from the paper in both forms (NOT IN PAPER, each named where it is done):
 - Gauges: fixed as ``models`` says; for p23 re-chosen between blocks of ``Budgets.gauge_block``
   evaluations (errata E2).
 - The result's θmax (``result_theta_max``).
@@ -29,10 +36,11 @@ from . import forward, geometry, initialization, models, params as P, radial
 from .errors import DegenerateError, InputError, KbrefError
 from .observations import Observations, View
 from .prediction import BOUNDARY_SAMPLES, Problem, predict, problem_from
-from .result import Calibration, diagnose, pose_list
+from .result import Calibration, diagnose, pose_list, theta_range
 from .solver import EVALUATIONS_PER_UNKNOWN, StageResult, fit_spec, optimise
 
 P23_STARTS = ("relaxed", "zero")
+STEP4 = ("staged", "paper")
 
 
 @dataclass(frozen=True)
@@ -87,8 +95,12 @@ def result_theta_max(model: models.Model, v, theta_nominal: float) -> float | No
 def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | None = None,
               progress=None, max_nfev: int | None = None, paper_zero_start: bool = False,
               p23_starts: tuple[str, ...] = P23_STARTS, centroid_stages: str = "all",
-              boundary_samples: int = BOUNDARY_SAMPLES) -> Calibration:
-    """Steps 1–4 of Section 4.1 for a registered model (p6, p9, p23 staged as the registry says; δ8).
+              boundary_samples: int = BOUNDARY_SAMPLES, step4: str = "staged") -> Calibration:
+    """Steps 1–4 of Section 4.1 for a registered model (p6, p9, p23; δ8).
+
+    ``step4="staged"`` runs the registry's stages (NOT IN PAPER), ``step4="paper"`` the single
+    LM run the paper prints (module docstring); for p6 and δ8, whose stage list is the model
+    itself, the two are the same run.
 
     ``centroid_correction`` defaults to True for circle targets (Section 4.2) and must be
     False for chessboards. Returns a ``Calibration``; ``converged`` is False (and
@@ -117,12 +129,14 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
                               + (f"; add points or use the reduced model {smaller}" if smaller else ""))
     p0, tmax, poses = initial_parameters(obs)
     theta_nominal = np.radians(obs.nominal.theta_max_deg)
-    warnings = diagnose(obs, model, poses, theta_nominal)
+    warnings = diagnose(obs, model, poses, theta_nominal, spec.start(obs.nominal.focal_length_px, p0), tmax)
     for w in warnings:
         say(f"    warning: {w}")
     if centroid_stages not in ("all", "last"):
         raise InputError(f"centroid_stages must be 'all' or 'last', got {centroid_stages!r}")
-    if paper_zero_start:
+    if step4 not in STEP4:
+        raise InputError(f"step4 must be one of {', '.join(STEP4)}, got {step4!r}")
+    if paper_zero_start or step4 == "paper":
         p23_starts = ("zero",)
     if not p23_starts or set(p23_starts) - set(P23_STARTS):
         raise InputError(f"p23_starts must name 'relaxed' and/or 'zero', got {p23_starts!r}")
@@ -138,7 +152,7 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
         total_nfev += r.nfev
         stages.append({"model": label, "rms_px": r.rms_px, "nfev": r.nfev, "status": r.status, "message": r.message})
 
-    for stage in spec.stages:
+    for stage in (spec.stages if step4 == "staged" else (model,)):
         stage_model = models.get(stage)
         if stage == "p23":
             tried = _p23_stage(v, poses, prob_fit, tmax, p23_starts, max_nfev, say, record)
@@ -169,7 +183,8 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
                        len(obs.views), obs.n_points, pose_list([vw.id for vw in obs.views], poses),
                        bool(centroid_correction), total_nfev,
                        "converged: " + result.message if result.success else "NOT CONVERGED: " + result.message,
-                       result.success, time.perf_counter() - t0, stages, warnings)
+                       result.success, time.perf_counter() - t0, stages, warnings, step4=step4,
+                       theta_data_max=theta_range(obs.views, poses))
 
 
 def _p23_stage(v, poses, prob: Problem, tmax: float, starts, max_nfev, say, record) -> list:

@@ -40,13 +40,19 @@ def cmd_project(a) -> int:
     zero = np.flatnonzero(np.all(X == 0, axis=1))
     if zero.size:
         raise KbrefError(f"{a.points}: line {zero[0] + 2}: the point (0,0,0) is the camera centre and has no direction")
+    theta, _ = forward.directions(X)
+    bad = np.flatnonzero(theta > tm * (1 + 1e-15))
+    if bad.size:
+        # the first offending row with its own θ; the count and the worst one after it
+        worst = bad[np.argmax(theta[bad])]
+        more = (f" ({bad.size} rows beyond θmax; the largest, θ = {np.degrees(theta[worst]):.6g}°, at line {worst + 2})"
+                if bad.size > 1 else "")
+        raise KbrefError(f"{a.points}: line {bad[0] + 2}: the point lies at θ = {np.degrees(theta[bad[0]]):.6g}°, "
+                         f"beyond the model's θmax = {np.degrees(tm):.6g}°{more}")
     try:
         uv = forward.project(X, p, theta_max=tm)
     except KbrefError as e:
-        theta, _ = forward.directions(X)
-        bad = np.flatnonzero(theta > tm * (1 + 1e-15))
-        line = f"line {bad[0] + 2}: " if bad.size else ""
-        raise KbrefError(f"{a.points}: {line}{e}") from None
+        raise KbrefError(f"{a.points}: {e}") from None
     _emit(format_csv(("u", "v"), uv), a.out)
     return 0
 
@@ -90,9 +96,10 @@ def cmd_calibrate(a) -> int:
     try:
         if a.reject_outliers is not None:
             cal = calibration.calibrate_robust(obs, a.model, a.reject_outliers, centroid_correction=cc,
-                                               progress=log, max_nfev=a.max_nfev)
+                                               progress=log, max_nfev=a.max_nfev, step4=a.step4)
         else:
-            cal = calibration.calibrate(obs, a.model, centroid_correction=cc, progress=log, max_nfev=a.max_nfev)
+            cal = calibration.calibrate(obs, a.model, centroid_correction=cc, progress=log, max_nfev=a.max_nfev,
+                                        step4=a.step4)
     except KbrefError as e:
         raise KbrefError(f"{a.observations}: {e}") from None
     for w in cal.warnings:
@@ -148,6 +155,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", help="RESULT.json (written atomically); default stdout")
     sp.add_argument("--max-nfev", type=int, default=None, help="evaluation limit per stage")
     sp.add_argument("--verbose", action="store_true", help="one line per stage on stderr")
+    sp.add_argument("--step4", choices=("staged", "paper"), default="staged",
+                    help="staged: kbref's p6 -> p9 -> p23 with two p23 starts (NOT IN PAPER, default); "
+                         "paper: one LM run of the model from Steps 1-3, as Section 4.1 prints it")
     sp.add_argument("--reject-outliers", type=float, metavar="K", default=None,
                     help="drop points beyond K robust sigmas and refit (NOT IN PAPER; off by default)")
     sp.set_defaults(func=cmd_calibrate)

@@ -7,8 +7,7 @@ Each ``Model`` says what the model *is*: its parameter layout (names, symbols, u
 order of the Jacobian's columns), which entries of that vector it uses, how its scale gauges
 are fixed, its projection with Jacobians, the stages Step 4 runs for it, and the properties
 callers would otherwise test names for (``generic``: a Kannala–Brandt model with a θ-range and
-a backward model; ``can_project_behind_camera``; ``one_planar_view``: one view of a plane
-determines it). The command line, the calibration, the
+a backward model; ``can_project_behind_camera``). The command line, the calibration, the
 conformance vectors, the tables and the generic tests read this registry: a model is added
 here and nowhere else.
 
@@ -97,7 +96,6 @@ class Model:
     stages: tuple[str, ...]                      # Step 4 runs these models in turn
     generic: bool                                # Kannala–Brandt: Params, θmax, backward model
     can_project_behind_camera: bool              # rays at θ ≥ 90° have pixels
-    one_planar_view: bool                        # determined by a single view of a plane
     _project: Callable = None
     _gauge: Callable = None
     _start: Callable = None
@@ -150,16 +148,13 @@ class Model:
 
 
 def _kb(name: str, stages: tuple[str, ...], paper: str) -> Model:
-    # one planar view determines p6 (the paper calibrates its one-view fisheye with p6, Section 5.2);
-    # beyond it the focal length trades against distance and distortion (result.diagnose)
-    return Model(name, paper, P.LAYOUT, P.MASKS[name], stages, True, True, name == "p6",
-                 _project_kb, gauge_kb, _start_kb)
+    return Model(name, paper, P.LAYOUT, P.MASKS[name], stages, True, True, _project_kb, gauge_kb, _start_kb)
 
 
 #: Paper order (Table 2's columns): δ8, p6, p9, p23.
 REGISTRY: dict[str, Model] = {
     "delta8": Model("delta8", "Section 5.1 (Heikkilä's model [3])", delta8.LAYOUT, np.ones(delta8.N_PARAMS, bool),
-                    ("delta8",), False, False, False, _project_delta8, _gauge_none, _start_delta8),
+                    ("delta8",), False, False, _project_delta8, _gauge_none, _start_delta8),
     "p6": _kb("p6", ("p6",), "Section 4.1 (k1, k2, mu, mv, u0, v0)"),
     "p9": _kb("p9", ("p6", "p9"), "Section 2.2 (p6 with k3, k4, k5)"),
     "p23": _kb("p23", ("p6", "p9", "p23"), "Section 2.2, Eqs. (6)–(11)"),

@@ -14,6 +14,13 @@ from . import forward, geometry, models, params as P
 from .errors import DegenerateError, InputError
 from .observations import Observations
 
+#: The data cannot determine the model when the column-scaled Jacobian of Eq. (18) at the start
+#: has a condition number above COND_REFUSE (numerically rank-deficient: one view of a plane for
+#: δ8, measured 2e16); they determine it poorly above COND_WARN (one fronto-parallel view for p9:
+#: 7e5). Measured on the real fixtures: 46 to 3,350 for every model; one oblique view of a
+#: plane: p9 550–1,230 (docs/section4.md).
+COND_REFUSE, COND_WARN = 1e10, 1e5
+
 #: Fields a result file must have (``Calibration.from_json``).
 REQUIRED = ("model", "params", "theta_max", "rms_px", "n_views", "n_points", "poses",
             "centroid_correction", "iterations", "termination", "converged", "wall_s", "stages")
@@ -47,6 +54,8 @@ class Calibration:
     stages: list
     warnings: list = field(default_factory=list)
     outliers: list = field(default_factory=list)     # rejected points (reject_outliers), else empty
+    step4: str = "staged"                            # "staged" (kbref's) or "paper" (one LM run)
+    theta_data_max: float | None = None              # largest θ of the control points (rad)
 
     @classmethod
     def from_json(cls, d: dict) -> "Calibration":
@@ -55,7 +64,8 @@ class Calibration:
         if missing:
             raise InputError(f"calibration result: missing field(s) {missing}")
         return cls(**{n: d[n] for n in REQUIRED}, warnings=list(d.get("warnings", [])),
-                   outliers=list(d.get("outliers", [])))
+                   outliers=list(d.get("outliers", [])), step4=d.get("step4", "staged"),
+                   theta_data_max=d.get("theta_data_max"))
 
     def to_json(self) -> dict:
         return {"model": self.model, "params": self.params, "theta_max": self.theta_max,
@@ -63,7 +73,8 @@ class Calibration:
                 "poses": self.poses, "centroid_correction": self.centroid_correction,
                 "iterations": self.iterations, "termination": self.termination,
                 "converged": self.converged, "wall_s": self.wall_s, "stages": self.stages,
-                "warnings": self.warnings, "outliers": self.outliers}
+                "warnings": self.warnings, "outliers": self.outliers, "step4": self.step4,
+                "theta_data_max": self.theta_data_max}
 
     # -- the camera and poses, read back once here ------------------------------------------
     @property
@@ -90,27 +101,80 @@ class Calibration:
         return dict(zip([d["id"] for d in self.poses], self.pose_pairs))
 
 
+def theta_range(views, poses) -> float:
+    """The largest incidence angle θ (radians) of the control points of ``views`` under the
+    poses [(w, t)]: the range of θ the data cover. NOT IN PAPER (a result reports it as
+    ``theta_data_max`` beside the model's ``theta_max``)."""
+    return float(max(forward.directions(v.object_points @ geometry.rotation_matrix(w).T + t)[0].max()
+                     for v, (w, t) in zip(views, poses)))
+
+
 def data_theta_max(cal: Calibration, obs: Observations) -> float:
     """The largest incidence angle θ of the calibration's own data (its poses and points),
     never beyond the result's θmax. NOT IN PAPER: where a full-frame fisheye's p23 is evaluated
     beyond its data it extrapolates; errors and model differences are taken within this angle."""
-    th = [forward.directions(v.object_points @ geometry.rotation_matrix(w).T + t)[0]
-          for v, (w, t) in zip(obs.views, cal.pose_pairs)]
-    return float(min(np.concatenate(th).max(), cal.theta_max or np.pi))
+    return float(min(theta_range(obs.views, cal.pose_pairs), cal.theta_max or np.pi))
 
 
-def diagnose(obs: Observations, model: str, poses, theta_nominal: float) -> list[str]:
+def conditioning(obs: Observations, model: str, v, poses, theta_max: float):
+    """How well the data determine the model: the singular values of the column-scaled Jacobian
+    of Eq. (18) over the free parameters (gauges fixed, ``models``) and every view's pose, at
+    (v, poses), and the names of the unknowns that dominate its weakest direction.
+
+    Returns (condition number, [(name, weight)] of the weakest direction, largest first).
+    NOT IN PAPER. Evaluated with projected points (circle centres): the centroid correction
+    does not change which parameters the data determine. For p23 the Fourier factors are set
+    to small generic values first: at i = j = 0 (the zero start) the θ-polynomials' columns
+    vanish identically (errata E2), which says nothing about the data.
+    """
+    from .prediction import predict, problem_from
+    spec = models.get(model)
+    v = np.array(v, float).copy()
+    if model == "p23" and not np.any(v[P.I]) and not np.any(v[P.J]):
+        v[P.I], v[P.J] = [0.02, 0.01, 0.005, 0.003], [0.01, 0.02, 0.003, 0.005]
+    v, fixed = spec.gauge(v, theta_max)
+    free = np.flatnonzero(spec.free(fixed))
+    names = [spec.names[i] for i in free] + [f"view {vw.id!r} {c}" for vw in obs.views
+                                             for c in ("w1", "w2", "w3", "t1", "t2", "t3")]
+    blocks = predict(spec, v, poses, problem_from(obs, False), jacobians=True)
+    rows = []
+    for j, (_, dp, dpose) in enumerate(blocks):
+        A = dp[..., free].reshape(-1, len(free))
+        B = np.zeros((len(A), 6 * len(poses)))
+        B[:, 6 * j:6 * j + 6] = dpose.reshape(-1, 6)
+        rows.append(np.hstack([A, B]))
+    J = np.vstack(rows)
+    J = J / np.maximum(np.linalg.norm(J, axis=0), 1e-300)
+    _, s, Vt = np.linalg.svd(J, full_matrices=False)
+    weak = Vt[-1] ** 2
+    order = np.argsort(weak)[::-1]
+    return float(s[0] / s[-1]) if s[-1] > 0 else float("inf"), [(names[i], float(weak[i])) for i in order[:4]]
+
+
+def diagnose(obs: Observations, model: str, poses, theta_nominal: float, v=None, theta_max=None) -> list[str]:
     """Degenerate or weak geometry, found before Step 4: raises DegenerateError where the data
     cannot determine the model, returns warnings where they determine it poorly. NOT IN PAPER,
-    but it follows the paper's advice (module docstring).
+    but it follows the paper's advice (module docstring). Decided by measurement: the
+    conditioning of the actual problem at the start (``conditioning``, ``COND_REFUSE``,
+    ``COND_WARN``), given the start ``v`` and θmax of Step 1.
     """
     from . import initialization
     warnings = []
-    planar = [initialization.plane_frame(v.object_points) is not None for v in obs.views]
-    if len(obs.views) == 1 and planar[0] and not models.get(model).one_planar_view:
-        raise DegenerateError(f"a single view of a planar target cannot determine model {model} "
-                              "(the focal length trades against distance and distortion); use p6, as the "
-                              "paper does for its one-view fisheye example (Section 5.2), or add views")
+    planar = [initialization.plane_frame(v_.object_points) is not None for v_ in obs.views]
+    if v is not None:
+        cond, weak = conditioning(obs, model, v, poses, theta_max)
+        what = ", ".join(n for n, w in weak if w > 0.05) or weak[0][0]
+        if not cond < COND_REFUSE:
+            raise DegenerateError(
+                f"these {len(obs.views)} view(s) cannot determine model {model}: the Jacobian of Eq. (18) at the "
+                f"start is numerically rank-deficient (condition number {cond:.2g} after column scaling); the "
+                f"undetermined direction is mostly {what}. Add views of the target at other orientations"
+                + (" (one view of a plane never determines a pinhole model's focal length)" if not models.get(model).generic
+                   else "") + ", or use a model with fewer parameters")
+        if cond > COND_WARN:
+            warnings.append(f"model {model} is poorly determined by these views (condition number {cond:.2g} of the "
+                            f"column-scaled Jacobian at the start, against 46–3,350 on the real fixtures); the weakest "
+                            f"direction is mostly {what}")
     # incidence angles reached by the data (initial poses)
     th = np.concatenate([forward.directions(v.object_points @ geometry.rotation_matrix(w).T + t)[0]
                          for v, (w, t) in zip(obs.views, poses)])

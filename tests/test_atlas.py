@@ -40,3 +40,15 @@ def test_every_tool_gets_every_angle(rows):
     for t in tools:
         for op in ("project", "unproject"):
             assert sorted(r[2] for r in rows if r[0] == t and r[1] == op) == sorted(atlas.THETAS_DEG)
+
+
+def test_opencv_at_190_degrees_is_the_antipodal_fold_not_an_extrapolation(rows):
+    # the "190°" ray is θ = 170° at φ + 180°; OpenCV's x = X/Z, y = Y/Z maps it to the antipode −X,
+    # θ = 10° at φ: the lens's own pixel there (forward model, independent of the atlas's classifier)
+    p, _ = vectors.lens_params(*atlas.LENS)
+    X = atlas._ray(math.radians(190))
+    uv = ocv.OpenCVFisheyePython.project_raw(p, X)
+    antipode = forward.project_directions(np.array([math.radians(10)]), np.array([atlas.PHI]), p)
+    assert np.abs(uv - antipode).max() < 1e-6
+    r190 = [r for r in rows if r[0].startswith("OpenCV fisheye (Python") and r[1] == "project" and r[2] == 190.0][0]
+    assert r190[3] == "fold-back"

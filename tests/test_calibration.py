@@ -186,9 +186,28 @@ def test_degenerate_and_weak_geometry_is_explained():
     obs = synthetic_observations(lambda X: forward.project(X, p), tm, (1024, 768), nom, n_views=6, seed=3)
     one = copy.deepcopy(obs)
     one.views = one.views[:1]
-    with pytest.raises(DegenerateError, match="single view of a planar target.*use p6"):
-        cal.calibrate(one, "p23")
+    # one view of a plane never determines a pinhole model (Zhang: two constraints on the
+    # intrinsics per view): δ8 is refused, the undetermined direction named
+    with pytest.raises(DegenerateError, match=r"rank-deficient.*mostly.*(fx|fy)"):
+        cal.calibrate(one, "delta8")
+    # the fisheye model is determined by one oblique view (measured: condition ~1e3): p9 and p23
+    # recover the truth that made the noise-free data (mathematics)
+    th, ph = _ray_grid(tm)
+    for model in ("p9", "p23"):
+        c = cal.calibrate(one, model)
+        assert c.converged and c.rms_px < 1e-9 and not any("poorly determined" in w for w in c.warnings)
+        reach = c.theta_data_max
+        sel = th <= reach
+        assert np.abs(forward.project_directions(th[sel], ph[sel], c.camera)
+                      - forward.project_directions(th[sel], ph[sel], p)).max() < 1e-6
     assert cal.calibrate(one, "p6").converged                # the paper's one-view case works
+    # one fronto-parallel view determines p9 only poorly: a warning with the condition number
+    from reference.synthetic import grid_target, observe
+    Xg = grid_target(10, 10, 0.05)
+    fronto = observe(lambda Y: forward.project(Y, p), [(np.zeros(3), np.array([0.0, 0.0, 0.5]))], Xg, (1024, 768), tm)
+    from reference.observations import Observations
+    c = cal.calibrate(Observations("fronto", (1024, 768), "chessboard", None, nom, fronto), "p9")
+    assert any("poorly determined" in w and "condition number" in w for w in c.warnings), c.warnings
     # all views fronto-parallel: a warning naming the problem
     from reference.synthetic import grid_target, observe
     X = grid_target(10, 10, 0.05)
@@ -243,3 +262,26 @@ def test_centroid_refinement_last_reaches_the_same_minimum():
         cal.calibrate(obs, "p9", centroid_stages="first")
     with pytest.raises(InputError):
         cal.calibrate(obs, "p9", p23_starts=("random",))
+
+
+def test_paper_step3_sign_rule_fails_when_the_target_origin_is_behind_the_camera():
+    # errata E11. A wall beside the camera, its origin behind the camera plane (t_z = −0.2), its
+    # points seen up to θ ≈ 112° by a fisheye. H = s·[r1 r2 t] for any DLT scale s, so the
+    # printed λ = sign(H33)/‖h1‖ gives λH = sign(t_z)·[r1 r2 t]: with t_z < 0 every camera-frame
+    # point comes out mirrored through the centre, X_c' = −X_c (mathematics).
+    R = np.column_stack([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])      # r1, r2, r3 = r1 × r2
+    t = np.array([0.5, 0.0, -0.2])
+    x, y = np.meshgrid(np.linspace(0.0, 1.0, 6), np.linspace(-0.5, 0.5, 5))
+    xy = np.column_stack([x.ravel(), y.ravel()])
+    Xc = xy @ R[:, :2].T + t
+    xs = Xc / np.linalg.norm(Xc, axis=1, keepdims=True)
+    assert np.degrees(np.arccos(xs[:, 2])).max() > 100
+    H = geometry.homography_sphere_linear(xy, xs)
+    lam = np.sign(H[2, 2]) / np.linalg.norm(H[:, 0])                 # Step 3 as printed
+    r1, r2, tp = lam * H[:, 0], lam * H[:, 1], lam * H[:, 2]
+    Xc_printed = xy @ np.column_stack([r1, r2]).T + tp
+    np.testing.assert_allclose(Xc_printed, -Xc, atol=1e-9)           # the target behind its own rays
+    # kbref chooses the sign so that the target lies along the observed rays: the true pose
+    Rk, tk = geometry.pose_from_homography(H, xy, xs)
+    np.testing.assert_allclose(Rk, R, atol=1e-9)
+    np.testing.assert_allclose(tk, t, atol=1e-9)

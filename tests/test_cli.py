@@ -91,7 +91,7 @@ BAD_CASES = [
     (("project", OK_MODEL, BAD / "points_text.csv"), "'abc' is not a number"),
     (("project", OK_MODEL, BAD / "points_empty.csv"), "no points"),
     (("project", OK_MODEL, BAD / "points_origin.csv"), "line 3: the point (0,0,0) is the camera centre"),
-    (("project", OK_MODEL, BAD / "points_behind.csv"), "line 2: a point lies at θ"),
+    (("project", OK_MODEL, BAD / "points_behind.csv"), "line 2: the point lies at θ = 167.396°"),
     (("backproject", OK_MODEL, BAD / "pixels_outside_image.csv"), "line 3: pixel (5000, 500) is outside the 1280x960 image"),
     (("backproject", OK_MODEL, BAD / "pixels_outside_fov.csv"), "line 3: pixel (0, 0) is outside the field of view"),
     (("backproject", OK_MODEL, BAD / "pixels_wrong_header.csv"), "expected 'u,v'"),
@@ -165,3 +165,18 @@ def test_calibrate_that_does_not_converge_says_so(tmp_path):
     assert r.returncode == 3 and "NOT CONVERGED" in r.stderr
     d = json.loads(out.read_text())
     assert d["converged"] is False and d["termination"].startswith("NOT CONVERGED")
+
+
+def test_points_beyond_theta_max_name_the_first_row_with_its_own_theta(tmp_path):
+    # θ of each row from its coordinates (mathematics): row 1 at 90°, row 2 inside, row 3 at 98.05°
+    model = tmp_path / "m.json"
+    model.write_text(json.dumps({"model": "p6", "params": {"k1": 1.0, "k2": -0.02, "mu": 300.0, "mv": 300.0,
+                                                             "u0": 320.0, "v0": 240.0},
+                                 "theta_max": float(np.radians(85))}))
+    pts = tmp_path / "p.csv"
+    t3 = np.radians(98.05)
+    pts.write_text(format_csv(("X", "Y", "Z"), [[1.0, 0.0, 0.0], [0.1, 0.0, 1.0], [np.sin(t3), 0.0, np.cos(t3)]]))
+    r = kbref("project", model, pts)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "line 2: the point lies at θ = 90°" in r.stderr, r.stderr
+    assert "2 rows beyond θmax; the largest, θ = 98.05°, at line 4" in r.stderr, r.stderr

@@ -52,3 +52,13 @@ def test_noise_free_trial_recovers_the_truth(scene):
     # paper's "low values of the RMS estimation error" (Fig. 6), made a bound
     assert r <= m and e < 0.5 * m
     assert abs(np.hypot(r, e) / m - 1) < 0.03
+
+
+@pytest.mark.slow
+def test_noise_is_in_gray_levels_the_measurement_error_stays_sub_pixel(scene):
+    # errata E10: σ = 15 is added to the image's gray levels (180 on 5). Positional noise of
+    # σ = 15 px per coordinate would give an RMS measurement error of 15·√2 ≈ 21 px
+    # (mathematics); noise in gray levels leaves the centroids within a fraction of a pixel.
+    row = fig6._trial((15.0, 0))
+    assert row["converged"] and row["misidentified"] == 0
+    assert row["rms_measurement_px"] < 0.5 < 15 * np.sqrt(2)

@@ -60,6 +60,14 @@ def residuals(obs: Observations, cal):
     return [m - p for m, p in zip(prob.m, pred)], pred
 
 
+def asymmetric_shift_px(p: P.Params, uv, theta_max):
+    """The paper's asymmetric distortion Δr u_r + Δt u_φ (Eqs. 8–10, ``forward.shift``) of a
+    camera at pixels uv, in pixels: each pixel back-projected exactly, the shift s(θ, φ) scaled by
+    (mu, mv). Paper: the quantity of Figs. 3(a) and 5(a). Returns (N, 2)."""
+    th, ph = backward.backproject(uv, p, theta_max, exact=True)
+    return forward.shift(th, ph, p) * np.array([p.mu, p.mv])
+
+
 def beyond_p9(p: P.Params, uv, theta_max):
     """The asymmetric distortion a radially symmetric model cannot absorb, at pixels uv:
     uv − P_p9(P_p23⁻¹(uv)) with p9 the best p9 fit to p23 at those rays (errata E7: the raw

@@ -457,9 +457,12 @@ def markdown(summary, bias, samples, quick) -> str:
     nf = bias["noise_free_calibration"]
     rd = bias["rendering"]
     out = ["Truth: kbref's p23 calibration of OpenCV's JY left fisheye (`fixtures/synthetic/section53_truth.json`, "
-           "scaled to 640×480; the paper used its own fisheye camera). 12 views of 12 × 8 circles (r = 60 mm), "
-           f"{bias['n_circles']} circles wholly inside the images (paper: 680). Set-up and every choice the paper "
-           "leaves open: `compare/paper/fig6.py`'s docstring.", "",
+           "scaled to 640×480; the paper used its own fisheye camera). 12 views of 12 × 8 circles (r = 60 mm). "
+           f"Two counts, two quantities: {bias['n_circles']} circles lie wholly inside the images with a 1.5-px margin "
+           "(`visible`: the set the centroid bias below is taken over); the detector, which drops only blobs that "
+           f"touch the border, finds and identifies {summary[0]['n_points'][1]} control points in the noise-free "
+           "images (column *control points* of the Fig. 6 table; the paper: 680 control points). Set-up and every "
+           "choice the paper leaves open: `compare/paper/fig6.py`'s docstring.", "",
            "### The centroid bias (Section 5.3, first experiment)", "",
            "| quantity | kbref | paper |", "|---|---|---|",
            f"| RMS distance, centroid of the projected circle (Eq. 19) − projected centre | {bias['rms_bias_px']:.3f} px "
@@ -486,7 +489,7 @@ def markdown(summary, bias, samples, quick) -> str:
             "measurement error the paper mentions.", "",
             "### Fig. 6 — errors against image noise" + (" (QUICK sweep)" if quick else ""), "",
             "Mean (min–max) over the trials, pixels. Pythagoras = √(residual² + estimation²) / measurement.", "",
-            "| noise σ | trials | RMS measurement | RMS residual | RMS estimation | Pythagoras | points | misidentified | not converged |",
+            "| noise σ (gray levels) | trials | RMS measurement | RMS residual | RMS estimation | Pythagoras | control points detected | misidentified | not converged |",
             "|---|---|---|---|---|---|---|---|---|"]
     for d in summary:
         f = lambda t: f"{t[0]:.4f} ({t[1]:.4f}–{t[2]:.4f})"

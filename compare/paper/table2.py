@@ -17,7 +17,7 @@ from reference import backward, calibration, models
 from reference.io import atomic_write_json, atomic_write_text
 from reference.result import data_theta_max
 
-from ..common.experiments import beyond_p9, load_fixture, residuals
+from ..common.experiments import asymmetric_shift_px, beyond_p9, load_fixture, residuals
 
 MODELS = models.names()           # δ8, p6, p9, p23: Table 2's columns
 #: Table 2 of the paper (RMS residual, px). Cosmicar is Heikkilä's data3d; Sony is not available.
@@ -30,20 +30,28 @@ CAMERAS = [("Cosmicar", "heikkila-cosmicar"), ("Pulnix (Heikkilä's planar set; 
 
 
 def calibrate_fixture(results: Path, fixture: str, model_names, log, corrections=(True, False)):
+    """Every model × centroid correction × form of Step 4 on one fixture: {(model, cc, step4): Calibration}.
+    For a model whose registry stages are the model alone (p6, δ8) the paper's Step 4 and
+    kbref's staging are the same run: it is made once and listed under both."""
     obs = load_fixture(fixture)
     out = {}
     for model in model_names:
         for cc in corrections:
             if cc and obs.target_type != "circles":
                 continue
-            cal = calibration.calibrate(obs, model, centroid_correction=cc)
-            name = model if cc or obs.target_type != "circles" else f"{model}_no_centroid_correction"
-            d = cal.to_json()
-            d["observations"] = f"fixtures/observations/{fixture}.json"
-            atomic_write_json(results / "calibrations" / fixture / f"{name}.json", d)
-            out[(model, cc)] = cal
-            log(f"  {fixture:<18} {model:<6} centroid correction {'on ' if cc else 'off'}: "
-                f"RMS {cal.rms_px:.4f} px ({'converged' if cal.converged else 'NOT CONVERGED'}, {cal.wall_s:.1f} s)")
+            for step4 in calibration.STEP4:
+                if step4 == "paper" and models.get(model).stages == (model,):
+                    out[(model, cc, step4)] = out[(model, cc, "staged")]
+                    continue
+                cal = calibration.calibrate(obs, model, centroid_correction=cc, step4=step4)
+                name = model if cc or obs.target_type != "circles" else f"{model}_no_centroid_correction"
+                name += "" if step4 == "staged" else "_paper_step4"
+                d = cal.to_json()
+                d["observations"] = f"fixtures/observations/{fixture}.json"
+                atomic_write_json(results / "calibrations" / fixture / f"{name}.json", d)
+                out[(model, cc, step4)] = cal
+                log(f"  {fixture:<18} {model:<6} centroid correction {'on ' if cc else 'off'}, Step 4 {step4:<6}: "
+                    f"RMS {cal.rms_px:.4f} px ({'converged' if cal.converged else 'NOT CONVERGED'}, {cal.wall_s:.1f} s)")
     return obs, out
 
 
@@ -53,12 +61,12 @@ def write(results: Path, log=print, quick=False) -> dict:
         obs, out = calibrate_fixture(results, fixture, MODELS, log)
         cals[label] = (obs, out)
         short = label.split(" ")[0]
-        for (model, cc), cal in out.items():
-            rows.append({"camera": short, "model": model, "centroid_correction": cc,
+        for (model, cc, step4), cal in out.items():
+            rows.append({"camera": short, "model": model, "centroid_correction": cc, "step4": step4,
                          "rms_px": f"{cal.rms_px:.6f}",
                          "paper_rms_px": PAPER.get(short, {}).get(model, "") if cc else ""})
     for model in MODELS:
-        rows.append({"camera": "Sony", "model": model, "centroid_correction": True, "rms_px": "",
+        rows.append({"camera": "Sony", "model": model, "centroid_correction": True, "step4": "", "rms_px": "",
                      "paper_rms_px": PAPER["Sony"][model]})
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
@@ -66,80 +74,98 @@ def write(results: Path, log=print, quick=False) -> dict:
     w.writerows(rows)
     atomic_write_text(results / "table2.csv", buf.getvalue())
 
-    # backward-model error of p23 over every pixel (Section 5.1)
+    # backward-model error of p23 over every pixel (Section 5.1), kbref's staged calibrations
     back = []
     for label, (obs, out) in cals.items():
-        cal = out.get(("p23", True)) or out[("p23", False)]
-        e = backward.backward_model_error(cal.camera, data_theta_max(cal, obs), obs.image_size)
-        back.append((label.split(" ")[0], e))
+        cal = out.get(("p23", True, "staged")) or out[("p23", False, "staged")]
+        tdata = data_theta_max(cal, obs)
+        e = backward.backward_model_error(cal.camera, tdata, obs.image_size)
+        back.append((label.split(" ")[0], e, tdata))
     buf = io.StringIO()
     buf.write("camera,max_displacement_px,rms_displacement_px,n_pixels,paper_max_displacement_px\n")
-    for cam, e in back:
+    for cam, e, _ in back:
         buf.write(f"{cam},{e['max_px']:.3e},{e['rms_px']:.3e},{e['n_pixels']},{PAPER_BACKWARD.get(cam, '')}\n")
     atomic_write_text(results / "backward_error_table2.csv", buf.getvalue())
 
     md = ["# Table 2 — RMS residual error (px), conventional lenses", "",
           "RMS = √(mean of squared pixel distances), per point, recomputed by kbref. Each cell: "
-          "**ours with the centroid correction** (ours without) / paper.", "",
-          "| camera | δ8 | p6 | p9 | p23 |", "|---|---|---|---|---|"]
+          "**ours with the centroid correction** (ours without) / paper. Two rows per camera: kbref's staged Step 4 "
+          "(p6 → p9 → p23, two p23 starts; NOT IN PAPER, used by every other table) and Step 4 as the paper prints "
+          "it (one Levenberg–Marquardt run of the model from Steps 1–3, the terms beyond p6 at zero). For δ8 and "
+          "p6 the two are the same run.", "",
+          "| camera | Step 4 | δ8 | p6 | p9 | p23 |", "|---|---|---|---|---|---|"]
     for label, (obs, out) in cals.items():
         short = label.split(" ")[0]
-        cells = []
-        for model in MODELS:
-            paper = PAPER.get(short, {}).get(model)
-            if (model, True) not in out:                  # chessboard: no correction to apply
-                cells.append(f"**{out[(model, False)].rms_px:.3f}** (points)")
-                continue
-            a, b = out[(model, True)].rms_px, out[(model, False)].rms_px
-            cells.append(f"**{a:.3f}** ({b:.3f})" + (f" / {paper}" if paper else ""))
-        md.append(f"| {label} | " + " | ".join(cells) + " |")
-    md.append("| Sony DFW-VL500 + wide-angle converter | not available / 0.124 | not available / 0.234 | "
+        for step4 in calibration.STEP4:
+            cells = []
+            for model in MODELS:
+                paper = PAPER.get(short, {}).get(model)
+                if (model, True, step4) not in out:          # chessboard: no correction to apply
+                    cells.append(f"**{out[(model, False, step4)].rms_px:.4f}** (points)")
+                    continue
+                a_, b_ = out[(model, True, step4)].rms_px, out[(model, False, step4)].rms_px
+                cells.append(f"**{a_:.4f}** ({b_:.4f})" + (f" / {paper}" if paper else ""))
+            md.append(f"| {label} | {'as printed' if step4 == 'paper' else 'kbref staged'} | " + " | ".join(cells) + " |")
+    md.append("| Sony DFW-VL500 + wide-angle converter | — | not available / 0.124 | not available / 0.234 | "
               "not available / 0.092 | not available / 0.057 |")
-    cos = cals["Cosmicar"][1]
-    diffs = []
-    for model in MODELS:
-        ours, paper = cos[(model, True)].rms_px, float(PAPER["Cosmicar"][model])
-        diffs.append(f"{'δ8' if model == 'delta8' else model} {ours:.4f} vs {paper:.3f} ({ours - paper:+.4f} px)")
-    md += ["", "**Where we differ (Cosmicar, with the correction):** " + "; ".join(diffs) + ". "
-           "The paper's qualitative claims hold: p23 has the smallest residual and the centroid correction "
-           "lowers every model's RMS. The p9 gap is not a local minimum of ours (perturbed restarts reach the same "
-           "RMS to 1e-11 px); p23 reaches its value only with kbref's relaxed start of the asymmetric terms (the "
-           "paper's zero start stops at a poorer minimum, see docs/section5.md)."]
+    cos = cals["Cosmicar"]
+    rms = {m: cos[1][(m, True, "staged")].rms_px for m in MODELS}
+    diffs = [f"{'δ8' if m == 'delta8' else m} {rms[m]:.4f} vs {PAPER['Cosmicar'][m]} "
+             f"({rms[m] - float(PAPER['Cosmicar'][m]):+.4f} px)" for m in MODELS]
+    gap = {m: abs(cos[1][(m, True, "paper")].rms_px - rms[m]) for m in ("p9", "p23")}
+    md += ["", "**Where we differ (Cosmicar, with the correction):** " + "; ".join(diffs) + ".", "",
+           "The paper's claims, one by one: p23 has the smallest residual — "
+           + ("holds" if rms["p23"] == min(rms.values()) else "does NOT hold") + "; the centroid correction lowers every "
+           "model's RMS — " + ("holds" if all(cos[1][(m, True, "staged")].rms_px < cos[1][(m, False, "staged")].rms_px
+                                            for m in MODELS) else "does NOT hold")
+           + "; p9 gives slightly smaller residuals than δ8 (the paper: 0.055 against 0.061) — "
+           + ("holds" if rms["p9"] < rms["delta8"] else f"does NOT hold here: p9 {rms['p9']:.4f} against δ8 "
+              f"{rms['delta8']:.4f} px. kbref's p9 is not a local minimum (perturbed restarts reach the same RMS to "
+              "1e-11 px; docs/section5.md), and the paper's δ8 figure is reproduced within 0.001 px, so the gap is in "
+              "p9: the paper may have dropped points or modelled the circles of the two-plane target otherwise; "
+              "neither can be checked from the printed text."), "",
+           f"Step 4 as printed against kbref's staging on Cosmicar: p9 differs by {gap['p9']:.1e} px and p23 by "
+           f"{gap['p23']:.1e} px (with the gauge re-chosen during the run, errata E2, the single zero-start run reaches "
+           "the staged minimum here; on the fisheyes of Table 3 it does not).", "",
+           f"Control points: the paper's Cosmicar target has two planes of 256 circles (512); Heikkilä's data file "
+           f"has {sum(len(v.image_points) for v in cos[0].views)} observed circles (246 on the plane Z = 0, 245 on "
+           "X ≈ 0: the others were not measured in that image; fixtures/real/heikkila-cademo/PROVENANCE.md). "
+           "Whether the paper used all 512 or these cannot be told from its text."]
     md += ["", "p23 backward-model error (Section 5.1: back-project every pixel with Eq. (16), reproject):", ""]
-    md += [f"- {cam}: max {e['max_px']:.2e} px over {e['n_pixels']} pixels"
-           + (f" (paper {PAPER_BACKWARD[cam]} px)" if cam in PAPER_BACKWARD else "") for cam, e in back]
+    md += [f"- {cam}: max {e['max_px']:.2e} px over the {e['n_pixels']} pixels within the data's field of view "
+           f"(θ ≤ {np.degrees(tdata):.1f}°)" + (f" (paper {PAPER_BACKWARD[cam]} px)" if cam in PAPER_BACKWARD else "")
+           for cam, e, tdata in back]
     atomic_write_text(results / "table2.md", "\n".join(md) + "\n")
     fig3(results, *cals["Cosmicar"])
-    return {"cosmicar": {m: cals["Cosmicar"][1][(m, True)].rms_px for m in MODELS}}
+    return {"cosmicar": {m: cals["Cosmicar"][1][(m, True, "staged")].rms_px for m in MODELS}}
 
 
 def fig3(results: Path, obs, out) -> None:
-    """Fig. 3 (kbref's version): (a) the asymmetric distortion of p23 that its best p9 fit cannot
-    absorb (``common.experiments.beyond_p9``; NOT the paper's Δr u_r + Δt u_φ, which errata E7
-    explains), (b) residuals, ×150."""
+    """Fig. 3: (a) the estimated asymmetric distortion Δr u_r + Δt u_φ of p23, as the paper plots
+    it; (b) the residuals; (c) kbref's extra panel, NOT the paper's: the part of p23's distortion
+    that its best p9 fit cannot absorb (``common.experiments.beyond_p9``; errata E7: the raw
+    terms are dominated by a near-gauge with the aspect ratio). Vectors ×150, in pixels."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from ..common.plotting import save_figure
-    cal = out[("p23", True)]
+    from ..common.plotting import save_figure, vector_panel
+    cal = out[("p23", True, "staged")]
     p = cal.camera
     W, H = obs.image_size
     uu, vv = np.meshgrid(np.linspace(20, W - 20, 25), np.linspace(20, H - 20, 19))
     uv = np.stack([uu.ravel(), vv.ravel()], -1)
-    s = beyond_p9(p, uv, cal.theta_max)
+    shift = asymmetric_shift_px(p, uv, cal.theta_max)
+    extra = beyond_p9(p, uv, cal.theta_max)
     res, pred = residuals(obs, cal)
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
-    axes[0].quiver(uv[:, 0], uv[:, 1], 150 * s[:, 0], 150 * s[:, 1], angles="xy", scale_units="xy", scale=1, width=0.002)
-    axes[0].set_title(f"(a) asymmetric distortion of p23 beyond its best p9 fit (max {np.abs(s).max():.3f} px), ×150")
-    m = np.concatenate(pred)
-    r = np.concatenate(res)
-    axes[1].quiver(m[:, 0], m[:, 1], 150 * r[:, 0], 150 * r[:, 1], angles="xy", scale_units="xy", scale=1, width=0.002)
-    axes[1].set_title(f"(b) residuals (p23, RMS {cal.rms_px:.3f} px), ×150")
+    m, r = np.concatenate(pred), np.concatenate(res)
+    fig, axes = plt.subplots(1, 3, figsize=(18, 5.4))
+    vector_panel(axes[0], uv, shift, 150, "px", f"(a) asymmetric distortion Δr u_r + Δt u_φ of p23\n(max {np.hypot(*shift.T).max():.3f} px)")
+    vector_panel(axes[1], m, r, 150, "px", f"(b) residuals (p23, RMS {cal.rms_px:.3f} px)")
+    vector_panel(axes[2], uv, extra, 150, "px", f"(c) kbref's extra: p23 beyond its best p9 fit\n(max {np.hypot(*extra.T).max():.3f} px; not in the paper)")
     for ax in axes:
         ax.set_xlim(0, W)
         ax.set_ylim(H, 0)
-        ax.set_aspect("equal")
         ax.set_xlabel("u (px)")
     axes[0].set_ylabel("v (px)")
-    fig.suptitle("Fig. 3: Heikkilä's calibration data (Cosmicar)")
+    fig.suptitle("Fig. 3: Heikkilä's calibration data (Cosmicar), vectors ×150")
     save_figure(fig, results / "figures" / "fig3.png")

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, forward
-from reference.io import atomic_write_text
+from reference import backward, calibration, forward
+from reference.io import atomic_write_json, atomic_write_text
 from reference.result import data_theta_max
 
-from ..common.experiments import beyond_p9, residuals
+from ..common.experiments import asymmetric_shift_px, beyond_p9, residuals
 
 #: Table 3 of the paper (RMS residual, px): cameras we do not have.
 PAPER_TABLE3 = {"Watec": {"p6": "0.146", "p9": "0.094", "p23": "0.089"},
@@ -35,29 +35,53 @@ def _fmt(x, d=4):
 def write(results: Path, kb: dict, log=print) -> dict:
     """``kb``: the comparison's {label: (training Observations, kbref results, rows)}."""
     summary = {}
+    # Step 4 as printed (one LM run from Steps 1–3) on the same training views, for p9 and p23
+    # (p6's registry stages are p6 alone: the same run as kbref's)
+    printed = {}
+    for label in FISHEYES:
+        if label not in kb:
+            continue
+        train, res, _ = kb[label]
+        printed[label] = {"p6": res["p6"]} if "p6" in res else {}
+        for m in ("p9", "p23"):
+            c = calibration.calibrate(train, m, step4="paper")
+            d = c.to_json()
+            d["observations"] = f"fixtures/observations/{train.name}.json (training views)"
+            atomic_write_json(results / "calibrations" / train.name / f"{m}_train_paper_step4.json", d)
+            printed[label][m] = c
+            log(f"  {label}: {m}, Step 4 as printed: RMS {c.rms_px:.4f} px "
+                f"(kbref staged {res[m].rms_px:.4f} px)" if m in res else "")
     # ---- Table 3 --------------------------------------------------------------------------
     rows3 = []
     md3 = ["# Table 3 — RMS residual error (px), fish-eye lenses", "",
            "The paper's cameras (Watec with a 1.178 mm equidistance lens; ORIFL190-3) are not available; "
-           "ours are listed below them. kbref's RMS on the calibration views (held-out views excluded).", "",
-           "| camera | p6 | p9 | p23 | p23 held-out |", "|---|---|---|---|---|"]
+           "ours are listed below them. kbref's RMS on the calibration views (held-out views excluded), with "
+           "kbref's staged Step 4 (NOT IN PAPER; the other tables use it) and with Step 4 as printed (one "
+           "Levenberg–Marquardt run of the model from Steps 1–3, the terms beyond p6 at zero; p6 is the same run "
+           "either way). The θ range the data cover (`theta_data_max` of the staged p23 result) is beside it: "
+           "a model is only tested there.", "",
+           "| camera | Step 4 | p6 | p9 | p23 | p23 held-out | data reach θ ≤ |", "|---|---|---|---|---|---|---|"]
     for cam, vals in PAPER_TABLE3.items():
-        md3.append(f"| {cam} (paper; not available) | {vals['p6']} | {vals['p9']} | {vals['p23']} | — |")
+        md3.append(f"| {cam} (paper; not available) | as printed | {vals['p6']} | {vals['p9']} | {vals['p23']} | — | — |")
         for m in ("p6", "p9", "p23"):
-            rows3.append([cam, m, False, "", vals[m]])
+            rows3.append([cam, m, False, "", "", vals[m]])
     for label in FISHEYES:
         if label not in kb:
             continue
         obs, res, rows = kb[label]
         rr = {r["model"]: r for r in rows}
-        md3.append(f"| {label} | " + " | ".join(_fmt(res[m].rms_px) if m in res else "—" for m in ("p6", "p9", "p23"))
-                   + f" | {_fmt(rr.get('kbref p23', {}).get('heldout_rms_px'))} |")
-        for m in ("p6", "p9", "p23"):
-            if m in res:
-                rows3.append([label, m, False, f"{res[m].rms_px:.6f}", ""])
+        reach = f"{np.degrees(res['p23'].theta_data_max):.1f}°" if "p23" in res and res["p23"].theta_data_max else "—"
+        for step4, cals in (("staged", res), ("paper", printed.get(label, {}))):
+            held = _fmt(rr.get('kbref p23', {}).get('heldout_rms_px')) if step4 == "staged" else "—"
+            md3.append(f"| {label} | {'kbref staged' if step4 == 'staged' else 'as printed'} | "
+                       + " | ".join(_fmt(cals[m].rms_px) if m in cals else "—" for m in ("p6", "p9", "p23"))
+                       + f" | {held} | {reach} |")
+            for m in ("p6", "p9", "p23"):
+                if m in cals:
+                    rows3.append([label, m, False, step4, f"{cals[m].rms_px:.6f}", ""])
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["camera", "model", "centroid_correction", "rms_px", "paper_rms_px"])
+    w.writerow(["camera", "model", "centroid_correction", "step4", "rms_px", "paper_rms_px"])
     w.writerows(rows3)
     atomic_write_text(results / "table3.csv", buf.getvalue())
 
@@ -66,9 +90,10 @@ def write(results: Path, kb: dict, log=print) -> dict:
     bk += [f"{cam} (paper),,,,{v}" for cam, v in PAPER_BACKWARD.items()]
     md3 += ["", "p23 backward-model error (every pixel inside the field of view back-projected by Eq. (16) and "
             "reprojected; paper: Watec 9.7e-6 px, ORIFL 3.4e-3 px):", ""]
-    for label, (obs, res, rows) in kb.items():
-        if "p23" not in res:
+    for label in FISHEYES:             # the conventional cameras' errors are Table 2's (Section 5.1)
+        if label not in kb or "p23" not in kb[label][1]:
             continue
+        obs, res, rows = kb[label]
         c = res["p23"]
         tdata = data_theta_max(c, obs)
         e = backward.backward_model_error(c.camera, tdata, obs.image_size)
@@ -134,34 +159,34 @@ def undistort_table(results: Path) -> None:
 
 
 def fig5(results: Path, obs, cal) -> None:
-    """Fig. 5: (a) asymmetric distortion of p23 beyond its best p9 fit, (b) residuals, in
-    normalised image coordinates, ×150."""
+    """Fig. 5: (a) the estimated asymmetric distortion Δr u_r + Δt u_φ of p23, as the paper plots
+    it (errata E6: the printed caption's "Δ_t u_r" is a typo); (b) the residuals; (c) kbref's extra
+    panel, NOT the paper's: the part of p23's distortion its best p9 fit cannot absorb (errata
+    E7). Drawn in pixels (the paper: normalised image coordinates; the picture is the same up to
+    the scale 1/mu), within the data's field of view; vectors ×150."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from ..common.plotting import save_figure
+    from ..common.plotting import save_figure, vector_panel
     p = cal.camera
     W, H = obs.image_size
     uu, vv = np.meshgrid(np.linspace(20, W - 20, 27), np.linspace(20, H - 20, 17))
     uv = np.stack([uu.ravel(), vv.ravel()], -1)
     uv = uv[backward.pixels_in_field(uv, p, data_theta_max(cal, obs))]
-    s = beyond_p9(p, uv, cal.theta_max) / np.array([p.mu, p.mv])
+    shift = asymmetric_shift_px(p, uv, cal.theta_max)
+    extra = beyond_p9(p, uv, cal.theta_max)
     res, pred = residuals(obs, cal)
-    m = np.concatenate(pred)
-    r = np.concatenate(res)
-    xm = forward.affine_inverse(m, p)
-    xu = forward.affine_inverse(uv, p)
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
-    axes[0].quiver(xu[:, 0], xu[:, 1], 150 * s[:, 0], 150 * s[:, 1], angles="xy", scale_units="xy", scale=1, width=0.002)
-    axes[0].set_title("(a) asymmetric distortion (p23 beyond its best p9 fit), ×150")
-    rn = r / np.array([p.mu, p.mv])
-    axes[1].quiver(xm[:, 0], xm[:, 1], 150 * rn[:, 0], 150 * rn[:, 1], angles="xy", scale_units="xy", scale=1, width=0.0015)
-    axes[1].set_title(f"(b) residuals (p23, RMS {cal.rms_px:.3f} px), ×150")
+    m, r = np.concatenate(pred), np.concatenate(res)
+    fig, axes = plt.subplots(1, 3, figsize=(19, 4.9))
+    vector_panel(axes[0], uv, shift, 150, "px", f"(a) asymmetric distortion Δr u_r + Δt u_φ of p23\n(max {np.hypot(*shift.T).max():.3f} px)")
+    vector_panel(axes[1], m, r, 150, "px", f"(b) residuals (p23, RMS {cal.rms_px:.3f} px)")
+    vector_panel(axes[2], uv, extra, 150, "px", f"(c) kbref's extra: p23 beyond its best p9 fit\n(max {np.hypot(*extra.T).max():.3f} px; not in the paper)")
     for ax in axes:
-        ax.invert_yaxis()
-        ax.set_aspect("equal")
-        ax.set_xlabel("x (normalised)")
-    fig.suptitle("Fig. 5: OpenCV JY left fisheye (our stand-in for the paper's Watec camera)")
+        ax.set_xlim(0, W)
+        ax.set_ylim(H, 0)
+        ax.set_xlabel("u (px)")
+    axes[0].set_ylabel("v (px)")
+    fig.suptitle("Fig. 5: OpenCV JY left fisheye (our stand-in for the paper's Watec camera), vectors ×150")
     save_figure(fig, results / "figures" / "fig5.png")
 
 

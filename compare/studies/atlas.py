@@ -11,7 +11,9 @@ is projected, and the lens's pixel of that θ is unprojected. Each outcome is cl
 - ``wrong``: finite but wrong — e.g. a ray behind the camera folded back to the front —
   with the angle the returned value stands for;
 - for rays beyond the lens's θmax (which it does not see): ``fold-back`` — the pixel of the
-  mirror ray 180° − θ (a ray behind the camera treated as one in front), ``extrapolated`` —
+  antipodal ray −X, whose θ is 180° − θ and whose φ is turned by 180° (a ray behind the camera
+  treated as the opposite ray in front: OpenCV's x = X/Z, y = Y/Z flips both signs when Z < 0;
+  the "190°" ray of the table is θ = 170° at φ + 180°, its antipode θ = 10° at φ), ``extrapolated`` —
   some other pixel;
 - ``nan``: NaN or infinity; ``error``: the tool refused (exception), with its message;
 - ``n/a``: no pixel to unproject (beyond θmax).
@@ -165,8 +167,9 @@ def atlas_rows():
                 elif outcome == "wrong" and not stereo:
                     back = _theta_of_pixel(p, uv)
                     detail += f" (the lens's pixel of θ = {math.degrees(back):.2f}°)"
-                    if truth is None and deg > 90 and abs(back - (math.pi - th)) < 1e-6:
-                        outcome = "fold-back"          # Z < 0 treated as the mirror ray in front
+                    antipode = forward.project(-_ray(th), p)
+                    if truth is None and deg > 90 and np.abs(np.asarray(uv).reshape(-1) - antipode.reshape(-1)).max() < 1e-6:
+                        outcome = "fold-back"          # Z < 0 treated as the antipodal ray −X in front
                     elif truth is None:
                         outcome = "extrapolated"       # a pixel for a ray the lens does not see
             rows.append((name, "project", deg, outcome, detail,
@@ -297,6 +300,9 @@ def plot(rows, path):
         for j in range(len(THETAS_DEG)):
             ax.text(j, i, kinds[M[i, j]], ha="center", va="center", fontsize=7)
     ax.set_title(f"Behaviour atlas: {LENS[0]} {LENS[1]} lens (θmax 95°), φ = 30°")
-    fig.tight_layout()
+    fig.text(0.01, 0.005, "value: right · wrong: finite but wrong (silent) · fold-back: the pixel of the antipodal ray −X "
+             "(θ → 180° − θ, φ → φ + 180°) · extrapolated: some other pixel for a ray the lens does not see · "
+             "nan · error: refused with a message · n/a: no pixel to unproject", fontsize=6.5, wrap=True)
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
     save_figure(fig, path)
     plt.close(fig)
