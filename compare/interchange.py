@@ -12,8 +12,8 @@ only writes and reads the files:
 
 Imports (OpenCV fisheye YAML, Kalibr pinhole-equi) give p9 in the gauge k1 = 1.
 
-Command line: ``python -m compare.interchange export CALIBRATION.json --to FORMAT OUT`` and
-``python -m compare.interchange import FILE --from opencv|kalibr OUT.json`` (model JSON as
+Command line: ``kbref export CALIBRATION.json --to FORMAT OUT`` and
+``kbref import FILE --from opencv|kalibr OUT.json`` (compare/cli.py) (model JSON as
 ``kbref project`` reads it). Exit 2 with one line on bad input; output written atomically.
 """
 from __future__ import annotations
@@ -25,13 +25,15 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, models, params as P, radial
+from reference import backward, models, observations, params as P, radial
 from reference.errors import InputError, KbrefError
-from reference.io import atomic_write_json, atomic_write_text, load_json, read_text
+from reference.io import check_output, load_json, open_output, quote, read_text, write_output
 
 from . import conversions
 
 FORMATS = ("opencv", "mrcal", "kalibr", "colmap")
+#: The largest image side (pixels) a camera file may state: far beyond any sensor made.
+MAX_IMAGE_SIDE = 100_000
 #: The mrcal export fits its spline over the pixels whose rays lie within this fraction of
 #: r(θmax) (the asymmetric terms move the boundary a little; the spline is free beyond it).
 MRCAL_FIT_RADIUS_FRACTION = 0.98
@@ -40,31 +42,56 @@ MRCAL_FIT_RADIUS_FRACTION = 0.98
 # ---------------------------------------------------------------------------------------
 # Reading a kbref calibration or model file
 # ---------------------------------------------------------------------------------------
+def _positive_size(size, where):
+    """[W, H] of whole positive pixel counts up to MAX_IMAGE_SIDE, or InputError naming ``where``."""
+    if (not isinstance(size, (list, tuple)) or len(size) != 2
+            or not all(isinstance(s, int) and not isinstance(s, bool) and 1 <= s <= MAX_IMAGE_SIDE for s in size)):
+        raise InputError(f"{where}: image size must be [W, H], two whole numbers of pixels in 1 … {MAX_IMAGE_SIDE}; "
+                         f"got {quote(size)}")
+    return int(size[0]), int(size[1])
+
+
 def load_calibration(path):
     """(model name, parameter vector, θmax or None, image size or None) from a calibration
-    (``kbref calibrate`` output) or model JSON."""
+    (``kbref calibrate`` output) or model JSON, validated as ``kbref project`` validates a model:
+    a registered model, its own parameters (a minimal p6 file is complete), positive focal
+    lengths, a θmax that keeps r(θ) monotonic."""
     d = load_json(path, "calibration or model JSON")
-    if not isinstance(d, dict) or "params" not in d:
-        raise InputError(f"{path}: expected a JSON object with 'params' (a kbref calibration or model)")
-    model = d.get("model", "p23")
-    spec = models.get(model, f"{path}: model")
+    if not isinstance(d, dict) or "params" not in d or "model" not in d:
+        raise InputError(f"{path}: expected a JSON object with 'model' and 'params' (a kbref calibration or model)")
+    model = d["model"]
+    spec = models.get(model, f"{path}: field 'model'")
     if spec.generic:
-        v = P.Params.from_dict(d["params"], where=f"{path}: params").vector
+        v = P.Params.from_dict(d["params"], model, where=f"{path}: params").vector
     else:
-        try:
-            v = spec.vector(d["params"], f"{path}: params")
-        except (TypeError, ValueError) as e:
-            raise InputError(f"{path}: params: model {model} needs {', '.join(spec.names)} ({e})") from None
-    if not np.all(np.isfinite(v)):
-        raise InputError(f"{path}: params: every value must be finite")
+        params = d["params"]
+        if not isinstance(params, dict):
+            raise InputError(f"{path}: params: expected an object of parameter names")
+        for n in spec.names:
+            x = params.get(n)
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not np.isfinite(x):
+                raise InputError(f"{path}: params.{n}: expected a finite number, got {quote(x)}")
+        v = spec.vector(params, f"{path}: params")
+        for n in ("fx", "fy"):
+            if not v[spec.names.index(n)] > 0:
+                raise InputError(f"{path}: params.{n}: a focal length must be > 0, got {v[spec.names.index(n)]!r}")
     tm = d.get("theta_max")
+    if tm is not None:
+        if isinstance(tm, bool) or not isinstance(tm, (int, float)) or not np.isfinite(tm):
+            raise InputError(f"{path}: field 'theta_max' must be a finite number (radians), got {quote(tm)}")
+        if spec.generic:
+            radial.check_monotonic(P.Params(v).k, float(tm), where=f"{path}")
     size = d.get("image_size")
-    if size is None and isinstance(d.get("observations"), str):
+    if size is not None:
+        size = _positive_size(size, f"{path}: field 'image_size'")
+    elif isinstance(d.get("observations"), str):
+        # a calibration result names its observations: their image size, read as observations
+        # are (a regular kbref-observations-1 JSON file), else none (then --image-size is asked for)
         try:
-            size = load_json(d["observations"]).get("image_size")
+            size = observations.load(d["observations"]).image_size
         except KbrefError:
             size = None
-    return model, v, (float(tm) if tm is not None else None), (tuple(int(s) for s in size) if size else None)
+    return model, v, (float(tm) if tm is not None else None), size
 
 
 def _p9(model, v, path, what):
@@ -180,9 +207,8 @@ def write_mrcal(model, v, theta_max, size, out: Path, source=""):
                 f"(pixels every 8 px inside {100 * MRCAL_FIT_RADIUS_FRACTION:g} % of r(theta_max = {np.degrees(tm):.2f} deg)): "
                 f"reprojection error max {emax:.4f} px, RMS {erms:.4f} px")
     m = mrcal.cameramodel(intrinsics=(lens, intr), imagersize=np.array([W, H]), extrinsics_rt_fromref=np.zeros(6))
-    tmp = out.with_name(out.name + ".tmp")
-    m.write(str(tmp), note=note)
-    tmp.replace(out)
+    with open_output(out) as f:
+        m.write(f, note=note)
     return note
 
 
@@ -190,23 +216,24 @@ def export(path, fmt: str, out, image_size=None) -> str:
     """Write ``out`` in ``fmt`` from the kbref calibration/model JSON ``path``; returns a one-line summary."""
     if fmt not in FORMATS:
         raise InputError(f"--to: unknown format {fmt!r}, expected one of {', '.join(FORMATS)}")
+    check_output(out)
     model, v, tm, size = load_calibration(path)
-    size = tuple(image_size) if image_size else size
+    size = _positive_size(list(image_size), "--image-size") if image_size else size
     size = _size(size, path)
     out = Path(out)
     src = Path(path).name
     if fmt == "opencv":
         if models.get(model).generic:
             _p9(model, v, path, "the OpenCV fisheye export")
-        atomic_write_text(out, opencv_yaml(model, v, size, src))
+        write_output(out, opencv_yaml(model, v, size, src))
         return f"wrote {out} (OpenCV {'fisheye' if models.get(model).generic else 'standard'} model)"
     if fmt == "mrcal":
         return f"wrote {out}: " + write_mrcal(model, v, tm, size, out, src)
     p = _p9(model, v, path, f"the {fmt} export")
     if fmt == "kalibr":
-        atomic_write_text(out, kalibr_yaml(p, size, src))
+        write_output(out, kalibr_yaml(p, size, src))
     else:
-        atomic_write_text(out, colmap_line(p, size))
+        write_output(out, colmap_line(p, size))
     return f"wrote {out} ({fmt}, from {model})"
 
 
@@ -215,15 +242,16 @@ def export(path, fmt: str, out, image_size=None) -> str:
 # ---------------------------------------------------------------------------------------
 def read_opencv_fisheye(path):
     """(p9 Params, image size or None) from an OpenCV FileStorage YAML/XML with ``camera_matrix``
-    (or ``K``) and ``distortion_coefficients`` (or ``D``) of 4 entries."""
+    (or ``K``) and ``distortion_coefficients`` (or ``D``) of 4 entries. Validated: a 3×3 K of
+    the form [[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0 (a non-zero skew s is refused
+    by the conversion: the paper's model has none), finite D, whole positive image sides."""
     import cv2
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
+    read_text(path, "OpenCV FileStorage file", 64 * 1024 * 1024)        # a regular, readable text file
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as e:
-        raise InputError(f"{path}: not an OpenCV FileStorage file ({str(e).strip().splitlines()[-1]})") from None
+    except Exception as e:  # noqa: BLE001 - cv2 raises cv2.error or SystemError on any malformed file
+        raise InputError(f"{path}: not an OpenCV FileStorage file ({str(e).strip().splitlines()[-1][:120]})") from None
     try:
         if not fs.isOpened():
             raise InputError(f"{path}: OpenCV cannot open it as FileStorage YAML/XML")
@@ -232,24 +260,40 @@ def read_opencv_fisheye(path):
             for n in names:
                 node = fs.getNode(n)
                 if not node.empty():
-                    M = node.mat()
+                    M = node.mat() if node.isMap() else None
                     if M is None:
                         raise InputError(f"{path}: field {n!r} is not an opencv-matrix")
                     return np.asarray(M, float)
             raise InputError(f"{path}: missing field {' or '.join(repr(n) for n in names)}")
         K = mat("camera_matrix", "K")
         D = mat("distortion_coefficients", "D")
-        if K.shape != (3, 3):
-            raise InputError(f"{path}: camera_matrix must be 3x3, got {K.shape}")
-        if D.size != 4:
-            raise InputError(f"{path}: distortion_coefficients has {D.size} entries; an OpenCV fisheye model has 4")
-        w, h = fs.getNode("image_width"), fs.getNode("image_height")
-        size = (int(w.real()), int(h.real())) if not w.empty() and not h.empty() else None
+
+        def side(name):
+            node = fs.getNode(name)
+            if node.empty():
+                return None
+            if not node.isInt() or not 1 <= node.real() <= MAX_IMAGE_SIDE:
+                shown = node.string() if node.isString() else node.real()
+                raise InputError(f"{path}: {name} must be a whole number of pixels in 1 … {MAX_IMAGE_SIDE}, "
+                                 f"got {quote(shown)}")
+            return int(node.real())
+        w, h = side("image_width"), side("image_height")
     finally:
         fs.release()
+    if K.shape != (3, 3):
+        raise InputError(f"{path}: camera_matrix must be 3x3, got {K.shape}")
+    if D.size != 4:
+        raise InputError(f"{path}: distortion_coefficients has {D.size} entries; an OpenCV fisheye model has 4")
     if not (np.all(np.isfinite(K)) and np.all(np.isfinite(D))):
         raise InputError(f"{path}: camera_matrix and distortion_coefficients must be finite")
-    return conversions.opencv_fisheye_to_p9(K, D), size
+    if K[2, 2] != 1 or K[1, 0] != 0 or K[2, 0] != 0 or K[2, 1] != 0:
+        raise InputError(f"{path}: camera_matrix must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]]; its last row is "
+                         f"{K[2].tolist()} and K[1,0] = {K[1, 0]!r}")
+    if not (K[0, 0] > 0 and K[1, 1] > 0):
+        raise InputError(f"{path}: camera_matrix focal lengths fx = {K[0, 0]!r}, fy = {K[1, 1]!r} must be > 0")
+    if (w is None) != (h is None):
+        raise InputError(f"{path}: give both image_width and image_height, or neither")
+    return conversions.opencv_fisheye_to_p9(K, D), ((w, h) if w is not None else None)
 
 
 def _yaml_list(text, key, n, path):
@@ -284,8 +328,13 @@ def read_kalibr(path, camera: str = "cam0"):
     fu, fv, pu, pv = _yaml_list(body, "intrinsics", 4, f"{path}: {camera}")
     D = _yaml_list(body, "distortion_coeffs", 4, f"{path}: {camera}")
     W, H = _yaml_list(body, "resolution", 2, f"{path}: {camera}")
+    if not (fu > 0 and fv > 0):
+        raise InputError(f"{path}: {camera}: intrinsics fu = {fu!r}, fv = {fv!r} must be > 0")
+    if not all(float(x).is_integer() for x in (W, H)):
+        raise InputError(f"{path}: {camera}: resolution must be whole numbers of pixels, got [{W!r}, {H!r}]")
+    size = _positive_size([int(W), int(H)], f"{path}: {camera}: resolution")
     K = np.array([[fu, 0, pu], [0, fv, pv], [0, 0, 1.0]])
-    return conversions.opencv_fisheye_to_p9(K, D), (int(W), int(H))
+    return conversions.opencv_fisheye_to_p9(K, D), size
 
 
 def import_model(path, fmt: str, out) -> str:
@@ -295,6 +344,7 @@ def import_model(path, fmt: str, out) -> str:
         p, size = read_kalibr(path)
     else:
         raise InputError(f"--from: unknown format {fmt!r}, expected opencv or kalibr")
+    check_output(out)
     tm = float(radial.stationary_theta(p.k))
     d = {"model": "p9", "params": {n: float(p.vector[P.INDEX[n]]) for n in P.NAMES if P.MASKS["p9"][P.INDEX[n]]},
          "theta_max": min(tm, np.pi / 2),
@@ -302,33 +352,15 @@ def import_model(path, fmt: str, out) -> str:
                    "OpenCV's fisheye model can represent"}
     if size:
         d["image_size"] = list(size)
-    atomic_write_json(out, d)
+    import json
+    write_output(out, json.dumps(d, indent=1, allow_nan=False) + "\n")
     return f"wrote {out} (p9 from {fmt})"
 
 
 def main(argv=None) -> int:
-    from reference.cli import OneLineParser
-    ap = OneLineParser(prog="python -m compare.interchange")
-    sub = ap.add_subparsers(dest="verb", required=True, parser_class=OneLineParser)
-    e = sub.add_parser("export", help="write a kbref calibration in a peer's format")
-    e.add_argument("calibration")
-    e.add_argument("--to", required=True, choices=FORMATS)
-    e.add_argument("--image-size", nargs=2, type=int, metavar=("W", "H"))
-    e.add_argument("out")
-    i = sub.add_parser("import", help="read a peer's fisheye camera into a kbref p9 model")
-    i.add_argument("file")
-    i.add_argument("--from", dest="fmt", required=True, choices=("opencv", "kalibr"))
-    i.add_argument("out")
-    a = ap.parse_args(argv)
-    try:
-        if a.verb == "export":
-            print(export(a.calibration, a.to, a.out, a.image_size))
-        else:
-            print(import_model(a.file, a.fmt, a.out))
-    except KbrefError as err:
-        print(f"interchange {a.verb}: {err}", file=sys.stderr)
-        return 2
-    return 0
+    """``python -m compare.interchange …`` is ``kbref …`` (compare/cli.py), kept for old scripts."""
+    from .cli import main as kbref_main
+    return kbref_main(argv)
 
 
 if __name__ == "__main__":

@@ -36,7 +36,7 @@ from . import forward, geometry, initialization, models, params as P, radial
 from .errors import DegenerateError, InputError, KbrefError
 from .observations import Observations, View
 from .prediction import BOUNDARY_SAMPLES, Problem, predict, problem_from
-from .result import Calibration, diagnose, pose_list, theta_range
+from .result import Calibration, check_camera, determined, diagnose, pose_list, theta_range
 from .solver import EVALUATIONS_PER_UNKNOWN, StageResult, fit_spec, optimise
 
 P23_STARTS = ("relaxed", "zero")
@@ -179,6 +179,12 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
             refined.append(r)
         result = min(refined, key=lambda r: (not r.success, r.rms_px))
         v, poses = result.v, result.poses
+    # a fit that "converged" onto degenerate geometry (image points on a line: mv → 0) shows it here
+    check_camera(obs, model, v)
+    for w in determined(obs, model, v, poses, tmax, "solution"):
+        if not any(w.startswith(f"model {model} is poorly determined") for w in warnings):
+            warnings.append(w)
+            say(f"    warning: {w}")
     return Calibration(model, spec.to_dict(v), result_theta_max(spec, v, theta_nominal), result.rms_px,
                        len(obs.views), obs.n_points, pose_list([vw.id for vw in obs.views], poses),
                        bool(centroid_correction), total_nfev,

@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import params as P
 from .errors import InputError
-from .io import load_json, read_csv
+from .io import iter_csv, load_json, number, number_rows, quote
 from .vectors import FORMAT, ray_angle
 
 _KEYS = ("format", "model", "params", "theta_max", "points", "pixels", "query_pixels",
@@ -25,15 +26,33 @@ _KEYS = ("format", "model", "params", "theta_max", "points", "pixels", "query_pi
 
 
 def load_vectors(path) -> dict:
+    """A conformance file, validated field by field (every error names the field): the model and
+    its parameters, θmax, the rows of points (X, Y, Z), pixels and query pixels (u, v), the
+    backward outputs (θ, φ), with matching counts, and positive tolerances."""
     d = load_json(path, "conformance file")
     if not isinstance(d, dict):
         raise InputError(f"{path}: expected a JSON object ({FORMAT})")
     if d.get("format") != FORMAT:
-        raise InputError(f"{path}: field 'format' is {d.get('format')!r}, expected {FORMAT!r}")
+        raise InputError(f"{path}: field 'format' is {quote(d.get('format'))}, expected {FORMAT!r}")
     for k in _KEYS:
         if k not in d:
             raise InputError(f"{path}: missing field {k!r}")
-    return d
+    P.Params.from_dict(d["params"], d["model"], where=f"{path}: params")
+    number(d["theta_max"], f"{path}: theta_max")
+    out = dict(d)
+    for key, cols in (("points", ("X", "Y", "Z")), ("pixels", ("u", "v")), ("query_pixels", ("u", "v")),
+                      ("backward_taylor", ("theta", "phi")), ("backward_exact", ("theta", "phi"))):
+        out[key] = number_rows(d[key], cols, f"{path}: {key}")
+    for a, b in (("points", "pixels"), ("query_pixels", "backward_taylor"), ("query_pixels", "backward_exact")):
+        if len(out[a]) != len(out[b]):
+            raise InputError(f"{path}: {len(out[a])} {a} but {len(out[b])} {b} (expected one per {a[:-1]})")
+    tol = d["tolerance"]
+    if not isinstance(tol, dict) or set(tol) < {"pixels", "angles"}:
+        raise InputError(f"{path}: tolerance must be an object with 'pixels' and 'angles', got {quote(tol)}")
+    for k in ("pixels", "angles"):
+        if not number(tol[k], f"{path}: tolerance.{k}") > 0:
+            raise InputError(f"{path}: tolerance.{k} must be > 0, got {tol[k]!r}")
+    return out
 
 
 def errors_for(vectors: dict, output: np.ndarray, what: str) -> np.ndarray:
@@ -47,10 +66,17 @@ def errors_for(vectors: dict, output: np.ndarray, what: str) -> np.ndarray:
 def run_check(vectors_path, output_path, what: str = "pixels", require_all: bool = False) -> int:
     v = load_vectors(vectors_path)
     cols = ("u", "v") if what == "pixels" else ("theta", "phi")
-    out = read_csv(output_path, cols, unsupported="unsupported")
     n_expected = len(v[what])
+    src = "points" if what == "pixels" else "query_pixels"
+    parts, n = [], 0
+    for lines, vals in iter_csv(output_path, cols, unsupported="unsupported"):      # streamed: stops early
+        if n + len(vals) > n_expected:
+            raise InputError(f"{output_path}: line {lines[n_expected - n]}: more than {n_expected} rows "
+                             f"(one per entry of '{src}' in {vectors_path})")
+        n += len(vals)
+        parts.append(vals)
+    out = np.concatenate(parts) if parts else np.zeros((0, 2))
     if len(out) != n_expected:
-        src = "points" if what == "pixels" else "query_pixels"
         raise InputError(f"{output_path}: {len(out)} rows, expected {n_expected} "
                          f"(one per entry of '{src}' in {vectors_path})")
     skipped = np.flatnonzero(np.isnan(out[:, 0]))

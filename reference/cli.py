@@ -1,93 +1,125 @@
-"""The ``kbref`` command line. NOT IN PAPER (kbref's own interface).
+"""The ``kbref`` command line, its core commands. NOT IN PAPER (kbref's own interface).
 
-  kbref project MODEL.json POINTS.csv             → u,v
+  kbref project MODEL.json POINTS.csv              → u,v
   kbref backproject MODEL.json PIXELS.csv [--exact] → theta,phi,x,y,z
   kbref check VECTORS.json THEIR_OUTPUT.csv [--what pixels|backward_taylor|backward_exact]
-  kbref calibrate OBS.json --model p6|p9|p23|delta8 [--no-centroid-correction] --out RESULT.json
+  kbref calibrate OBS.json --model p6|p9|p23|delta8 [--step4 staged|paper] --out RESULT.json
 
-Exit status: 0 success; 1 ``check`` found outputs beyond tolerance; 2 bad input or
-degenerate data; 3 a calibration that did not converge (its result says NOT CONVERGED).
+The installed ``kbref`` is ``compare.cli``, which adds the commands that need the peers'
+libraries (``export``, ``import``) to this parser; ``python -m reference.cli`` runs the core.
 
-Any bad input exits with status 2 and one line on stderr naming the file, field or line and
-what was expected; no traceback. Output goes to stdout (or ``--out FILE``, written atomically).
+Exit status (docs/exit-status.md): 0 success; 1 ``check`` found outputs beyond tolerance; 2 bad
+input, bad usage, degenerate data or an output that cannot be written; 3 a calibration that did
+not converge (its result says NOT CONVERGED); 70 an internal error (a bug: please report it);
+130 interrupted (SIGINT), 128 + N for signal N (SIGTERM: 143). Every failure is one line on
+stderr naming the file, field, line or view; no traceback; no output file unless exit 0 (or 3,
+whose result is written and says NOT CONVERGED); an existing file is left as it was.
+Outputs go to stdout or ``--out FILE`` (io.open_output: atomic, mode kept, special files written
+through). ``project`` and ``backproject`` stream: any number of rows in bounded memory; on
+stdout the rows before a failing one have been written already.
 """
 from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 
 import numpy as np
 
 from . import models
-from .errors import KbrefError
+from .errors import InputError, KbrefError
+
+EXIT_OK, EXIT_CHECK_FAILED, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_INTERNAL = 0, 1, 2, 3, 70
 
 
-def _emit(text: str, out: str | None) -> None:
-    if out:
-        from .io import atomic_write_text
-        atomic_write_text(out, text)
-    else:
-        sys.stdout.write(text)
+def _finite_rows(values, lines, path, what: str):
+    bad = np.flatnonzero(~np.all(np.isfinite(values), axis=1))
+    if bad.size:
+        raise KbrefError(f"{path}: line {lines[bad[0]]}: the {what} is not a finite number "
+                         "(the model's parameters are too large for double precision here)")
 
 
 def cmd_project(a) -> int:
     from . import forward
-    from .io import format_csv, load_model, read_csv
+    from .io import format_csv, iter_csv, load_model, open_output
     p, tm, _, _ = load_model(a.model)
-    X = read_csv(a.points, ("X", "Y", "Z"))
-    if len(X) == 0:
-        raise KbrefError(f"{a.points}: no points (expected at least one row after the header)")
-    zero = np.flatnonzero(np.all(X == 0, axis=1))
-    if zero.size:
-        raise KbrefError(f"{a.points}: line {zero[0] + 2}: the point (0,0,0) is the camera centre and has no direction")
-    theta, _ = forward.directions(X)
-    bad = np.flatnonzero(theta > tm * (1 + 1e-15))
-    if bad.size:
-        # the first offending row with its own θ; the count and the worst one after it
-        worst = bad[np.argmax(theta[bad])]
-        more = (f" ({bad.size} rows beyond θmax; the largest, θ = {np.degrees(theta[worst]):.6g}°, at line {worst + 2})"
-                if bad.size > 1 else "")
-        raise KbrefError(f"{a.points}: line {bad[0] + 2}: the point lies at θ = {np.degrees(theta[bad[0]]):.6g}°, "
-                         f"beyond the model's θmax = {np.degrees(tm):.6g}°{more}")
-    try:
-        uv = forward.project(X, p, theta_max=tm)
-    except KbrefError as e:
-        raise KbrefError(f"{a.points}: {e}") from None
-    _emit(format_csv(("u", "v"), uv), a.out)
-    return 0
+    n = 0
+    with open_output(a.out) as out:
+        chunks = iter_csv(a.points, ("X", "Y", "Z"))
+        for lines, X in chunks:
+            n += len(X)
+            zero = np.flatnonzero(np.all(X == 0, axis=1))
+            if zero.size:
+                raise KbrefError(f"{a.points}: line {lines[zero[0]]}: the point (0,0,0) is the camera centre "
+                                 "and has no direction")
+            theta, _ = forward.directions(X)
+            bad = np.flatnonzero(theta > tm * (1 + 1e-15))
+            if bad.size:
+                _beyond_theta_max(a.points, tm, lines, theta, bad, chunks)
+            uv = forward.project(X, p, theta_max=tm)
+            _finite_rows(uv, lines, a.points, "pixel")
+            out.write(format_csv(("u", "v"), uv, header=n == len(X)))
+        if n == 0:
+            raise KbrefError(f"{a.points}: no points (expected at least one row after the header)")
+    return EXIT_OK
+
+
+def _beyond_theta_max(path, tm, lines, theta, bad, rest):
+    """The error for points beyond θmax: the first offending row with its own θ, then the count
+    and the worst over the whole file (the rest of it read for θ only)."""
+    from . import forward
+    first_line, first_theta = lines[bad[0]], theta[bad[0]]
+    count, worst_theta, worst_line = bad.size, theta[bad].max(), lines[bad[np.argmax(theta[bad])]]
+    for more_lines, X in rest:
+        th, _ = forward.directions(X)
+        b = np.flatnonzero(th > tm * (1 + 1e-15))
+        count += b.size
+        if b.size and th[b].max() > worst_theta:
+            worst_theta, worst_line = th[b].max(), more_lines[b[np.argmax(th[b])]]
+    more = (f" ({count} rows beyond θmax; the largest, θ = {np.degrees(worst_theta):.6g}°, at line {worst_line})"
+            if count > 1 else "")
+    raise KbrefError(f"{path}: line {first_line}: the point lies at θ = {np.degrees(first_theta):.6g}°, "
+                     f"beyond the model's θmax = {np.degrees(tm):.6g}°{more}")
 
 
 def cmd_backproject(a) -> int:
     from . import backward, forward
-    from .io import format_csv, load_model, read_csv
+    from .io import format_csv, iter_csv, load_model, open_output
     p, tm, _, size = load_model(a.model)
-    uv = read_csv(a.pixels, ("u", "v"))
-    if len(uv) == 0:
-        raise KbrefError(f"{a.pixels}: no pixels (expected at least one row after the header)")
-    if size is not None:
-        out = np.flatnonzero(forward.outside_image(uv, size))
-        if out.size:
-            i = out[0]
-            raise KbrefError(f"{a.pixels}: line {i + 2}: pixel ({uv[i, 0]:g}, {uv[i, 1]:g}) is outside "
-                             f"the {size[0]}x{size[1]} image of {a.model}")
-    try:
-        theta, phi = backward.backproject(uv, p, tm, exact=a.exact)
-    except KbrefError as e:
-        # pixels outside the image of the field of view: name the first one (Eq. 16's inverse
-        # is used to find it: the exact one may be what failed)
-        far = np.flatnonzero(~backward.pixels_in_field(uv, p, tm, exact=False))
-        where = f"line {far[0] + 2}: pixel ({uv[far[0], 0]:g}, {uv[far[0], 1]:g}) is outside the field of view " \
-                f"(θmax = {np.degrees(tm):g}°): " if far.size else ""
-        raise KbrefError(f"{a.pixels}: {where}{e}") from None
-    rays = backward.ray(theta, phi)
-    _emit(format_csv(("theta", "phi", "x", "y", "z"), np.column_stack([theta, phi, rays])), a.out)
-    return 0
+    n = 0
+    with open_output(a.out) as out:
+        for lines, uv in iter_csv(a.pixels, ("u", "v")):
+            n += len(uv)
+            if size is not None:
+                outside = np.flatnonzero(forward.outside_image(uv, size))
+                if outside.size:
+                    i = outside[0]
+                    raise KbrefError(f"{a.pixels}: line {lines[i]}: pixel ({uv[i, 0]:g}, {uv[i, 1]:g}) is outside "
+                                     f"the {size[0]}x{size[1]} image of {a.model}")
+            far = np.flatnonzero(~backward.pixels_in_field(uv, p, tm, exact=False))
+            if far.size:
+                i = far[0]
+                raise KbrefError(f"{a.pixels}: line {lines[i]}: pixel ({uv[i, 0]:g}, {uv[i, 1]:g}) is outside the "
+                                 f"field of view (θmax = {np.degrees(tm):g}°)"
+                                 + (f"; {far.size} such rows in lines {lines[far[0]]}–{lines[far[-1]]}" if far.size > 1 else ""))
+            try:
+                theta, phi = backward.backproject(uv, p, tm, exact=a.exact)
+            except KbrefError as e:
+                raise KbrefError(f"{a.pixels}: lines {lines[0]}–{lines[-1]}: {e}") from None
+            rays = backward.ray(theta, phi)
+            res = np.column_stack([theta, phi, rays])
+            _finite_rows(res, lines, a.pixels, "ray")
+            out.write(format_csv(("theta", "phi", "x", "y", "z"), res, header=n == len(uv)))
+        if n == 0:
+            raise KbrefError(f"{a.pixels}: no pixels (expected at least one row after the header)")
+    return EXIT_OK
 
 
 def cmd_calibrate(a) -> int:
     import json
     from . import calibration, observations
-    from .io import atomic_write_json
+    from .io import check_output, write_output
+    check_output(a.out)                         # before minutes of work, not after
     obs = observations.load(a.observations)
     cc = None if not a.no_centroid_correction else False
     if obs.target_type == "chessboard" and cc is None:
@@ -101,19 +133,18 @@ def cmd_calibrate(a) -> int:
             cal = calibration.calibrate(obs, a.model, centroid_correction=cc, progress=log, max_nfev=a.max_nfev,
                                         step4=a.step4)
     except KbrefError as e:
-        raise KbrefError(f"{a.observations}: {e}") from None
-    for w in cal.warnings:
-        print(f"kbref calibrate: warning: {w}", file=sys.stderr)
+        raise type(e)(f"{a.observations}: {e}") from None
     out = cal.to_json()
     out["observations"] = str(a.observations)
-    if a.out:
-        atomic_write_json(a.out, out)
-    else:
-        print(json.dumps(out, indent=1))
+    if not np.all(np.isfinite(list(cal.params.values()))) or not np.isfinite(cal.rms_px):
+        raise KbrefError(f"{a.observations}: model {a.model}: the fit ended with non-finite parameters")
+    for w in cal.warnings:
+        print(f"kbref calibrate: warning: {' '.join(w.split())}", file=sys.stderr)
+    write_output(a.out, json.dumps(out, indent=1, allow_nan=False) + "\n")
     status = "converged" if cal.converged else "NOT CONVERGED"
     print(f"kbref calibrate: {a.model} on {a.observations}: RMS {cal.rms_px:.6f} px over {cal.n_points} points "
           f"in {cal.n_views} view(s), {status} ({cal.termination}), {cal.wall_s:.2f} s", file=sys.stderr)
-    return 0 if cal.converged else 3
+    return EXIT_OK if cal.converged else EXIT_NOT_CONVERGED
 
 
 def cmd_check(a) -> int:
@@ -126,17 +157,47 @@ class OneLineParser(argparse.ArgumentParser):
 
     def error(self, message):
         print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
-        sys.exit(2)
+        sys.exit(EXIT_INPUT)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    ap = OneLineParser(prog="kbref", description="Kannala–Brandt generic camera model (TPAMI 2006), reference implementation.")
-    sub = ap.add_subparsers(dest="cmd", required=True)
+def positive_int(text: str) -> int:
+    """An argument that must be a whole number ≥ 1 (``--max-nfev 0`` is not "no limit")."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{n} is not a positive number of evaluations")
+    return n
+
+
+def positive_float(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (np.isfinite(x) and x > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive finite number")
+    return x
+
+
+def output_path(text: str) -> str:
+    if text == "":
+        raise argparse.ArgumentTypeError("an empty file name (use - or leave --out out for standard output)")
+    return text
+
+
+def build_parser(more_commands=()) -> argparse.ArgumentParser:
+    """The parser of the core commands; each of ``more_commands`` (a function of the subparsers
+    object) adds its own (``compare.cli``: export, import)."""
+    ap = OneLineParser(prog="kbref", description="Kannala–Brandt generic camera model (TPAMI 2006), reference "
+                                                 "implementation. Exit status: docs/exit-status.md.")
+    sub = ap.add_subparsers(dest="cmd", required=True, parser_class=OneLineParser)
 
     sp = sub.add_parser("project", help="project camera-frame points (CSV X,Y,Z) to pixels (u,v)")
     sp.add_argument("model", help="MODEL.json with 'model' and 'params' (docs/formats.md)")
     sp.add_argument("points", help="CSV with header X,Y,Z")
-    sp.add_argument("--out", help="write here (atomically) instead of stdout")
+    sp.add_argument("--out", type=output_path, help="write here (atomically) instead of stdout")
     sp.set_defaults(func=cmd_project)
 
     sp = sub.add_parser("backproject", help="back-project pixels (CSV u,v) to rays (theta,phi,x,y,z)")
@@ -144,7 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("pixels", help="CSV with header u,v")
     sp.add_argument("--exact", action="store_true",
                     help="exact inverse of the asymmetric distortion (default: the paper's Eq. 16)")
-    sp.add_argument("--out")
+    sp.add_argument("--out", type=output_path)
     sp.set_defaults(func=cmd_backproject)
 
     sp = sub.add_parser("calibrate", help="calibrate a camera from kbref-observations-1 JSON (Section 4)")
@@ -152,13 +213,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--model", required=True, choices=models.names())
     sp.add_argument("--no-centroid-correction", action="store_true",
                     help="fit projected circle centres instead of centroids (Section 4.2 off)")
-    sp.add_argument("--out", help="RESULT.json (written atomically); default stdout")
-    sp.add_argument("--max-nfev", type=int, default=None, help="evaluation limit per stage")
+    sp.add_argument("--out", type=output_path, help="RESULT.json (written atomically); default stdout")
+    sp.add_argument("--max-nfev", type=positive_int, default=None, help="evaluation limit per stage (≥ 1)")
     sp.add_argument("--verbose", action="store_true", help="one line per stage on stderr")
     sp.add_argument("--step4", choices=("staged", "paper"), default="staged",
                     help="staged: kbref's p6 -> p9 -> p23 with two p23 starts (NOT IN PAPER, default); "
                          "paper: one LM run of the model from Steps 1-3, as Section 4.1 prints it")
-    sp.add_argument("--reject-outliers", type=float, metavar="K", default=None,
+    sp.add_argument("--reject-outliers", type=positive_float, metavar="K", default=None,
                     help="drop points beyond K robust sigmas and refit (NOT IN PAPER; off by default)")
     sp.set_defaults(func=cmd_calibrate)
 
@@ -169,21 +230,78 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--require-all", action="store_true",
                     help="rows marked 'unsupported' fail the check (default: listed, not compared)")
     sp.set_defaults(func=cmd_check)
-
+    for add in more_commands:
+        add(sub)
     return ap
 
 
-def main(argv=None) -> int:
-    ap = build_parser()
-    a = ap.parse_args(argv)
+def run(ap: argparse.ArgumentParser, argv=None) -> int:
+    """Parse and run one command with kbref's error rules (module docstring)."""
+    from .io import Interrupted, install_signal_handlers
+    install_signal_handlers()
     try:
-        return a.func(a)
+        a = ap.parse_args(argv)
+    except KeyboardInterrupt:
+        return 130
+    cmd = f"{ap.prog} {a.cmd}"
+
+    def fail(msg: str, status: int) -> int:
+        try:
+            print(f"{cmd}: {' '.join(str(msg).split())}", file=sys.stderr)
+        except (OSError, ValueError):
+            pass
+        return status
+    try:
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")          # results are checked for finiteness instead
+            status = a.func(a)
+        _flush_stdout()
+        return status
     except KbrefError as e:
-        msg = " ".join(str(e).split())
-        print(f"kbref {a.cmd}: error: {msg}", file=sys.stderr)
-        return 2
+        if "standard output" in str(e):
+            _silence_stdout()
+        return fail(f"error: {e}", EXIT_INPUT)
     except BrokenPipeError:
-        return 0
+        _silence_stdout()                               # the reader stopped reading: nothing is wrong
+        return EXIT_OK
+    except KeyboardInterrupt:
+        return fail("interrupted", 130)
+    except Interrupted as e:
+        return fail(f"terminated by signal {e.signum}", 128 + e.signum)
+    except MemoryError:
+        return fail("error: out of memory", EXIT_INPUT)
+    except RecursionError:
+        return fail("error: input nested too deeply", EXIT_INPUT)
+    except OSError as e:
+        return fail(f"error: {getattr(e, 'filename', None) or ''} {e.strerror or e}", EXIT_INPUT)
+    except Exception as e:  # noqa: BLE001 - the last line of defence: one line, never a traceback
+        return fail(f"internal error (a bug in kbref; please report it with the command): "
+                    f"{type(e).__name__}: {str(e)[:200]}", EXIT_INTERNAL)
+
+
+def _flush_stdout():
+    if sys.stdout is not None:
+        try:
+            sys.stdout.flush()
+        except BrokenPipeError:
+            _silence_stdout()
+        except OSError as e:
+            _silence_stdout()
+            raise InputError(f"standard output: cannot write: {e.strerror or e}") from None
+
+
+def _silence_stdout():
+    """After a broken pipe, point stdout at /dev/null so that Python's exit flush is silent."""
+    import os
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
+def main(argv=None) -> int:
+    return run(build_parser(), argv)
 
 
 if __name__ == "__main__":

@@ -39,11 +39,17 @@ def directions(X):
 
     Deviations from the paper: the paper does not write θ and φ in terms of X. kbref uses
     θ = atan2(√(X²+Y²), Z) (accurate for every θ in [0, π], unlike acos) and φ = atan2(Y, X),
-    with φ = 0 on the axis. The point X = 0 has no direction: DomainError.
+    with φ = 0 on the axis. The point X = 0 has no direction: DomainError. NOT IN PAPER: points
+    with coordinates near the limits of double precision (above 1e150 or below 1e-150) are
+    scaled by their largest coordinate first (θ, φ do not depend on the point's distance), so
+    that √(X² + Y²) neither overflows nor underflows: (1.7e308, −1.7e308, −1.7e308) is at 125.26°.
     """
     X = np.asarray(X, dtype=float)
     if X.shape[-1:] != (3,):
         raise InputError(f"points must have shape (..., 3), got {X.shape}")
+    big = np.max(np.abs(X), axis=-1, keepdims=True) if X.size else np.ones(X.shape[:-1] + (1,))
+    if np.any((big > 1e150) | ((big < 1e-150) & (big > 0))):
+        X = X / np.where(big > 0, big, 1.0)
     rho = np.hypot(X[..., 0], X[..., 1])
     if np.any((rho == 0) & (X[..., 2] == 0)):
         raise DomainError("a point at the camera centre (0, 0, 0) has no direction")

@@ -1,14 +1,33 @@
-"""File formats: model JSON, point/pixel CSV, atomic writes. NOT IN PAPER (kbref's own).
+"""File formats: model JSON, point/pixel CSV, and the one writer of every output. NOT IN PAPER.
 
 Every reader validates what it reads and raises ``InputError`` with a message that names the
-file, the field (or line) and what was expected. docs/formats.md documents the formats.
+file, the field (or line) and what was expected; quoted input is cut to ``QUOTE_MAX`` characters.
+docs/formats.md documents the formats, docs/exit-status.md the command line's promises.
+
+The writer (``open_output``, ``write_output``) is the only code that creates output files, for
+results, CSVs, exports and figures alike:
+- a regular file is written atomically — a temporary file in the same folder (a short name:
+  ``.kbref-<pid>-<n>.tmp``), renamed over the target only when complete, with the mode the target
+  had (a new file: 0666 minus the umask); a failure or a signal (SIGINT, SIGTERM: see
+  ``install_signal_handlers``) leaves the target untouched and removes the temporary file;
+- a symbolic link is followed: its target is replaced, the link stays;
+- a special file (character device such as /dev/null, a FIFO, a socket) is written through,
+  never replaced by a regular file;
+- a folder, or a path whose folder is missing or not a folder, is an error, unless the caller
+  owns the folder (``create_parents=True``: ``make tables`` creates results/);
+- ``None`` or ``"-"`` is standard output.
 """
 from __future__ import annotations
 
+import contextlib
+import itertools
 import json
 import math
 import os
-import tempfile
+import re
+import signal
+import stat
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,52 +36,257 @@ from . import models, params as P
 from . import radial
 from .errors import InputError, KbrefError
 
+#: Quoted input in an error message is cut to this many characters.
+QUOTE_MAX = 40
+#: Rows per chunk when a CSV is streamed (bounded memory for any file size).
+CHUNK_ROWS = 100_000
+
+_TEMPORARIES: set = set()
+_COUNTER = itertools.count()
+
+
+class Interrupted(BaseException):
+    """A termination signal arrived (SIGTERM, SIGHUP); ``signum`` says which. Like
+    KeyboardInterrupt it unwinds through every ``open_output``, which removes its temporary file."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_interrupted(signum, frame):
+    raise Interrupted(signum)
+
+
+def install_signal_handlers() -> None:
+    """SIGTERM and SIGHUP raise ``Interrupted`` (SIGINT raises KeyboardInterrupt already), so that
+    temporary files are removed and the command line can exit with 128 + the signal number."""
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _raise_interrupted)
+
+
+def quote(text, limit: int = QUOTE_MAX) -> str:
+    """``repr`` of input for an error message, cut to ``limit`` characters."""
+    text = str(text)
+    return repr(text) if len(text) <= limit else repr(text[:limit]) + f"… ({len(text)} characters)"
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _os_error(path, e: OSError, doing: str = "write") -> InputError:
+    return InputError(f"{path}: cannot {doing}: {e.strerror or e}")
+
+
+class _Stdout:
+    """Standard output as a file for ``open_output`` (text or bytes), with write errors made
+    InputError (a closed or full standard output is bad usage, not a crash)."""
+
+    def __init__(self, binary: bool):
+        self.binary = binary
+
+    def write(self, data):
+        if sys.stdout is None:
+            raise InputError("standard output is closed: give --out FILE")
+        try:
+            if self.binary:
+                sys.stdout.flush()
+                sys.stdout.buffer.write(data)
+            else:
+                sys.stdout.write(data)
+        except BrokenPipeError:
+            raise
+        except OSError as e:
+            raise _os_error("standard output", e) from None
+
+    def flush(self):
+        if sys.stdout is None:
+            return
+        try:
+            sys.stdout.flush()
+        except BrokenPipeError:
+            raise
+        except OSError as e:
+            raise _os_error("standard output", e) from None
+
+
+@contextlib.contextmanager
+def open_output(path, binary: bool = False, create_parents: bool = False):
+    """A file to write an output into, with the rules of the module docstring; yields a file
+    object (text, or bytes with ``binary``). NOT IN PAPER."""
+    if path is None or str(path) == "-":
+        out = _Stdout(binary)
+        yield out
+        out.flush()
+        return
+    if str(path) == "":
+        raise InputError("output file name is empty")
+    path = Path(path)
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path
+    try:
+        st = os.stat(target)
+    except FileNotFoundError:
+        st = None
+    except OSError as e:
+        raise _os_error(path, e, "use as output") from None
+    if st is not None and stat.S_ISDIR(st.st_mode):
+        raise InputError(f"{path}: is a folder; give a file name to write")
+    if st is not None and not stat.S_ISREG(st.st_mode):       # /dev/null, a FIFO, …: write through
+        try:
+            with open(target, "wb" if binary else "w") as f:
+                yield f
+        except OSError as e:
+            raise _os_error(path, e) from None
+        return
+    parent = target.parent
+    if not parent.exists():
+        if not create_parents:
+            raise InputError(f"{path}: the folder {parent} does not exist")
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise _os_error(parent, e, "create the folder") from None
+    elif not parent.is_dir():
+        raise InputError(f"{path}: {parent} is not a folder")
+    mode = stat.S_IMODE(st.st_mode) if st is not None else 0o666 & ~_umask()
+    tmp = parent / f".kbref-{os.getpid()}-{next(_COUNTER)}.tmp"
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    except OSError as e:
+        raise _os_error(path, e) from None
+    _TEMPORARIES.add(tmp)
+    try:
+        with os.fdopen(fd, "wb" if binary else "w") as f:
+            yield f
+            f.flush()
+            os.fchmod(f.fileno(), mode)
+        os.replace(tmp, target)
+    except OSError as e:
+        _discard(tmp)
+        raise _os_error(path, e) from None
+    except BaseException:
+        _discard(tmp)
+        raise
+    finally:
+        _TEMPORARIES.discard(tmp)
+
+
+def check_output(path) -> None:
+    """Refuse, before any work, an output that ``open_output`` would refuse (an empty name, a
+    folder, a missing or non-folder parent). NOT IN PAPER."""
+    if path is None or str(path) == "-":
+        return
+    if str(path) == "":
+        raise InputError("output file name is empty")
+    path = Path(path)
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path
+    if target.is_dir():
+        raise InputError(f"{path}: is a folder; give a file name to write")
+    if target.exists() and not target.is_file():
+        return                                             # a special file: written through
+    if not target.parent.exists():
+        raise InputError(f"{path}: the folder {target.parent} does not exist")
+    if not target.parent.is_dir():
+        raise InputError(f"{path}: {target.parent} is not a folder")
+    if not os.access(target.parent, os.W_OK | os.X_OK):
+        raise InputError(f"{path}: cannot write in the folder {target.parent} (permission denied)")
+
+
+def _discard(tmp: Path) -> None:
+    try:
+        os.unlink(tmp)
+    except FileNotFoundError:
+        pass
+
+
+def write_output(path, data, create_parents: bool = False) -> None:
+    """Write ``data`` (str or bytes) to ``path`` by ``open_output``'s rules. NOT IN PAPER."""
+    with open_output(path, binary=isinstance(data, bytes), create_parents=create_parents) as f:
+        f.write(data)
+
 
 def atomic_write_text(path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder, then rename:
-    a reader never sees a half-written file, and a failure leaves nothing behind."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    """``write_output`` for files a part of kbref owns (results/, fixtures/): folders created."""
+    write_output(path, text, create_parents=True)
 
 
 def atomic_write_json(path, obj) -> None:
     atomic_write_text(path, json.dumps(obj, indent=1, allow_nan=False) + "\n")
 
 
+def number(x, where) -> float:
+    """A finite JSON number (not a boolean), or InputError naming ``where``. NOT IN PAPER."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+        raise InputError(f"{where}: expected a finite number, got {quote(x)}")
+    return float(x)
+
+
+def number_rows(x, cols, where):
+    """A JSON list of rows of ``len(cols)`` finite numbers → (N, len(cols)) array, or InputError
+    naming the row and column. NOT IN PAPER."""
+    if not isinstance(x, list):
+        raise InputError(f"{where}: expected a list of [{', '.join(cols)}] rows, got {type(x).__name__}")
+    for i, row in enumerate(x):
+        if not isinstance(row, list) or len(row) != len(cols):
+            raise InputError(f"{where}[{i}]: expected {len(cols)} numbers [{', '.join(cols)}], got {quote(row)}")
+        for c, val in enumerate(row):
+            if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+                raise InputError(f"{where}[{i}]: {cols[c]} = {quote(val)} is not a finite number")
+    return np.array(x, dtype=float).reshape(-1, len(cols))
+
+
 def _reject_constant(token):
     raise ValueError(f"non-standard JSON constant {token}")
 
 
-def read_text(path, what: str = "file") -> str:
-    """A text file's contents, or InputError naming the file ("no such file", "cannot read")."""
+def _parse_int(text: str):
+    if len(text.lstrip("-")) > 300:
+        raise ValueError(f"integer of {len(text)} digits (beyond any floating-point number)")
+    return int(text)
+
+
+#: Largest file a JSON reader accepts (the biggest shipped fixture is 2 MB).
+JSON_MAX_BYTES = 256 * 1024 * 1024
+
+
+def read_text(path, what: str = "file", max_bytes: int | None = None) -> str:
+    """A regular text file's contents, or InputError naming the file ("no such file", "cannot
+    read", "not a regular file", "larger than …"). NOT IN PAPER."""
     path = Path(path)
     try:
-        return path.read_text()
+        st = os.stat(path)
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"{path}: cannot read {what}: {e}") from None
+    except OSError as e:
+        raise _os_error(path, e, f"read {what}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(f"{path}: is a folder, expected a {what}")
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(f"{path}: not a regular file, expected a {what}")
+    if max_bytes is not None and st.st_size > max_bytes:
+        raise InputError(f"{path}: {st.st_size} bytes, larger than a {what} can be ({max_bytes} bytes)")
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise InputError(f"{path}: cannot read {what}: not UTF-8 text (byte {e.start})") from None
+    except OSError as e:
+        raise _os_error(path, e, f"read {what}") from None
 
 
 def load_json(path, what: str = "JSON file"):
-    """Read a JSON file; NaN/Infinity literals are rejected (they are not JSON)."""
+    """Read a JSON file. Refused, with the file named: NaN/Infinity literals (they are not
+    JSON), integers beyond any floating-point number, nesting deeper than Python can follow."""
     path = Path(path)
-    text = read_text(path, what)
+    text = read_text(path, what, JSON_MAX_BYTES)
     try:
-        return json.loads(text, parse_constant=_reject_constant)
+        return json.loads(text, parse_constant=_reject_constant, parse_int=_parse_int)
+    except RecursionError:
+        raise InputError(f"{path}: not valid {what}: nested too deeply") from None
     except ValueError as e:
-        raise InputError(f"{path}: not valid JSON ({e})") from None
+        raise InputError(f"{path}: not valid JSON ({str(e)[:200]})") from None
 
 
 def load_model(path):
@@ -102,49 +326,112 @@ def load_model(path):
     return p, float(tm), model, size
 
 
-def read_csv(path, columns: tuple[str, ...], unsupported: str | None = None):
-    """Read a CSV with a header line naming exactly ``columns``; returns an (N, len) array.
+#: The one number grammar of kbref's CSV files: plain ASCII decimal or scientific notation
+#: (no digit separators, no other digits, no NaN/Infinity words), spaces or tabs around it.
+NUMBER = r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
+_NUMBER = re.compile(NUMBER)
+_BLANK = re.compile(rb"[ \t]*")
 
-    Blank lines are ignored. Every value must be a finite number — except, when
-    ``unsupported`` is given, rows whose every cell is that word: they come back as NaN rows
-    (``kbref check``: inputs the other implementation cannot represent).
-    """
-    path = Path(path)
+
+def _row_pattern(n: int):
+    cell = rf"[ \t]*({NUMBER})[ \t]*"
+    return re.compile(",".join([cell] * n))
+
+
+def _lines(path):
+    """(line number, text) of a file's lines, split on \\n (a trailing \\r removed) and nothing
+    else, as ASCII; a leading UTF-8 byte-order mark is dropped."""
     try:
-        lines = path.read_text().splitlines()
+        st = os.stat(path)
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"{path}: cannot read: {e}") from None
-    rows = [(n, ln) for n, ln in enumerate(lines, 1) if ln.strip()]
-    if not rows:
-        raise InputError(f"{path}: empty file, expected a header line {','.join(columns)}")
-    header = [c.strip() for c in rows[0][1].split(",")]
-    if header != list(columns):
-        raise InputError(f"{path}: line {rows[0][0]}: header is {','.join(header)!r}, "
-                         f"expected {','.join(columns)!r}")
-    out = np.empty((len(rows) - 1, len(columns)))
-    for r, (n, ln) in enumerate(rows[1:]):
-        cells = ln.split(",")
-        if len(cells) != len(columns):
-            raise InputError(f"{path}: line {n}: {len(cells)} columns, expected {len(columns)} "
-                             f"({','.join(columns)})")
-        if unsupported is not None and all(cell.strip() == unsupported for cell in cells):
-            out[r] = np.nan
-            continue
-        for c, cell in enumerate(cells):
+    except OSError as e:
+        raise _os_error(path, e, "read") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(f"{path}: is a folder, expected a CSV file")
+    try:
+        f = open(path, "rb")
+    except OSError as e:
+        raise _os_error(path, e, "read") from None
+    with f:
+        for n, raw in enumerate(f, 1):
+            if n == 1 and raw.startswith(b"\xef\xbb\xbf"):
+                raw = raw[3:]
+            raw = raw[:-2] if raw.endswith(b"\r\n") else raw[:-1] if raw.endswith(b"\n") else raw
             try:
-                val = float(cell)
-            except ValueError:
-                raise InputError(f"{path}: line {n}, column {columns[c]}: {cell.strip()!r} is not a number") from None
-            if not math.isfinite(val):
-                raise InputError(f"{path}: line {n}, column {columns[c]}: {cell.strip()} is not finite")
-            out[r, c] = val
-    return out
+                yield n, raw.decode("ascii")
+            except UnicodeDecodeError as e:
+                raise InputError(f"{path}: line {n}: byte {raw[e.start]:#04x} at column {e.start + 1} is not "
+                                 "ASCII (kbref's CSV files hold plain ASCII numbers)") from None
 
 
-def format_csv(columns, data) -> str:
-    """CSV text with a header; numbers with 17 significant digits (exact doubles)."""
-    lines = [",".join(columns)]
+def iter_csv(path, columns: tuple[str, ...], unsupported: str | None = None, chunk_rows: int = CHUNK_ROWS):
+    """Stream a CSV whose header line names exactly ``columns``: yields (line numbers (n,),
+    values (n, len(columns))) for up to ``chunk_rows`` rows at a time. NOT IN PAPER.
+
+    Blank lines are ignored. Every value must be a finite number in the grammar ``NUMBER``;
+    with ``unsupported`` given, a row whose every cell is that word comes back as NaN (``kbref
+    check``: inputs the other implementation cannot represent). Errors name the line and column
+    and quote at most ``QUOTE_MAX`` characters of the cell.
+    """
+    path = Path(path)
+    lines = _lines(path)
+    header_line = None
+    for n, text in lines:
+        if text.strip(" \t"):
+            header_line = (n, text)
+            break
+    if header_line is None:
+        raise InputError(f"{path}: empty file, expected a header line {','.join(columns)}")
+    n, text = header_line
+    header = [c.strip(" \t") for c in text.split(",")]
+    if header != list(columns):
+        raise InputError(f"{path}: line {n}: header is {quote(','.join(header))}, expected {','.join(columns)!r}")
+    row = _row_pattern(len(columns))
+    nums, where = [], []
+    for n, text in lines:
+        m = row.fullmatch(text)
+        if m is None:
+            if not text.strip(" \t"):
+                continue
+            cells = text.split(",")
+            if len(cells) != len(columns):
+                raise InputError(f"{path}: line {n}: {len(cells)} columns, expected {len(columns)} ({','.join(columns)})")
+            if unsupported is not None and all(c.strip(" \t") == unsupported for c in cells):
+                nums.extend([math.nan] * len(columns))
+                where.append(n)
+            else:
+                for c, cell in zip(columns, cells):
+                    if not _NUMBER.fullmatch(cell.strip(" \t")):
+                        raise InputError(f"{path}: line {n}, column {c}: {quote(cell.strip(' '))} is not a number "
+                                         "(plain decimal or scientific notation, e.g. 0.25 or -1.5e-3)")
+        else:
+            vals = [float(x) for x in m.groups()]
+            for c, val in zip(columns, vals):
+                if not math.isfinite(val):
+                    raise InputError(f"{path}: line {n}, column {c}: {quote(m.group(columns.index(c) + 1))} "
+                                     "is not finite")
+            nums.extend(vals)
+            where.append(n)
+        if len(where) >= chunk_rows:
+            yield np.array(where, np.int64), np.array(nums, float).reshape(-1, len(columns))
+            nums, where = [], []
+    if where:
+        yield np.array(where, np.int64), np.array(nums, float).reshape(-1, len(columns))
+
+
+def read_csv(path, columns: tuple[str, ...], unsupported: str | None = None, with_lines: bool = False):
+    """The whole CSV at once (``iter_csv``): (N, len(columns)) values, and with ``with_lines`` also
+    the line number of each row. NOT IN PAPER."""
+    parts = list(iter_csv(path, columns, unsupported))
+    lines = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, np.int64)
+    vals = np.concatenate([p[1] for p in parts]) if parts else np.zeros((0, len(columns)))
+    return (vals, lines) if with_lines else vals
+
+
+def format_csv(columns, data, header: bool = True) -> str:
+    """CSV text (with a header line unless ``header=False``); numbers with 17 significant
+    digits (exact doubles). NOT IN PAPER."""
+    lines = [",".join(columns)] if header else []
     lines += [",".join(f"{v:.17g}" for v in row) for row in np.asarray(data)]
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n" if lines else ""

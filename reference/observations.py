@@ -13,7 +13,7 @@ import numpy as np
 
 from .errors import InputError
 from .forward import outside_image
-from .io import load_json
+from .io import load_json, number as _num, number_rows as _array, quote
 from .projections import PROJECTIONS
 
 FORMAT = "kbref-observations-1"
@@ -71,24 +71,6 @@ class Observations:
         keep = [v for v in self.views if v.id in set(view_ids)]
         return Observations(self.name, self.image_size, self.target_type, self.circle_radius,
                             self.nominal, keep, [h for h in self.held_out if h in set(view_ids)])
-
-
-def _num(x, where):
-    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-        raise InputError(f"{where}: expected a finite number, got {x!r}")
-    return float(x)
-
-
-def _array(x, cols, where):
-    if not isinstance(x, list):
-        raise InputError(f"{where}: expected a list of [{', '.join(cols)}] rows, got {type(x).__name__}")
-    for i, row in enumerate(x):
-        if not isinstance(row, list) or len(row) != len(cols):
-            raise InputError(f"{where}[{i}]: expected {len(cols)} numbers [{', '.join(cols)}], got {row!r}")
-        for c, val in enumerate(row):
-            if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
-                raise InputError(f"{where}[{i}]: {cols[c]} = {val!r} is not a finite number")
-    return np.array(x, dtype=float).reshape(-1, len(cols))
 
 
 def parse(d, path="observations") -> Observations:

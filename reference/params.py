@@ -123,7 +123,7 @@ class Params:
         Every parameter of ``model`` must be present; parameters outside the model may be
         omitted (taken as 0) but, if present, must be 0. Unknown names are an error.
         """
-        if model not in MASKS:
+        if not isinstance(model, str) or model not in MASKS:
             raise InputError(f"{where}: unknown model {model!r}, expected one of {sorted(MASKS)}")
         if not isinstance(d, Mapping):
             raise InputError(f"{where}: expected an object of parameter names, got {type(d).__name__}")

@@ -14,12 +14,16 @@ from . import forward, geometry, models, params as P
 from .errors import DegenerateError, InputError
 from .observations import Observations
 
-#: The data cannot determine the model when the column-scaled Jacobian of Eq. (18) at the start
-#: has a condition number above COND_REFUSE (numerically rank-deficient: one view of a plane for
-#: δ8, measured 2e16); they determine it poorly above COND_WARN (one fronto-parallel view for p9:
-#: 7e5). Measured on the real fixtures: 46 to 3,350 for every model; one oblique view of a
-#: plane: p9 550–1,230 (docs/section4.md).
+#: The data cannot determine the model when the column-scaled Jacobian of Eq. (18) — at the
+#: start of Step 4, or at its solution — has a condition number above COND_REFUSE (numerically
+#: rank-deficient: one view of a plane for δ8, measured 2e16; image points on one line, mv → 0);
+#: they determine it poorly above COND_WARN (one fronto-parallel view for p9: 7e5). Measured on
+#: the real fixtures: 46 to 3,350 at the start, 26 to 2.6e4 at the solution, every model; one
+#: oblique view of a plane: p9 550–1,230 (docs/section4.md).
 COND_REFUSE, COND_WARN = 1e10, 1e5
+#: A fitted camera's two scales (mu, mv; δ8's fx, fy) must be positive and within this factor of
+#: each other: real pixels are square to a few per cent, anamorphic lenses reach 2.
+ASPECT_MAX = 10.0
 
 #: Fields a result file must have (``Calibration.from_json``).
 REQUIRED = ("model", "params", "theta_max", "rms_px", "n_views", "n_points", "poses",
@@ -151,6 +155,46 @@ def conditioning(obs: Observations, model: str, v, poses, theta_max: float):
     return float(s[0] / s[-1]) if s[-1] > 0 else float("inf"), [(names[i], float(weak[i])) for i in order[:4]]
 
 
+def determined(obs: Observations, model: str, v, poses, theta_max: float, when: str) -> list[str]:
+    """Refuse (DegenerateError) when the data cannot determine the model at (v, poses) —
+    ``when`` is "start" (Steps 1–3) or "solution" (after Step 4) — and return a warning when they
+    determine it poorly (``COND_REFUSE``, ``COND_WARN``). The message names the unknowns of the
+    weakest direction (intrinsics, or the views whose pose it moves). NOT IN PAPER."""
+    cond, weak = conditioning(obs, model, v, poses, theta_max)
+    what = ", ".join(n for n, w in weak if w > 0.05) or weak[0][0]
+    place = "at the start" if when == "start" else "at the fitted solution"
+    if not cond < COND_REFUSE:
+        raise DegenerateError(
+            f"these {len(obs.views)} view(s) cannot determine model {model}: the Jacobian of Eq. (18) {place} is "
+            f"numerically rank-deficient (condition number {cond:.2g} after column scaling); the undetermined "
+            f"direction is mostly {what}. Add views of the target at other orientations, away from the camera "
+            "centre" + (" (one view of a plane never determines a pinhole model's focal length)"
+                        if not models.get(model).generic else "") + ", or use a model with fewer parameters")
+    if cond > COND_WARN:
+        return [f"model {model} is poorly determined by these views (condition number {cond:.2g} of the "
+                f"column-scaled Jacobian {place}, against 26–3,350 on the real fixtures); the weakest direction "
+                f"is mostly {what}"]
+    return []
+
+
+def check_camera(obs: Observations, model: str, v) -> None:
+    """Refuse a fitted "camera" that is none: a scale (mu, mv; fx, fy) not positive, or the two
+    more than ``ASPECT_MAX`` apart — what a fit to image points on one line converges to (mv → 0
+    with an RMS of 1e-14 px). NOT IN PAPER."""
+    spec = models.get(model)
+    a, b = (("mu", "mv") if spec.generic else ("fx", "fy"))
+    su, sv = v[spec.names.index(a)], v[spec.names.index(b)]
+    if su > 0 and sv > 0 and 1 / ASPECT_MAX <= su / sv <= ASPECT_MAX:
+        return
+    flat = [vw.id for vw in obs.views
+            if (lambda s: s[1] <= 1e-6 * s[0])(np.linalg.svd(vw.image_points - vw.image_points.mean(0), compute_uv=False))]
+    hint = (f"; the image points of {'every view' if len(flat) == len(obs.views) else 'views ' + ', '.join(map(repr, flat[:5]))} "
+            "lie on one line, which no camera's data do unless the target is seen edge-on or through the optical axis"
+            if flat else "")
+    raise DegenerateError(f"model {model}: the fit collapsed to {a} = {su:.3g}, {b} = {sv:.3g} (a camera has both "
+                          f"positive and within a factor {ASPECT_MAX:g} of each other){hint}")
+
+
 def diagnose(obs: Observations, model: str, poses, theta_nominal: float, v=None, theta_max=None) -> list[str]:
     """Degenerate or weak geometry, found before Step 4: raises DegenerateError where the data
     cannot determine the model, returns warnings where they determine it poorly. NOT IN PAPER,
@@ -160,21 +204,14 @@ def diagnose(obs: Observations, model: str, poses, theta_nominal: float, v=None,
     """
     from . import initialization
     warnings = []
+    for vw in obs.views:
+        spread = np.linalg.norm(vw.image_points - vw.image_points.mean(axis=0), axis=1).max()
+        if spread < 1e-6:
+            raise DegenerateError(f"view {vw.id!r}: its {len(vw.image_points)} image points coincide (spread "
+                                  f"{spread:.2g} px): a view must see the target's points apart")
     planar = [initialization.plane_frame(v_.object_points) is not None for v_ in obs.views]
     if v is not None:
-        cond, weak = conditioning(obs, model, v, poses, theta_max)
-        what = ", ".join(n for n, w in weak if w > 0.05) or weak[0][0]
-        if not cond < COND_REFUSE:
-            raise DegenerateError(
-                f"these {len(obs.views)} view(s) cannot determine model {model}: the Jacobian of Eq. (18) at the "
-                f"start is numerically rank-deficient (condition number {cond:.2g} after column scaling); the "
-                f"undetermined direction is mostly {what}. Add views of the target at other orientations"
-                + (" (one view of a plane never determines a pinhole model's focal length)" if not models.get(model).generic
-                   else "") + ", or use a model with fewer parameters")
-        if cond > COND_WARN:
-            warnings.append(f"model {model} is poorly determined by these views (condition number {cond:.2g} of the "
-                            f"column-scaled Jacobian at the start, against 46–3,350 on the real fixtures); the weakest "
-                            f"direction is mostly {what}")
+        warnings += determined(obs, model, v, poses, theta_max, "start")
     # incidence angles reached by the data (initial poses)
     th = np.concatenate([forward.directions(v.object_points @ geometry.rotation_matrix(w).T + t)[0]
                          for v, (w, t) in zip(obs.views, poses)])

@@ -87,7 +87,7 @@ BAD_CASES = [
     (("project", BAD / "no_such_model.json", OK_PTS), "no such file"),
     (("project", OK_MODEL, BAD / "points_two_columns.csv"), "header is 'X,Y', expected 'X,Y,Z'"),
     (("project", OK_MODEL, BAD / "points_short_row.csv"), "line 3: 2 columns, expected 3"),
-    (("project", OK_MODEL, BAD / "points_nan.csv"), "line 2, column Y: nan is not finite"),
+    (("project", OK_MODEL, BAD / "points_nan.csv"), "line 2, column Y: 'nan' is not a number"),
     (("project", OK_MODEL, BAD / "points_text.csv"), "'abc' is not a number"),
     (("project", OK_MODEL, BAD / "points_empty.csv"), "no points"),
     (("project", OK_MODEL, BAD / "points_origin.csv"), "line 3: the point (0,0,0) is the camera centre"),
@@ -95,7 +95,7 @@ BAD_CASES = [
     (("backproject", OK_MODEL, BAD / "pixels_outside_image.csv"), "line 3: pixel (5000, 500) is outside the 1280x960 image"),
     (("backproject", OK_MODEL, BAD / "pixels_outside_fov.csv"), "line 3: pixel (0, 0) is outside the field of view"),
     (("backproject", OK_MODEL, BAD / "pixels_wrong_header.csv"), "expected 'u,v'"),
-    (("backproject", OK_MODEL, BAD / "pixels_inf.csv"), "inf is not finite"),
+    (("backproject", OK_MODEL, BAD / "pixels_inf.csv"), "'inf' is not a number"),
     (("check", OK_MODEL, OK_PIX), "field 'format'"),
     (("check", CONFORMANCE / "fisheye180_p9.json", OK_PIX), "2 rows, expected"),
     (("project",), "the following arguments are required"),
@@ -110,11 +110,11 @@ BAD_CASES = [
     (("calibrate", BAD / "obs_truncated.json", "--model", "p9"), "not valid JSON"),
     (("calibrate", BAD / "obs_wrong_format.json", "--model", "p9"), "field 'format'"),
     (("calibrate", BAD / "obs_ok.json", "--model", "p12"), "invalid choice"),
-    (("calibrate", BAD / "obs_ok.json", "--model", "p9", "--reject-outliers", "-2"), "threshold must be a positive"),
+    (("calibrate", BAD / "obs_ok.json", "--model", "p9", "--reject-outliers", "-2"), "'-2' is not a positive finite number"),
     (("backproject", BAD / "model_non_monotonic.json", OK_PIX), "stops increasing"),
     (("backproject", BAD / "model_truncated.json", OK_PIX), "not valid JSON"),
     (("check", BAD / "model_truncated.json", OK_PIX), "not valid JSON"),
-    (("check", CONFORMANCE / "fisheye180_p9.json", BAD / "output_nan.csv"), "nan is not finite"),
+    (("check", CONFORMANCE / "fisheye180_p9.json", BAD / "output_nan.csv"), "'nan' is not a number"),
     (("check", CONFORMANCE / "fisheye180_p9.json", BAD / "output_half_unsupported.csv"), "'unsupported' is not a number"),
 ]
 
@@ -129,7 +129,8 @@ def test_bad_input_exits_2_with_one_line(tmp_path, args, message):
     assert not out.exists()
     if len(args) == 3 or args[0] == "calibrate":
         assert len(r.stderr.strip().splitlines()) == 1
-        assert str(args[1]).split("/")[-1] in r.stderr or str(args[2]).split("/")[-1] in r.stderr
+        # the message names what was wrong: the file, or the argument
+        assert any(str(x).split("/")[-1] in r.stderr for x in args[1:] if str(x).strip("-")), r.stderr
 
 
 def test_huge_but_valid_values_project(tmp_path):

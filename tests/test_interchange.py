@@ -162,7 +162,7 @@ BAD_CASES = [
     ("export", "p9", "--to", "colmap-x", "invalid choice"),
     ("export", "nosize", "--to", "colmap", "no image_size"),
     ("export", "truncated", "--to", "opencv", "not valid JSON"),
-    ("export", "noparams", "--to", "opencv", "expected a JSON object with 'params'"),
+    ("export", "noparams", "--to", "opencv", "expected a JSON object with 'model' and 'params'"),
     ("import", "cv5", "--from", "opencv", "has 5 entries"),
     ("import", "cvmissing", "--from", "opencv", "missing field 'distortion_coefficients' or 'D'"),
     ("import", "radtan", "--from", "kalibr", "distortion_model: equidistant"),
