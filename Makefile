@@ -10,12 +10,12 @@ PY          := $(VENV)/bin/python
 STAMP       := $(VENV)/.kbref-setup-done
 HARNESS     := build/kbref_ocv_harness
 APT_PKGS    := python3-venv python3-mrcal python3-numpy python3-scipy python3-matplotlib python3-yaml \
-               octave libopencv-dev g++ cmake pkg-config
+               octave libopencv-dev g++ cmake pkg-config time
 CONSTRAINTS := $(VENV)/constraints.txt
 QUICK       ?= 0
 PYTEST_ARGS ?=
 
-.PHONY: setup test tables bench conformance fixtures parity clean
+.PHONY: setup test tables bench bench-stream conformance fixtures parity clean
 
 setup: $(STAMP) $(HARNESS)
 
@@ -53,6 +53,10 @@ tables: setup
 
 bench: setup
 	$(PY) -m compare.studies.bench
+
+# kbref project/backproject on 10^6 and 10^7 rows under /usr/bin/time -v (time, peak memory)
+bench-stream: setup
+	$(PY) -m compare.studies.stream_bench
 
 # Every script that writes fixtures has a target here (tests only check, never write).
 conformance: setup

@@ -1,0 +1,183 @@
+"""Outputs and streams at the boundary (issue: reliability): where a result goes, what the one
+writer (reference.io.open_output) promises, and signals. Each failure is one line on stderr
+with exit status 2 (130 / 143 for SIGINT / SIGTERM), no traceback, no file left behind."""
+import errno
+import os
+import signal
+import stat
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from reference import io
+from reference.errors import InputError
+from tests.conftest import ROOT
+
+BAD = Path(__file__).parent / "bad_inputs"
+MODEL = BAD / "model_ok.json"
+
+
+def kbref(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "compare.cli", *map(str, args)], capture_output=True, text=True,
+                          cwd=ROOT, **kw)
+
+
+@pytest.fixture
+def points(tmp_path):
+    p = tmp_path / "points.csv"
+    p.write_text("X,Y,Z\n0.1,0.2,1\n0,0,1\n")
+    return p
+
+
+def one_line_error(r, status=2):
+    assert r.returncode == status, (r.returncode, r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    return r.stderr
+
+
+@pytest.mark.parametrize("target,says", [
+    ("DIR", "is a folder"),
+    ("/etc/hostname/out.csv", "Not a directory"),
+    ("/proc/kbref-out.csv", "cannot write"),                       # a folder nobody can create files in, root included
+    ("/dev/full", "No space left on device"),                       # a full disk
+    ("MISSING/out.csv", "does not exist"),
+])
+def test_unusable_out_paths_are_one_line_errors(tmp_path, points, target, says):
+    target = {"DIR": str(tmp_path), "MISSING/out.csv": str(tmp_path / "missing" / "out.csv")}.get(target, target)
+    assert says in one_line_error(kbref("project", MODEL, points, "--out", target))
+    assert not list(tmp_path.glob(".kbref-*"))
+
+
+def test_empty_out_is_refused_not_stdout(points):
+    assert "empty file name" in one_line_error(kbref("project", MODEL, points, "--out", ""))
+
+
+def test_stdout_full_or_closed(points):
+    with open("/dev/full", "w") as full:
+        r = subprocess.run([sys.executable, "-m", "compare.cli", "project", str(MODEL), str(points)],
+                           stdout=full, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    assert "No space left on device" in one_line_error(r)
+    r = subprocess.run([sys.executable, "-m", "compare.cli", "project", str(MODEL), str(points)],
+                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                       preexec_fn=lambda: os.close(1))
+    assert "standard output is closed" in one_line_error(r)
+
+
+def test_a_250_byte_file_name_works(tmp_path, points):
+    out = tmp_path / ("a" * 250)                      # legal (≤ 255 bytes); the temporary name must stay short
+    r = kbref("project", MODEL, points, "--out", out)
+    assert r.returncode == 0, r.stderr
+    assert out.read_text().startswith("u,v\n")
+
+
+def test_special_files_are_written_through_not_replaced(tmp_path, points):
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    reader = subprocess.Popen(["cat", str(fifo)], stdout=subprocess.PIPE, text=True)
+    r = kbref("project", MODEL, points, "--out", fifo)
+    got = reader.communicate(timeout=30)[0]
+    assert r.returncode == 0, r.stderr
+    assert got.startswith("u,v\n") and stat.S_ISFIFO(os.stat(fifo).st_mode)
+    assert kbref("project", MODEL, points, "--out", "/dev/null").returncode == 0
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+
+
+def test_modes_are_kept_and_new_files_follow_the_umask(tmp_path):
+    old = tmp_path / "old.csv"
+    old.write_text("before\n")
+    os.chmod(old, 0o644)
+    io.write_output(old, "after\n")
+    assert old.read_text() == "after\n" and stat.S_IMODE(os.stat(old).st_mode) == 0o644
+    os.chmod(old, 0o640)
+    io.write_output(old, "again\n")
+    assert stat.S_IMODE(os.stat(old).st_mode) == 0o640
+    mask = os.umask(0o027)
+    try:
+        new = tmp_path / "new.csv"
+        io.write_output(new, "x\n")
+        assert stat.S_IMODE(os.stat(new).st_mode) == 0o666 & ~0o027
+    finally:
+        os.umask(mask)
+
+
+def test_symlinks_are_followed_not_replaced(tmp_path):
+    real = tmp_path / "real.csv"
+    real.write_text("old\n")
+    link = tmp_path / "link.csv"
+    link.symlink_to(real)
+    io.write_output(link, "new\n")
+    assert link.is_symlink() and real.read_text() == "new\n"
+
+
+def test_a_failing_write_leaves_the_target_and_no_temporary(tmp_path, monkeypatch):
+    target = tmp_path / "keep.csv"
+    target.write_text("precious\n")
+
+    class Full:
+        def __init__(self, f):
+            self.f = f
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *a):
+            self.f.close()
+
+        def write(self, data):
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+        def flush(self):
+            pass
+
+        def fileno(self):
+            return self.f.fileno()
+    real_fdopen = os.fdopen
+    monkeypatch.setattr(io.os, "fdopen", lambda fd, mode: Full(real_fdopen(fd, mode)))
+    with pytest.raises(InputError, match="No space left on device"):
+        io.write_output(target, "new contents\n")
+    assert target.read_text() == "precious\n"
+    assert not list(tmp_path.glob(".kbref-*"))
+
+
+def _slow_run(tmp_path, sig):
+    """Start ``kbref project`` on a large input, writing to --out; send ``sig`` once it writes."""
+    big = tmp_path / "big.csv"
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-0.5, 0.5, (1_500_000, 3)) + [0, 0, 2.0]
+    big.write_text("X,Y,Z\n" + "\n".join(f"{a:.6f},{b:.6f},{c:.6f}" for a, b, c in X) + "\n")
+    out = tmp_path / "out.csv"
+    out.write_text("an existing result\n")
+    proc = subprocess.Popen([sys.executable, "-m", "compare.cli", "project", str(MODEL), str(big), "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    deadline = time.time() + 60
+    while time.time() < deadline and not list(tmp_path.glob(".kbref-*.tmp")):
+        time.sleep(0.02)
+    assert list(tmp_path.glob(".kbref-*.tmp")), "the run never started writing"
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    return proc.returncode, err, out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig,status,says", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "signal 15")])
+def test_signals_remove_the_temporary_and_keep_the_target(tmp_path, sig, status, says):
+    code, err, out = _slow_run(tmp_path, sig)
+    assert code == status and says in err and "Traceback" not in err, (code, err)
+    assert len(err.strip().splitlines()) == 1
+    assert out.read_text() == "an existing result\n"
+    assert not list(tmp_path.glob(".kbref-*"))
+
+
+def test_mrcal_export_does_not_consume_a_file_named_out_tmp(tmp_path):
+    model = tmp_path / "m.json"
+    model.write_text('{"model": "p6", "params": {"k1": 1.0, "k2": -0.02, "mu": 300, "mv": 300, "u0": 640, "v0": 400},'
+                     ' "theta_max": 1.5}')
+    (tmp_path / "cam.cameramodel.tmp").write_text("somebody's file\n")
+    r = kbref("export", model, "--to", "mrcal", tmp_path / "cam.cameramodel", "--image-size", "1280", "800")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "cam.cameramodel.tmp").read_text() == "somebody's file\n"
+    assert (tmp_path / "cam.cameramodel").read_text().lstrip().startswith("#")

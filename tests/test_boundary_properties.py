@@ -1,0 +1,150 @@
+"""Property-based tests of the command line's promises (issue: reliability), on generated CSV and
+JSON inputs: the exit status is in the documented set, there is no traceback, stderr has at most
+one line, there is no output file unless the command succeeded, and an existing output file is
+left exactly as it was when the command fails. The command line runs in-process (compare.cli.main)."""
+import contextlib
+import io as stdio
+import json
+import tempfile
+from pathlib import Path
+
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from compare import cli
+from tests.conftest import CONFORMANCE
+
+BAD = Path(__file__).parent / "bad_inputs"
+MODEL = BAD / "model_ok.json"
+DOCUMENTED = {0, 1, 2, 3}
+PRECIOUS = "an existing file that a failed command must not touch\n"
+
+numbers = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr),
+                    st.integers(-10**400, 10**400).map(str),
+                    st.floats(-2, 2).map(lambda x: f"{x:.6g}"))
+junk = st.one_of(st.text(max_size=12), st.sampled_from(["nan", "inf", "unsupported", "1_0", "0x1f", " ", "",
+                                                         "\u0661", "\uff11", "1e999", "--1", "1.2.3", "\x00"]))
+cells = st.one_of(numbers, numbers, junk)
+separators = st.sampled_from(["\n", "\n", "\r\n", "\r", "\v", "\f", "\u2028", "\n\n"])
+
+
+# a valid row of each kind: points in front of the camera (θ < 90°) and pixels near the centre
+VALID = {("X", "Y", "Z"): st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(0.2, 3)),
+         ("u", "v"): st.tuples(st.floats(400, 880), st.floats(300, 660))}
+
+
+@st.composite
+def csv_files(draw, columns):
+    """Mostly well-formed files (a right header, valid rows, \\n line ends) with hostile parts
+    mixed in — junk cells, wrong column counts, other line breaks, raw bytes — so that both the
+    success and the failure paths are exercised."""
+    good_header = ",".join(columns)
+    header = draw(st.one_of(*[st.just(good_header)] * 12, st.just(good_header.upper()), st.text(max_size=10)))
+    valid = VALID[columns].map(lambda t: ",".join(f"{x:.9g}" for x in t))
+    hostile = st.lists(cells, min_size=0, max_size=len(columns) + 1).map(",".join)
+    rows = draw(st.lists(st.one_of(*[valid] * 20, hostile), min_size=0, max_size=6))
+    seps = st.sampled_from(["\n"] * 60 + ["\r\n"] * 5 + ["\r", "\v", "\f", "\u2028", "\n\n"])
+    text = "".join(p + draw(seps) for p in [header] + rows)
+    raw = text.encode("utf-8", "surrogatepass")
+    return draw(st.one_of(*[st.just(raw)] * 12, st.just(raw[: len(raw) // 2]), st.binary(max_size=40)))
+
+
+json_values = st.recursive(
+    st.one_of(st.none(), st.booleans(), st.integers(-10**30, 10**30), st.floats(), st.text(max_size=8)),
+    lambda children: st.one_of(st.lists(children, max_size=4), st.dictionaries(st.text(max_size=6), children, max_size=4)),
+    max_leaves=12)
+
+
+def run(argv):
+    err, out = stdio.StringIO(), stdio.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+        status = cli.main([str(a) for a in argv])
+    return status, err.getvalue()
+
+
+def check_promises(status, stderr, out_file: Path, existed: bool, allowed=DOCUMENTED):
+    assert status in allowed, (status, stderr)
+    assert "Traceback" not in stderr, stderr
+    assert len(stderr.strip().splitlines()) <= 1, stderr
+    if status != 0:
+        if existed:
+            assert out_file.read_text() == PRECIOUS
+        else:
+            assert not out_file.exists()
+    assert not list(out_file.parent.glob(".kbref-*")), "a temporary file was left behind"
+
+
+SETTINGS = dict(max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+
+
+@settings(**SETTINGS)
+@given(csv_files(("X", "Y", "Z")), st.booleans())
+def test_project_on_generated_csv(raw, existed):
+    with tempfile.TemporaryDirectory() as d:
+        f, out = Path(d) / "points.csv", Path(d) / "out.csv"
+        f.write_bytes(raw)
+        if existed:
+            out.write_text(PRECIOUS)
+        status, err = run(["project", MODEL, f, "--out", out])
+        check_promises(status, err, out, existed, {0, 2})
+
+
+@settings(**SETTINGS)
+@given(csv_files(("u", "v")), st.booleans())
+def test_backproject_on_generated_csv(raw, existed):
+    with tempfile.TemporaryDirectory() as d:
+        f, out = Path(d) / "pixels.csv", Path(d) / "out.csv"
+        f.write_bytes(raw)
+        if existed:
+            out.write_text(PRECIOUS)
+        status, err = run(["backproject", MODEL, f, "--out", out])
+        check_promises(status, err, out, existed, {0, 2})
+
+
+@settings(**SETTINGS)
+@given(csv_files(("u", "v")))
+def test_check_on_generated_csv(raw):
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "mine.csv"
+        f.write_bytes(raw)
+        status, err = run(["check", CONFORMANCE / "fisheye180_p9.json", f])
+        check_promises(status, err, Path(d) / "none", False, {0, 1, 2})
+
+
+@settings(**SETTINGS)
+@given(st.sampled_from(["model", "params", "theta_max", "image_size", None]), json_values, st.booleans())
+def test_project_on_generated_model_json(field, value, existed):
+    model = json.loads(MODEL.read_text())
+    if field is None:
+        model = value
+    else:
+        model[field] = value
+    with tempfile.TemporaryDirectory() as d:
+        m, pts, out = Path(d) / "m.json", Path(d) / "p.csv", Path(d) / "out.csv"
+        m.write_text(json.dumps(model))
+        pts.write_text("X,Y,Z\n0.1,0.2,1\n")
+        if existed:
+            out.write_text(PRECIOUS)
+        status, err = run(["project", m, pts, "--out", out])
+        check_promises(status, err, out, existed, {0, 2})
+
+
+@settings(**{**SETTINGS, "max_examples": 60})
+@given(st.sampled_from(["format", "name", "image_size", "target", "nominal", "views", "held_out_views", None]),
+       json_values, st.booleans())
+def test_calibrate_on_generated_observations_json(field, value, existed):
+    obs = json.loads((BAD / "obs_ok.json").read_text())
+    if field is None:
+        obs = value
+    else:
+        obs[field] = value
+    with tempfile.TemporaryDirectory() as d:
+        f, out = Path(d) / "obs.json", Path(d) / "result.json"
+        f.write_text(json.dumps(obs))
+        if existed:
+            out.write_text(PRECIOUS)
+        status, err = run(["calibrate", f, "--model", "p6", "--max-nfev", "50", "--out", out])
+        # a calibration that did not converge (3) writes its result; every other failure writes nothing
+        if status == 3:
+            assert out.exists() and "NOT CONVERGED" in out.read_text()
+            status = 0
+        check_promises(status, err, out, existed, {0, 2})
