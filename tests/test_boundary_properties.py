@@ -76,28 +76,22 @@ def check_promises(status, stderr, out_file: Path, existed: bool, allowed=DOCUME
 SETTINGS = dict(max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 
 
-@settings(**SETTINGS)
-@given(csv_files(("X", "Y", "Z")), st.booleans())
-def test_project_on_generated_csv(raw, existed):
-    with tempfile.TemporaryDirectory() as d:
-        f, out = Path(d) / "points.csv", Path(d) / "out.csv"
-        f.write_bytes(raw)
-        if existed:
-            out.write_text(PRECIOUS)
-        status, err = run(["project", MODEL, f, "--out", out])
-        check_promises(status, err, out, existed, {0, 2})
+def _forward_or_backward(command, columns):
+    @settings(**SETTINGS)
+    @given(csv_files(columns), st.booleans())
+    def prop(raw, existed):
+        with tempfile.TemporaryDirectory() as d:
+            f, out = Path(d) / "input.csv", Path(d) / "out.csv"
+            f.write_bytes(raw)
+            if existed:
+                out.write_text(PRECIOUS)
+            status, err = run([command, MODEL, f, "--out", out])
+            check_promises(status, err, out, existed, {0, 2})
+    return prop
 
 
-@settings(**SETTINGS)
-@given(csv_files(("u", "v")), st.booleans())
-def test_backproject_on_generated_csv(raw, existed):
-    with tempfile.TemporaryDirectory() as d:
-        f, out = Path(d) / "pixels.csv", Path(d) / "out.csv"
-        f.write_bytes(raw)
-        if existed:
-            out.write_text(PRECIOUS)
-        status, err = run(["backproject", MODEL, f, "--out", out])
-        check_promises(status, err, out, existed, {0, 2})
+test_project_on_generated_csv = _forward_or_backward("project", ("X", "Y", "Z"))
+test_backproject_on_generated_csv = _forward_or_backward("backproject", ("u", "v"))
 
 
 @settings(**SETTINGS)

@@ -30,6 +30,13 @@ def _case(name):
 NAMES = models.names()
 
 
+def central_difference(f, x, c, h):
+    """(f(x + h e_c) − f(x − h e_c)) / 2h, the independent reference for a Jacobian column."""
+    e = np.zeros_like(x)
+    e[..., c] = h
+    return (f(x + e) - f(x - e)) / (2 * h)
+
+
 def test_every_model_has_a_case():
     for name in NAMES:
         v, tm = _case(name)
@@ -52,12 +59,9 @@ def test_duv_dX_central_differences_and_the_ray_identity(name):
     v, tm = _case(name)
     X = _rays(tm)
     _, dX, _ = m.project(X, v, jacobians=True)
-    h = 1e-6
     scale = np.abs(dX).max()
     for c in range(3):
-        e = np.zeros(3)
-        e[c] = h
-        fd = (m.project(X + e, v) - m.project(X - e, v)) / (2 * h)
+        fd = central_difference(lambda Y: m.project(Y, v), X, c, 1e-6)
         np.testing.assert_allclose(dX[..., c], fd, rtol=0, atol=2e-7 * scale)
     # a central camera: moving a point along its own ray does not move its image
     assert np.abs(np.einsum("nij,nj->ni", dX, X)).max() <= 1e-9 * scale * np.abs(X).max()
@@ -70,11 +74,7 @@ def test_duv_dp_central_differences(name):
     X = _rays(tm)
     _, _, dp = m.project(X, v, jacobians=True)
     for c in np.flatnonzero(m.mask):
-        h = 1e-6 * max(1.0, abs(v[c]))
-        v1, v2 = v.copy(), v.copy()
-        v1[c] += h
-        v2[c] -= h
-        fd = (m.project(X, v1) - m.project(X, v2)) / (2 * h)
+        fd = central_difference(lambda w: m.project(X, w), v, c, 1e-6 * max(1.0, abs(v[c])))
         np.testing.assert_allclose(dp[..., c], fd, rtol=1e-6, atol=1e-6 * max(1.0, np.abs(fd).max()),
                                    err_msg=f"{name}: {m.names[c]}")
 

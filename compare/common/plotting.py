@@ -1,26 +1,21 @@
-"""Figure helpers: a fixed style and atomic PNG writes."""
+"""Figure helpers: figures are written through kbref's one writer (reference.io.open_output)."""
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
+
+from reference.io import open_output
 
 
 def save_figure(fig, path: Path, dpi: int = 110) -> None:
-    """Save through a temporary file, then rename (no half-written PNG)."""
+    """Lay out and save a figure as PNG through the one writer (atomic, folders created), then
+    close it."""
     import matplotlib.pyplot as plt
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
-    os.close(fd)
     try:
         fig.tight_layout()
-        fig.savefig(tmp, dpi=dpi)
-        os.replace(tmp, path)
+        with open_output(Path(path), binary=True, create_parents=True) as f:
+            fig.savefig(f, dpi=dpi, format="png")
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def vector_panel(ax, at, vec, scale: float, unit: str, title: str) -> None:
@@ -34,3 +29,33 @@ def vector_panel(ax, at, vec, scale: float, unit: str, title: str) -> None:
     ax.quiverkey(q, 0.80, 1.02, scale * key, f"{key:g} {unit}", labelpos="E", coordinates="axes")
     ax.set_aspect("equal")
     ax.set_title(title, fontsize=10, pad=18)
+
+
+def distortion_figure(path: Path, obs, cal, uv, suptitle: str, size=(18, 5.4)) -> None:
+    """Figs. 3 and 5: at pixels ``uv`` of a p23 calibration ``cal`` of ``obs``, (a) the paper's
+    asymmetric distortion Δr u_r + Δt u_φ, (b) the residuals at the control points, (c) kbref's
+    extra panel, the part its best p9 fit cannot absorb (errata E6, E7). Vectors ×150, pixels."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from .experiments import asymmetric_shift_px, beyond_p9, residuals
+    p = cal.camera
+    W, H = obs.image_size
+    shift = asymmetric_shift_px(p, uv, cal.theta_max)
+    extra = beyond_p9(p, uv, cal.theta_max)
+    res, pred = residuals(obs, cal)
+    m, r = np.concatenate(pred), np.concatenate(res)
+    fig, axes = plt.subplots(1, 3, figsize=size)
+    vector_panel(axes[0], uv, shift, 150, "px", f"(a) asymmetric distortion Δr u_r + Δt u_φ of p23\n"
+                                                f"(max {np.hypot(*shift.T).max():.3f} px)")
+    vector_panel(axes[1], m, r, 150, "px", f"(b) residuals (p23, RMS {cal.rms_px:.3f} px)")
+    vector_panel(axes[2], uv, extra, 150, "px", f"(c) kbref's extra: p23 beyond its best p9 fit\n"
+                                                f"(max {np.hypot(*extra.T).max():.3f} px; not in the paper)")
+    for ax in axes:
+        ax.set_xlim(0, W)
+        ax.set_ylim(H, 0)
+        ax.set_xlabel("u (px)")
+    axes[0].set_ylabel("v (px)")
+    fig.suptitle(suptitle)
+    save_figure(fig, path)

@@ -5,7 +5,7 @@ import datetime
 import subprocess
 from pathlib import Path
 
-from reference.io import atomic_write_text
+from reference.io import atomic_write_text, write_output
 
 
 def versions() -> dict:
@@ -126,14 +126,10 @@ DOC_FIGURES = ("fig1a.png", "fig2.png", "fig3.png", "fig4.png", "fig5.png", "fig
 def copy_doc_figures(results: Path, docs_figures: Path, since: float = 0.0) -> list[str]:
     """Copy the figures the docs pages show from results/figures, atomically — only those written
     since ``since`` (a time stamp: this run's figures, never a QUICK run's left in results/)."""
-    import shutil
-    docs_figures.mkdir(parents=True, exist_ok=True)
     copied = []
     for name in DOC_FIGURES:
         src = Path(results) / "figures" / name
         if src.exists() and src.stat().st_mtime >= since:
-            tmp = docs_figures / f".{name}.tmp"
-            shutil.copyfile(src, tmp)
-            tmp.replace(docs_figures / name)
+            write_output(docs_figures / name, src.read_bytes(), create_parents=True)
             copied.append(name)
     return copied

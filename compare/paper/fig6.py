@@ -42,7 +42,7 @@ import numpy as np
 from reference import backward, calibration, forward, geometry, models, radial, synthetic
 from reference import centroid as C
 from reference import params as P
-from reference.io import atomic_write_json, atomic_write_text
+from reference.io import atomic_write_json, atomic_write_text, open_output
 from reference.observations import Nominal, Observations, View
 from reference.prediction import predict, problem_from
 from reference.result import pose_pairs
@@ -415,9 +415,8 @@ def sample_images(fig_dir: Path, views=(0, 9), noise=(0.0, 15.0)):
             rng = np.random.default_rng([53, int(round(s * 10)), 0])
             img = synthetic.image_from_fraction(_S["frac"][j], rng, s, 1.0, FG, BG)
             path = fig_dir / f"section53_view{j:02d}_noise{int(s):02d}.png"
-            tmp = path.with_suffix(".tmp.png")
-            plt.imsave(tmp, img, cmap="gray", vmin=0, vmax=255)
-            os.replace(tmp, path)
+            with open_output(path, binary=True, create_parents=True) as f:
+                plt.imsave(f, img, cmap="gray", vmin=0, vmax=255, format="png")
             written.append(path.name)
     return written
 

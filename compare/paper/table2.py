@@ -17,7 +17,7 @@ from reference import backward, calibration, models
 from reference.io import atomic_write_json, atomic_write_text
 from reference.result import data_theta_max
 
-from ..common.experiments import asymmetric_shift_px, beyond_p9, load_fixture, residuals
+from ..common.experiments import load_fixture
 
 MODELS = models.names()           # δ8, p6, p9, p23: Table 2's columns
 #: Table 2 of the paper (RMS residual, px). Cosmicar is Heikkilä's data3d; Sony is not available.
@@ -145,27 +145,8 @@ def fig3(results: Path, obs, out) -> None:
     it; (b) the residuals; (c) kbref's extra panel, NOT the paper's: the part of p23's distortion
     that its best p9 fit cannot absorb (``common.experiments.beyond_p9``; errata E7: the raw
     terms are dominated by a near-gauge with the aspect ratio). Vectors ×150, in pixels."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from ..common.plotting import save_figure, vector_panel
-    cal = out[("p23", True, "staged")]
-    p = cal.camera
+    from ..common.plotting import distortion_figure
     W, H = obs.image_size
     uu, vv = np.meshgrid(np.linspace(20, W - 20, 25), np.linspace(20, H - 20, 19))
-    uv = np.stack([uu.ravel(), vv.ravel()], -1)
-    shift = asymmetric_shift_px(p, uv, cal.theta_max)
-    extra = beyond_p9(p, uv, cal.theta_max)
-    res, pred = residuals(obs, cal)
-    m, r = np.concatenate(pred), np.concatenate(res)
-    fig, axes = plt.subplots(1, 3, figsize=(18, 5.4))
-    vector_panel(axes[0], uv, shift, 150, "px", f"(a) asymmetric distortion Δr u_r + Δt u_φ of p23\n(max {np.hypot(*shift.T).max():.3f} px)")
-    vector_panel(axes[1], m, r, 150, "px", f"(b) residuals (p23, RMS {cal.rms_px:.3f} px)")
-    vector_panel(axes[2], uv, extra, 150, "px", f"(c) kbref's extra: p23 beyond its best p9 fit\n(max {np.hypot(*extra.T).max():.3f} px; not in the paper)")
-    for ax in axes:
-        ax.set_xlim(0, W)
-        ax.set_ylim(H, 0)
-        ax.set_xlabel("u (px)")
-    axes[0].set_ylabel("v (px)")
-    fig.suptitle("Fig. 3: Heikkilä's calibration data (Cosmicar), vectors ×150")
-    save_figure(fig, results / "figures" / "fig3.png")
+    distortion_figure(results / "figures" / "fig3.png", obs, out[("p23", True, "staged")],
+                      np.stack([uu.ravel(), vv.ravel()], -1), "Fig. 3: Heikkilä's calibration data (Cosmicar), vectors ×150")

@@ -18,7 +18,6 @@ from reference import backward, calibration, forward
 from reference.io import atomic_write_json, atomic_write_text
 from reference.result import data_theta_max
 
-from ..common.experiments import asymmetric_shift_px, beyond_p9, residuals
 
 #: Table 3 of the paper (RMS residual, px): cameras we do not have.
 PAPER_TABLE3 = {"Watec": {"p6": "0.146", "p9": "0.094", "p23": "0.089"},
@@ -164,30 +163,14 @@ def fig5(results: Path, obs, cal) -> None:
     panel, NOT the paper's: the part of p23's distortion its best p9 fit cannot absorb (errata
     E7). Drawn in pixels (the paper: normalised image coordinates; the picture is the same up to
     the scale 1/mu), within the data's field of view; vectors ×150."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from ..common.plotting import save_figure, vector_panel
-    p = cal.camera
+    from ..common.plotting import distortion_figure
     W, H = obs.image_size
     uu, vv = np.meshgrid(np.linspace(20, W - 20, 27), np.linspace(20, H - 20, 17))
     uv = np.stack([uu.ravel(), vv.ravel()], -1)
-    uv = uv[backward.pixels_in_field(uv, p, data_theta_max(cal, obs))]
-    shift = asymmetric_shift_px(p, uv, cal.theta_max)
-    extra = beyond_p9(p, uv, cal.theta_max)
-    res, pred = residuals(obs, cal)
-    m, r = np.concatenate(pred), np.concatenate(res)
-    fig, axes = plt.subplots(1, 3, figsize=(19, 4.9))
-    vector_panel(axes[0], uv, shift, 150, "px", f"(a) asymmetric distortion Δr u_r + Δt u_φ of p23\n(max {np.hypot(*shift.T).max():.3f} px)")
-    vector_panel(axes[1], m, r, 150, "px", f"(b) residuals (p23, RMS {cal.rms_px:.3f} px)")
-    vector_panel(axes[2], uv, extra, 150, "px", f"(c) kbref's extra: p23 beyond its best p9 fit\n(max {np.hypot(*extra.T).max():.3f} px; not in the paper)")
-    for ax in axes:
-        ax.set_xlim(0, W)
-        ax.set_ylim(H, 0)
-        ax.set_xlabel("u (px)")
-    axes[0].set_ylabel("v (px)")
-    fig.suptitle("Fig. 5: OpenCV JY left fisheye (our stand-in for the paper's Watec camera), vectors ×150")
-    save_figure(fig, results / "figures" / "fig5.png")
+    uv = uv[backward.pixels_in_field(uv, cal.camera, data_theta_max(cal, obs))]
+    distortion_figure(results / "figures" / "fig5.png", obs, cal, uv,
+                      "Fig. 5: OpenCV JY left fisheye (our stand-in for the paper's Watec camera), vectors ×150",
+                      size=(19, 4.9))
 
 
 def fig4(results: Path, obs, cal) -> None:
