@@ -36,7 +36,8 @@ from . import forward, geometry, initialization, models, params as P, radial
 from .errors import DegenerateError, InputError, KbrefError
 from .observations import Observations, View
 from .prediction import BOUNDARY_SAMPLES, Problem, predict, problem_from
-from .result import Calibration, check_camera, determined, diagnose, pose_list, theta_range
+from .result import (Calibration, check_camera, check_in_front, coverage_warnings, determined, diagnose, pose_list,
+                     theta_range)
 from .solver import EVALUATIONS_PER_UNKNOWN, StageResult, fit_spec, optimise
 
 P23_STARTS = ("relaxed", "zero")
@@ -129,6 +130,7 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
                               + (f"; add points or use the reduced model {smaller}" if smaller else ""))
     p0, tmax, poses = initial_parameters(obs)
     theta_nominal = np.radians(obs.nominal.theta_max_deg)
+    check_in_front(obs, model, poses, "Steps 1–3 (the initial poses)")
     warnings = diagnose(obs, model, poses, theta_nominal, spec.start(obs.nominal.focal_length_px, p0), tmax)
     for w in warnings:
         say(f"    warning: {w}")
@@ -181,11 +183,16 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
         v, poses = result.v, result.poses
     # a fit that "converged" onto degenerate geometry (image points on a line: mv → 0) shows it here
     check_camera(obs, model, v)
-    for w in determined(obs, model, v, poses, tmax, "solution"):
-        if not any(w.startswith(f"model {model} is poorly determined") for w in warnings):
-            warnings.append(w)
-            say(f"    warning: {w}")
-    return Calibration(model, spec.to_dict(v), result_theta_max(spec, v, theta_nominal), result.rms_px,
+    more = determined(obs, model, v, poses, tmax, "solution")
+    more = [w for w in more if not any(x.startswith(f"model {model} is poorly determined") for x in warnings)]
+    theta_result = result_theta_max(spec, v, theta_nominal)
+    pred = predict(spec, v, poses, prob)
+    more += coverage_warnings(obs, model, theta_result, theta_range(obs.views, poses), theta_nominal,
+                              [np.linalg.norm(pm - mm, axis=1) for pm, mm in zip(pred, prob.m)])
+    for w in more:
+        warnings.append(w)
+        say(f"    warning: {w}")
+    return Calibration(model, spec.to_dict(v), theta_result, result.rms_px,
                        len(obs.views), obs.n_points, pose_list([vw.id for vw in obs.views], poses),
                        bool(centroid_correction), total_nfev,
                        "converged: " + result.message if result.success else "NOT CONVERGED: " + result.message,

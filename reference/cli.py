@@ -119,8 +119,13 @@ def cmd_calibrate(a) -> int:
     import json
     from . import calibration, observations
     from .io import check_output, write_output
+    from .evaluation import evaluate
     check_output(a.out)                         # before minutes of work, not after
-    obs = observations.load(a.observations)
+    everything = observations.load(a.observations)
+    # the views listed in held_out_views are kept out of the fit and only evaluated (formats.md)
+    obs = everything.subset([v.id for v in everything.views if v.id not in set(everything.held_out)])
+    if not obs.views:
+        raise KbrefError(f"{a.observations}: held_out_views lists every view: nothing is left to calibrate on")
     cc = None if not a.no_centroid_correction else False
     if obs.target_type == "chessboard" and cc is None:
         cc = False
@@ -134,17 +139,52 @@ def cmd_calibrate(a) -> int:
                                         step4=a.step4)
     except KbrefError as e:
         raise type(e)(f"{a.observations}: {e}") from None
-    out = cal.to_json()
-    out["observations"] = str(a.observations)
     if not np.all(np.isfinite(list(cal.params.values()))) or not np.isfinite(cal.rms_px):
         raise KbrefError(f"{a.observations}: model {a.model}: the fit ended with non-finite parameters")
+    try:
+        ev = evaluate(cal, everything)
+    except KbrefError as e:
+        raise type(e)(f"{a.observations}: held-out views: {e}") from None
+    cal.held_out_views, cal.heldout_rms_px, cal.per_view = list(everything.held_out), ev["heldout_rms_px"], ev["per_view"]
+    out = cal.to_json()
+    out["observations"] = str(a.observations)
     for w in cal.warnings:
         print(f"kbref calibrate: warning: {' '.join(w.split())}", file=sys.stderr)
     write_output(a.out, json.dumps(out, indent=1, allow_nan=False) + "\n")
     status = "converged" if cal.converged else "NOT CONVERGED"
+    held = (f"; held-out RMS {cal.heldout_rms_px:.6f} px over {len(cal.held_out_views)} view(s)"
+            if cal.heldout_rms_px is not None else "")
     print(f"kbref calibrate: {a.model} on {a.observations}: RMS {cal.rms_px:.6f} px over {cal.n_points} points "
-          f"in {cal.n_views} view(s), {status} ({cal.termination}), {cal.wall_s:.2f} s", file=sys.stderr)
+          f"in {cal.n_views} view(s){held}, {status} ({cal.termination}), {cal.wall_s:.2f} s", file=sys.stderr)
     return EXIT_OK if cal.converged else EXIT_NOT_CONVERGED
+
+
+def cmd_evaluate(a) -> int:
+    """Per-view RMS of any observations under any calibration result (the views it was fitted to
+    with its own poses, every other view with its intrinsics fixed and its pose fitted)."""
+    import json
+    from . import observations
+    from .evaluation import evaluate
+    from .io import check_output, load_json, write_output
+    from .result import Calibration
+    check_output(a.out)
+    try:
+        cal = Calibration.from_json(load_json(a.result, "calibration result"))
+        cal.vector                                     # the model and its parameters are valid
+    except KbrefError as e:
+        raise type(e)(f"{a.result}: {str(e).replace('calibration result: ', '')}") from None
+    obs = observations.load(a.observations)
+    try:
+        ev = evaluate(cal, obs)
+    except KbrefError as e:
+        raise type(e)(f"{a.observations}: {e}") from None
+    write_output(a.out, json.dumps({"result": str(a.result), "observations": str(a.observations), **ev},
+                                   indent=1, allow_nan=False) + "\n")
+    parts = [f"RMS {ev['rms_px']:.6f} px on the fitted views" if ev["rms_px"] is not None else "",
+             f"RMS {ev['heldout_rms_px']:.6f} px on {sum(r['held_out'] for r in ev['per_view'])} other view(s) "
+             "(intrinsics fixed, poses fitted)" if ev["heldout_rms_px"] is not None else ""]
+    print(f"kbref evaluate: {a.result} on {a.observations}: " + "; ".join(p for p in parts if p), file=sys.stderr)
+    return EXIT_OK
 
 
 def cmd_check(a) -> int:
@@ -222,6 +262,13 @@ def build_parser(more_commands=()) -> argparse.ArgumentParser:
     sp.add_argument("--reject-outliers", type=positive_float, metavar="K", default=None,
                     help="drop points beyond K robust sigmas and refit (NOT IN PAPER; off by default)")
     sp.set_defaults(func=cmd_calibrate)
+
+    sp = sub.add_parser("evaluate", help="per-view RMS of observations under a calibration result; views it "
+                                         "was not fitted to get their pose fitted with the intrinsics fixed")
+    sp.add_argument("result", help="RESULT.json of kbref calibrate")
+    sp.add_argument("observations", help="OBS.json (kbref-observations-1)")
+    sp.add_argument("--out", type=output_path, help="write the report (JSON) here; default stdout")
+    sp.set_defaults(func=cmd_evaluate)
 
     sp = sub.add_parser("check", help="check another implementation's outputs against a conformance file")
     sp.add_argument("vectors", help="a kbref-conformance-1 JSON file")

@@ -60,16 +60,22 @@ class Calibration:
     outliers: list = field(default_factory=list)     # rejected points (reject_outliers), else empty
     step4: str = "staged"                            # "staged" (kbref's) or "paper" (one LM run)
     theta_data_max: float | None = None              # largest θ of the control points (rad)
+    held_out_views: list = field(default_factory=list)   # ids of the observations' views left out of the fit
+    heldout_rms_px: float | None = None              # RMS on them, intrinsics fixed (evaluation.heldout_fit)
+    per_view: list = field(default_factory=list)     # [{"id", "n_points", "rms_px", "held_out"}]
 
     @classmethod
     def from_json(cls, d: dict) -> "Calibration":
         """Read back a result written by ``to_json`` (``kbref calibrate --out``). NOT IN PAPER."""
+        if not isinstance(d, dict):
+            raise InputError("calibration result: expected a JSON object (kbref calibrate's result)")
         missing = [n for n in REQUIRED if n not in d]
         if missing:
             raise InputError(f"calibration result: missing field(s) {missing}")
         return cls(**{n: d[n] for n in REQUIRED}, warnings=list(d.get("warnings", [])),
                    outliers=list(d.get("outliers", [])), step4=d.get("step4", "staged"),
-                   theta_data_max=d.get("theta_data_max"))
+                   theta_data_max=d.get("theta_data_max"), held_out_views=list(d.get("held_out_views", [])),
+                   heldout_rms_px=d.get("heldout_rms_px"), per_view=list(d.get("per_view", [])))
 
     def to_json(self) -> dict:
         return {"model": self.model, "params": self.params, "theta_max": self.theta_max,
@@ -78,7 +84,8 @@ class Calibration:
                 "iterations": self.iterations, "termination": self.termination,
                 "converged": self.converged, "wall_s": self.wall_s, "stages": self.stages,
                 "warnings": self.warnings, "outliers": self.outliers, "step4": self.step4,
-                "theta_data_max": self.theta_data_max}
+                "theta_data_max": self.theta_data_max, "held_out_views": self.held_out_views,
+                "heldout_rms_px": self.heldout_rms_px, "per_view": self.per_view}
 
     # -- the camera and poses, read back once here ------------------------------------------
     @property
@@ -175,6 +182,52 @@ def determined(obs: Observations, model: str, v, poses, theta_max: float, when: 
                 f"column-scaled Jacobian {place}, against 26–3,350 on the real fixtures); the weakest direction "
                 f"is mostly {what}"]
     return []
+
+
+def check_in_front(obs: Observations, model: str, poses, stage: str) -> None:
+    """For a model that cannot see behind the camera (δ8, a pinhole model): refuse, naming the
+    views and the stage, when poses put control points at Z ≤ 0. NOT IN PAPER."""
+    if models.get(model).can_project_behind_camera:
+        return
+    behind = []
+    for vw, (w, t) in zip(obs.views, poses):
+        Xc = vw.object_points @ geometry.rotation_matrix(w).T + t
+        if np.any(Xc[:, 2] <= 0):
+            behind.append((vw.id, int(np.sum(Xc[:, 2] <= 0)), float(np.degrees(forward.directions(Xc)[0].max()))))
+    if behind:
+        views = ", ".join(f"{vid!r} ({n} points, θ up to {th:.0f}°)" for vid, n, th in behind[:4])
+        raise DegenerateError(f"model {model} is a pinhole model and cannot project points behind the camera (Z ≤ 0); "
+                              f"{stage} puts them there in view(s) {views}{' …' if len(behind) > 4 else ''}: "
+                              "use a Kannala–Brandt model (p6, p9, p23) for this lens")
+
+
+def coverage_warnings(obs: Observations, model: str, cal_theta_max, theta_data, theta_nominal: float,
+                      residual_norms) -> list[str]:
+    """Warnings on what a fitted camera can be trusted for. NOT IN PAPER:
+    - the fitted r(θ) stops increasing below the nominal θmax: the model cannot describe the lens
+      beyond (backproject refuses pixels there);
+    - the control points cover much less than the lens (θ of the data below 80 % of the nominal):
+      the model is tested only there;
+    - the RMS is far above what the median residual predicts for Gaussian noise (RMS/median > 3 ×
+      √2/√(2 ln 2)): a few large residuals dominate (outliers) or the model misses distortion."""
+    out = []
+    if cal_theta_max is not None and cal_theta_max < theta_nominal * (1 - 1e-9):
+        out.append(f"the fitted r(θ) stops increasing at θ = {np.degrees(cal_theta_max):.1f}°, below the nominal "
+                   f"θmax = {np.degrees(theta_nominal):.0f}°: model {model} cannot describe the lens beyond it, and "
+                   f"backproject refuses pixels there (the control points reach {np.degrees(theta_data):.1f}°; views "
+                   "that reach further out are needed)")
+    elif theta_data < 0.8 * theta_nominal:
+        out.append(f"the control points reach θ = {np.degrees(theta_data):.1f}° of the nominal {np.degrees(theta_nominal):.0f}°: "
+                   f"model {model} is tested only up to there and extrapolates beyond (theta_data_max in the result)")
+    d = np.concatenate(residual_norms)
+    med = float(np.median(d))
+    rms = float(np.sqrt(np.mean(d ** 2)))
+    gauss = np.sqrt(2) / np.sqrt(2 * np.log(2))          # RMS / median of |d| for 2-D Gaussian noise
+    if med > 0 and rms > 3 * gauss * med:
+        out.append(f"the RMS ({rms:.3g} px) is {rms / med / gauss:.1f} × what the median residual ({med:.3g} px) "
+                   "predicts for Gaussian noise: a few large residuals dominate (outliers: try --reject-outliers 5) "
+                   "or the model misses part of the distortion")
+    return out
 
 
 def check_camera(obs: Observations, model: str, v) -> None:

@@ -10,11 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, calibration, forward, geometry, initialization, models, observations, params as P
-from reference.errors import KbrefError
+from reference import backward, calibration, forward, geometry, observations, params as P
 from reference.observations import Observations
 from reference.prediction import predict, problem_from
-from reference.solver import FitSpec, optimise
 
 ROOT = Path(__file__).resolve().parents[2]
 OBSERVATIONS = ROOT / "fixtures" / "observations"
@@ -35,22 +33,12 @@ def split_views(obs: Observations, held_out_ids=None):
     return obs.subset(train), (obs.subset(test) if test else None)
 
 
-def heldout_rms(model: str, v, obs: Observations, centroid: bool) -> float:
+def heldout_rms(model: str, v, obs: Observations, centroid: bool, theta_max: float | None = None) -> float:
     """RMS on held-out views: the intrinsics ``v`` of ``model`` fixed, only each view's pose
-    fitted (Eq. 18 over the poses), the paper's "additional image" protocol (Section 5.2).
-    Poses start from Steps 2–3 with the camera itself when it is a generic one (θmax: the
-    nominal × ``calibration.THETA_MAX_MARGIN``, at most π), else with Step 1's p6."""
-    spec = models.get(model)
-    fixed = FitSpec(spec, np.zeros(len(spec.names), bool))
-    p0, tmax, poses = calibration.initial_parameters(obs)
-    if spec.generic:
-        pp = P.Params(v)
-        tm = min(tmax * calibration.THETA_MAX_MARGIN, np.pi)
-        try:
-            poses = [initialization.initial_pose(view, pp, tm) for view in obs.views]
-        except KbrefError:
-            pass
-    return optimise(fixed, v, poses, problem_from(obs, centroid)).rms_px
+    fitted (``reference.evaluation.heldout_fit_camera``, the paper's "additional image" protocol
+    of Section 5.2 — the same code as ``kbref calibrate`` and ``kbref evaluate``)."""
+    from reference.evaluation import heldout_fit_camera
+    return heldout_fit_camera(model, v, obs, centroid, theta_max)[0]
 
 
 def residuals(obs: Observations, cal):

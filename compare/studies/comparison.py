@@ -83,7 +83,7 @@ def compare_camera(obs: Observations, held_out_ids=None, wide: bool = False, log
     def kb(model):
         def fn():
             c = (precomputed or {}).get(model) or calibration.calibrate(train, model, centroid_correction=centroid)
-            held = heldout_rms(model, c.vector, test, centroid) if test else float("nan")
+            held = heldout_rms(model, c.vector, test, centroid, c.theta_max) if test else float("nan")
             if kbref_results is not None:
                 kbref_results[model] = c
             return {"rms_px": c.rms_px, "heldout_rms_px": held, "calib_wall_s": c.wall_s,

@@ -1,0 +1,94 @@
+"""How well a calibration describes views: per-view RMS, and views it was not fitted to.
+
+Paper: Section 5.2 ("verified by taking an additional image of the calibration object and
+solving the corresponding external camera parameters with given internal parameters. The RMS
+projection error for the additional image was …"). ``heldout_fit`` is that protocol: the
+camera's intrinsics fixed, only each view's pose fitted by Eq. (18), and the RMS taken over the
+view's points.
+
+NOT IN PAPER: the pose's start. Steps 2–3 with the calibrated camera itself, back-projecting
+inside the result's θmax (never beyond where the fitted r(θ) stops increasing: a start there
+would need a root r(θ) does not have); for δ8 (no backward model), Steps 2–3 with Step 1's p6.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import calibration, initialization, models, radial
+from .errors import KbrefError
+from .observations import Observations
+from .prediction import predict, problem_from
+from .result import Calibration
+from .solver import FitSpec, optimise
+
+
+def view_rms(cal: Calibration, obs: Observations, poses) -> list[float]:
+    """RMS (px) of each view of ``obs`` under the calibration's camera and the poses [(w, t)].
+    NOT IN PAPER (a report)."""
+    prob = problem_from(obs, cal.centroid_correction)
+    pred = predict(cal.spec, cal.vector, poses, prob)
+    return [float(np.sqrt(np.mean(np.sum((p - m) ** 2, axis=1)))) for p, m in zip(pred, prob.m)]
+
+
+def seed_poses(model: str, v, obs: Observations, theta_max: float | None = None) -> list:
+    """Starts for the poses of views a camera was not fitted to (module docstring): Steps 2–3
+    with the camera itself inside ``theta_max`` (default: where its r(θ) stops increasing)."""
+    spec = models.get(model)
+    p0, tmax, poses = calibration.initial_parameters(obs)
+    if spec.generic:
+        from .params import Params
+        cam = Params(v)
+        tm = theta_max or radial.stationary_theta(cam.k)
+        try:
+            return [initialization.initial_pose(view, cam, tm) for view in obs.views]
+        except (KbrefError, ValueError):
+            pass                                          # fall back on Step 1's p6
+    return poses
+
+
+def heldout_fit_camera(model: str, v, obs: Observations, centroid: bool, theta_max: float | None = None):
+    """(RMS over all points of ``obs``, per-view RMS, fitted poses) for the camera (model, v) with
+    its intrinsics fixed and one pose per view fitted (Section 5.2's protocol).
+    Paper: Section 5.2."""
+    from .result import check_in_front
+    spec = models.get(model)
+    fixed = FitSpec(spec, np.zeros(len(spec.names), bool))
+    prob = problem_from(obs, centroid)
+    poses = seed_poses(model, v, obs, theta_max)
+    check_in_front(obs, model, poses, "the start of the held-out fit (Steps 2–3)")
+    r = optimise(fixed, v, poses, prob)
+    pred = predict(spec, r.v, r.poses, prob)
+    per = [float(np.sqrt(np.mean(np.sum((p - m) ** 2, axis=1)))) for p, m in zip(pred, prob.m)]
+    return r.rms_px, per, r.poses
+
+
+def heldout_fit(cal: Calibration, obs: Observations):
+    """``heldout_fit_camera`` for a calibration result. Paper: Section 5.2."""
+    return heldout_fit_camera(cal.model, cal.vector, obs, cal.centroid_correction, cal.theta_max)
+
+
+def evaluate(cal: Calibration, obs: Observations) -> dict:
+    """Per-view RMS of ``obs`` under ``cal``: views the calibration was fitted to (matched by id)
+    with its own poses, every other view by ``heldout_fit``. NOT IN PAPER (a report).
+
+    Returns {"rms_px" of the fitted views, "heldout_rms_px" (None without held-out views),
+    "per_view": [{"id", "n_points", "rms_px", "held_out"}]}.
+    """
+    fitted_ids = {d["id"] for d in cal.poses}
+    fitted = obs.subset([v.id for v in obs.views if v.id in fitted_ids])
+    other = obs.subset([v.id for v in obs.views if v.id not in fitted_ids])
+    rows = {}
+    rms_fit = None
+    if fitted.views:
+        by_id = cal.poses_by_id()
+        per = view_rms(cal, fitted, [by_id[v.id] for v in fitted.views])
+        rows.update({v.id: (len(v.image_points), r, False) for v, r in zip(fitted.views, per)})
+        n = np.array([len(v.image_points) for v in fitted.views])
+        rms_fit = float(np.sqrt(np.sum(n * np.square(per)) / n.sum()))
+    held = None
+    if other.views:
+        held, per, _ = heldout_fit(cal, other)
+        rows.update({v.id: (len(v.image_points), r, True) for v, r in zip(other.views, per)})
+    return {"rms_px": rms_fit, "heldout_rms_px": held,
+            "per_view": [{"id": v.id, "n_points": rows[v.id][0], "rms_px": rows[v.id][1], "held_out": rows[v.id][2]}
+                         for v in obs.views]}

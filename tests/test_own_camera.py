@@ -1,0 +1,184 @@
+"""Calibrating one's own camera: held-out views, ``kbref evaluate``, the warnings that say what a
+result can be trusted for, and Step 1 on 3-D targets from a poor nominal focal length.
+
+Expected values: an independent pose-only fit with scipy's MINPACK (for the held-out RMS), the
+truth of noise-free synthetic data (mathematics), and the calibration's own definition of RMS."""
+import copy
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+
+from reference import calibration, evaluation, forward, geometry, params as P, vectors
+from reference.errors import DegenerateError
+from reference.observations import Nominal, Observations, View
+from reference.synthetic import synthetic_observations
+from tests.conftest import ROOT
+
+OBS = ROOT / "fixtures" / "observations"
+
+
+def kbref(*args):
+    return subprocess.run([sys.executable, "-m", "compare.cli", *map(str, args)], capture_output=True, text=True,
+                          cwd=ROOT)
+
+
+@pytest.mark.slow
+def test_calibrate_honours_held_out_views_and_reports_their_rms(tmp_path):
+    out = tmp_path / "r.json"
+    r = kbref("calibrate", OBS / "babelcalib-ov.json", "--model", "p9", "--out", out)
+    assert r.returncode == 0, r.stderr
+    d = json.loads(out.read_text())
+    src = json.loads((OBS / "babelcalib-ov.json").read_text())
+    held = set(src["held_out_views"])
+    assert d["n_views"] == len(src["views"]) - len(held) == 18          # the 7 test views are not fitted
+    assert {p["id"] for p in d["poses"]}.isdisjoint(held) and set(d["held_out_views"]) == held
+    # independent reference: each held-out view's pose fitted by MINPACK (numerical Jacobian),
+    # intrinsics fixed, from the same start; the RMS over all held-out points
+    from reference import observations
+    from reference.result import Calibration
+    cal = Calibration.from_json(d)
+    test = observations.load(OBS / "babelcalib-ov.json")
+    test = test.subset([v.id for v in test.views if v.id in held])
+    seeds = evaluation.seed_poses("p9", cal.vector, test, cal.theta_max)
+    d2 = []
+    for view, (w, t) in zip(test.views, seeds):
+        def resid(x):
+            Xc = view.object_points @ geometry.rotation_matrix(x[:3]).T + x[3:]
+            return (forward.project(Xc, cal.camera) - view.image_points).ravel()
+        sol = least_squares(resid, np.concatenate([w, t]), method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        d2.append(np.sum(sol.fun.reshape(-1, 2) ** 2, axis=1))
+    ref = float(np.sqrt(np.mean(np.concatenate(d2))))
+    assert abs(d["heldout_rms_px"] - ref) < 1e-6, (d["heldout_rms_px"], ref)
+    # per-view rows for all 25 views; the held-out ones combine to the held-out RMS
+    rows = {v["id"]: v for v in d["per_view"]}
+    assert len(rows) == 25 and all(rows[h]["held_out"] for h in held)
+    hv = [rows[h] for h in held]
+    combined = np.sqrt(sum(v["n_points"] * v["rms_px"] ** 2 for v in hv) / sum(v["n_points"] for v in hv))
+    assert abs(combined - d["heldout_rms_px"]) < 1e-9
+
+
+def test_evaluate_reproduces_a_results_own_rms_and_evaluates_other_views(tmp_path):
+    # noise-free synthetic data: the fitted views reproduce the result's RMS (same camera, same
+    # poses), and views the result never saw fit its camera to ~0 (the camera is the truth)
+    p, tm = vectors.lens_params("fisheye180", "p9")
+    nom = Nominal("equidistance", float(p.mu * p.k[0]), 90.0)
+    obs = synthetic_observations(lambda X: forward.project(X, p), tm * 0.9, (1280, 960), nom, n_views=8, seed=2)
+    train = obs.subset([v.id for v in obs.views[:6]])
+    f_train, f_all = tmp_path / "train.json", tmp_path / "all.json"
+    f_train.write_text(json.dumps(train.to_json()))
+    f_all.write_text(json.dumps(obs.to_json()))
+    res = tmp_path / "r.json"
+    assert kbref("calibrate", f_train, "--model", "p9", "--out", res).returncode == 0
+    rep = tmp_path / "e.json"
+    r = kbref("evaluate", res, f_all, "--out", rep)
+    assert r.returncode == 0, r.stderr
+    e = json.loads(rep.read_text())
+    assert abs(e["rms_px"] - json.loads(res.read_text())["rms_px"]) < 1e-12
+    assert e["heldout_rms_px"] < 1e-8 and sum(v["held_out"] for v in e["per_view"]) == 2
+
+
+def _fisheye_covering(theta_data_deg, model="p23"):
+    p, tm = vectors.lens_params("fisheye190", "p9")
+    nom = Nominal("equidistance", float(p.mu * p.k[0]), 95.0)
+    obs = synthetic_observations(lambda X: forward.project(X, p), np.radians(theta_data_deg), (1024, 768), nom,
+                                 n_views=8, seed=4, noise_px=0.1)
+    return obs, calibration.calibrate(obs, model)
+
+
+@pytest.mark.slow
+def test_a_fit_that_covers_less_than_the_lens_says_so_and_held_out_views_still_evaluate():
+    # a 190° lens whose views reach ~65°: a warning on coverage (or on r(θ) turning before the
+    # nominal θmax), and the held-out evaluation starts inside the fitted θmax (the old start at
+    # 1.2 × nominal raised a raw scipy error beyond r's turning point)
+    obs, cal = _fisheye_covering(60.0)
+    assert any("control points reach" in w or "stops increasing" in w for w in cal.warnings), cal.warnings
+    more = synthetic_observations(lambda X: forward.project(X, vectors.lens_params("fisheye190", "p9")[0]),
+                                  np.radians(60), (1024, 768), obs.nominal, n_views=3, seed=9, noise_px=0.1)
+    held, per, _ = evaluation.heldout_fit(cal, more)
+    assert held < 0.2 and len(per) == len(more.views)            # noise σ = 0.1 px per coordinate
+
+
+def test_a_fit_dominated_by_outliers_says_so():
+    from compare.studies.robustness import inject_outliers
+    p, tm = vectors.lens_params("fisheye180", "p9")
+    nom = Nominal("equidistance", float(p.mu * p.k[0]), 90.0)
+    clean = synthetic_observations(lambda X: forward.project(X, p), tm * 0.9, (1280, 960), nom, n_views=8, seed=5,
+                                   noise_px=0.1)
+    assert not any("median residual" in w for w in calibration.calibrate(clean, "p9").warnings)
+    dirty, _ = inject_outliers(clean, 0.03, seed=3)
+    assert any("median residual" in w and "outliers" in w for w in calibration.calibrate(dirty, "p9").warnings)
+
+
+def test_a_pinhole_model_on_rays_behind_the_camera_names_the_views():
+    # a view of a target centred at θ = 90°, half behind the camera plane (seen by the 190° lens):
+    # under any pose that fits it, its points have Z < 0, which δ8 (a pinhole) cannot project
+    from reference.synthetic import grid_target, observe
+    p, tm = vectors.lens_params("fisheye190", "p9")
+    nom = Nominal("equidistance", float(p.mu * p.k[0]), 95.0)
+    good = synthetic_observations(lambda X: forward.project(X, p), np.radians(60), (1024, 768), nom, n_views=4, seed=3)
+    th, ph = np.radians(90.0), np.radians(30.0)
+    centre = 0.5 * np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
+    zax = centre / np.linalg.norm(centre)
+    xax = np.cross([0.0, 0.0, 1.0], zax)
+    xax /= np.linalg.norm(xax)
+    R = np.column_stack([xax, np.cross(zax, xax), zax])
+    back = observe(lambda X: forward.project(X, p), [(geometry.rotation_vector(R), centre)], grid_target(8, 8, 0.04),
+                   (1024, 768), tm)[0]
+    back.id = "behind"
+    obs = Observations("mixed", (1024, 768), "chessboard", None, nom, good.views + [back])
+    # the true pose puts part of that view behind the camera (Z < 0): a pinhole model refuses,
+    # naming the view, its count and θ, and the stage (Steps 1–3 keep the target along its
+    # observed rays, errata E11, so this is met when a pose comes from elsewhere, e.g. a peer)
+    from reference.result import check_in_front
+    Xc = back.object_points @ R.T + centre
+    assert np.sum(Xc[:, 2] <= 0) > 0
+    poses = [(np.zeros(3), np.array([0, 0, 1.0]))] * len(good.views) + [(geometry.rotation_vector(R), centre)]
+    with pytest.raises(DegenerateError, match=r"pinhole model.*the given poses.*'behind' \(\d+ points, θ up to 9\d°\)"):
+        check_in_front(obs, "delta8", poses, "the given poses")
+    check_in_front(obs, "p9", poses, "the given poses")            # a fisheye model sees behind the camera
+    assert calibration.calibrate(obs, "p9").converged
+
+
+def _cube(nominal_factor, f=350.0):
+    g = (np.arange(6) + 0.5) / 6 * 0.3
+    A, B = np.meshgrid(g, g)
+    a, b, z = A.ravel(), B.ravel(), np.zeros(A.size)
+    X = np.concatenate([np.column_stack([a, b, z]), np.column_stack([a, z, b]), np.column_stack([z, a, b])])
+    N = np.concatenate([np.tile(n, (A.size, 1)) for n in ([0, 0, 1.0], [0, 1.0, 0], [1.0, 0, 0])])
+    p = P.Params.from_named(k1=1.0, k2=-0.05, k3=0.002, mu=f, mv=f * 1.01, u0=511.5, v0=383.5)
+    rng = np.random.default_rng(0)
+    views = []
+    for j in range(3):
+        c = np.array([0.15, 0.15, 0.15])
+        d = np.array([1.0, 1.0, 1.0]) + rng.uniform(-0.3, 0.3, 3)
+        cam = c + 0.9 * d / np.linalg.norm(d)
+        zax = (c - cam) / np.linalg.norm(c - cam)
+        xax = np.cross([0.0, 0.0, 1.0], zax)
+        xax /= np.linalg.norm(xax)
+        R = np.stack([xax, np.cross(zax, xax), zax])
+        views.append(View(str(j), X, forward.project(X @ R.T - R @ cam, p), N))
+    return Observations("cube", (1024, 768), "chessboard", None, Nominal("equidistance", f * nominal_factor, 70.0), views), p
+
+
+@pytest.mark.parametrize("factor", [1 / 3, 3.0])
+def test_step1_on_a_synthetic_cube_from_a_poor_focal_length(factor):
+    obs, p = _cube(factor)
+    c = calibration.calibrate(obs, "p9")
+    th, ph = np.meshgrid(np.linspace(0, c.theta_data_max, 10), np.linspace(-np.pi, np.pi, 12))
+    assert c.converged and c.rms_px < 1e-9
+    assert np.abs(forward.project_directions(th, ph, c.camera) - forward.project_directions(th, ph, p)).max() < 1e-6
+
+
+@pytest.mark.parametrize("factor", [1 / 3, 3.0])
+def test_step1_on_heikkilas_two_planes_from_a_poor_focal_length(factor):
+    from reference import observations
+    obs = observations.load(OBS / "heikkila-cosmicar.json")
+    ref = calibration.calibrate(obs, "p9", centroid_correction=False)
+    o = copy.deepcopy(obs)
+    o.nominal = Nominal(obs.nominal.projection, obs.nominal.focal_length_px * factor, obs.nominal.theta_max_deg)
+    c = calibration.calibrate(o, "p9", centroid_correction=False)
+    assert c.converged and abs(c.rms_px - ref.rms_px) < 1e-9      # the same minimum as from the nominal lens
