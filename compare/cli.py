@@ -3,6 +3,7 @@ with the peers' camera files, which needs the peers' libraries (OpenCV's FileSto
 
   kbref export RESULT.json --to opencv|mrcal|kalibr|colmap OUT [--image-size W H]
   kbref import CAMERA.yml --from opencv|kalibr MODEL.json
+  kbref compare OBS.json --out DIR      (every kbref model and every peer on your observations)
 
 Same error rules and exit statuses as every kbref command (reference/cli.py, docs/exit-status.md).
 NOT IN PAPER.
@@ -39,6 +40,38 @@ def cmd_import(a) -> int:
     return cli.EXIT_OK
 
 
+def cmd_compare(a) -> int:
+    """Every kbref model and every peer on the user's observations (compare/studies/comparison.py,
+    the code make tables runs on the real fixtures)."""
+    from pathlib import Path
+    from reference import observations
+    from .studies.comparison import write_user_camera
+    out = Path(a.out)
+    if out.exists() and not out.is_dir():
+        raise cli.InputError(f"{out}: exists and is not a folder; --out names a folder to write the comparison into")
+    if not out.parent.exists():
+        raise cli.InputError(f"{out}: the folder {out.parent} does not exist")
+    obs = observations.load(a.observations)
+    wide = {"yes": True, "no": False}.get(a.wide, obs.nominal.theta_max_deg > 60)
+    log = (lambda s: print(s, file=sys.stderr)) if a.verbose else (lambda s: None)
+    rows = write_user_camera(obs, out, a.label or obs.name, wide, log)
+    ok = sum(r["status"] == "ok" for r in rows)
+    print(f"kbref compare: {len(rows)} models on {a.observations} ({ok} ok, {len(rows) - ok} with a status); "
+          f"wrote {out}/comparison.csv, comparison.md, per_view.csv, calibrations/, figures/", file=sys.stderr)
+    return cli.EXIT_OK
+
+
+def add_compare(sub) -> None:
+    c = sub.add_parser("compare", help="every kbref model and every peer (OpenCV, mrcal) on your observations")
+    c.add_argument("observations", help="OBS.json (kbref-observations-1); held_out_views are evaluated, not fitted")
+    c.add_argument("--out", required=True, type=cli.output_path, help="a folder for comparison.csv, .md, per_view.csv, …")
+    c.add_argument("--label", help="the camera's name in the tables (default: the observations' name)")
+    c.add_argument("--wide", choices=("auto", "yes", "no"), default="auto",
+                   help="also OpenCV's fisheye model and mrcal's splined model (auto: nominal θmax above 60°)")
+    c.add_argument("--verbose", action="store_true", help="one line per model on stderr")
+    c.set_defaults(func=cmd_compare)
+
+
 def add_interchange(sub) -> None:
     from .interchange import FORMATS
     e = sub.add_parser("export", help="write a kbref calibration or model in a peer's camera format")
@@ -55,7 +88,7 @@ def add_interchange(sub) -> None:
 
 
 def main(argv=None) -> int:
-    return cli.run(cli.build_parser((add_interchange,)), argv)
+    return cli.run(cli.build_parser((add_interchange, add_compare)), argv)
 
 
 if __name__ == "__main__":

@@ -182,3 +182,55 @@ def test_step1_on_heikkilas_two_planes_from_a_poor_focal_length(factor):
     o.nominal = Nominal(obs.nominal.projection, obs.nominal.focal_length_px * factor, obs.nominal.theta_max_deg)
     c = calibration.calibrate(o, "p9", centroid_correction=False)
     assert c.converged and abs(c.rms_px - ref.rms_px) < 1e-9      # the same minimum as from the nominal lens
+
+
+@pytest.mark.slow
+def test_kbref_compare_on_ones_own_observations(tmp_path):
+    # synthetic p9 camera + 0.1 px noise per coordinate, one view held out: every model and peer in
+    # one command; kbref's rows are what `kbref calibrate` (another command) gives on the same file
+    p, tm = vectors.lens_params("fisheye180", "p9")
+    obs = synthetic_observations(lambda X: forward.project(X, p), np.radians(45), (1280, 960),
+                                 Nominal("equidistance", 330.0, 90.0), n_views=8, seed=4, noise_px=0.1)
+    obs.held_out = [obs.views[-1].id]
+    f = tmp_path / "mine.json"
+    f.write_text(json.dumps(obs.to_json()))
+    out = tmp_path / "cmp"
+    r = kbref("compare", f, "--out", out)
+    assert r.returncode == 0, r.stderr
+    import csv
+    rows = {row["model"]: row for row in csv.DictReader((out / "comparison.csv").open())}
+    assert list(next(csv.reader((out / "comparison.csv").open()))) == \
+        ["camera", "model", "n_params", "rms_px", "heldout_rms_px", "wall_s", "status"]
+    for name in ("kbref delta8", "kbref p6", "kbref p9", "kbref p23", "OpenCV fisheye (KB4)",
+                 "OpenCV standard (k1,k2,p1,p2)", "mrcal OPENCV4", "mrcal OPENCV8"):
+        assert name in rows, name                          # a failing peer is a row with a status, not a gap
+    res = tmp_path / "p9.json"
+    assert kbref("calibrate", f, "--model", "p9", "--out", res).returncode == 0
+    d = json.loads(res.read_text())
+    assert abs(float(rows["kbref p9"]["rms_px"]) - d["rms_px"]) < 1e-6
+    assert abs(float(rows["kbref p9"]["heldout_rms_px"]) - d["heldout_rms_px"]) < 1e-6
+    assert float(rows["kbref p9"]["rms_px"]) == pytest.approx(0.1 * np.sqrt(2), rel=0.15)   # the noise
+    for part in ("comparison.md", "per_view.csv", "calibrations/p23.json", "figures/residuals_p23.png"):
+        assert (out / part).exists(), part
+    assert kbref("compare", f, "--out", tmp_path / "missing" / "x").returncode == 2
+
+
+@pytest.mark.slow
+def test_the_own_camera_page_runs_as_written(tmp_path):
+    # the commands are the page's own shell blocks (one source); `mycam/` is a temporary folder
+    import re
+    page = (ROOT / "docs" / "own-camera.md").read_text()
+    commands = [ln for block in re.findall(r"```sh\n(.*?)```", page, re.S) for ln in block.splitlines() if ln.strip()]
+    assert len(commands) >= 6
+    (tmp_path / "mycam").mkdir()
+    for cmd in commands:
+        words = cmd.split()
+        assert words[0] == "kbref", cmd
+        args = [w.replace("mycam/", f"{tmp_path}/mycam/") for w in words[1:]]
+        args = [str(ROOT / a) if a.startswith("fixtures/") else a for a in args]
+        r = kbref(*args)
+        assert r.returncode == 0, (cmd, r.stderr)
+    # the numbers the page quotes (measured; the test recomputes them from the commands' outputs)
+    p9, p23 = (json.loads((tmp_path / "mycam" / f"{m}.json").read_text()) for m in ("p9", "p23"))
+    assert (round(p9["rms_px"], 4), round(p9["heldout_rms_px"], 4)) == (0.4815, 0.4746)
+    assert (round(p23["rms_px"], 4), round(p23["heldout_rms_px"], 4)) == (0.4705, 0.4574)

@@ -181,6 +181,49 @@ def _fmt(x, d=4):
 COLUMNS = ("camera", "model", "n_params", "rms_px", "heldout_rms_px", "wall_s", "status")
 
 
+INTRO = ("RMS residual on the calibration views and on held-out views (intrinsics fixed, only each "
+         "held-out view's pose fitted: the paper's \"additional image\" protocol), recomputed per point "
+         "by kbref from the parameters each tool returned. Held-out views: the observations' own "
+         "`held_out_views` (BabelCalib's test split); otherwise every 5th view when there are ≥ 6 views "
+         "(none for Heikkilä's sets). Circle targets use the centroid correction in kbref's models only "
+         "(the peers have none). Wall time: kbref's calibration as its result reports it; a peer's call "
+         "including its held-out fit.")
+DIFF_INTRO = ("Each pixel of a 16-px grid within the data's field of view is back-projected by kbref p23, "
+              "rotated by the best rotation between the two calibrations' camera frames, and projected "
+              "by the mrcal model.")
+
+
+def camera_csv(label: str, rows) -> str:
+    """One camera's rows in the columns of results/comparison_<camera>.csv (``COLUMNS``)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(COLUMNS)
+    for r in rows:
+        w.writerow([label, r["model"], r["n_params"], _fmt(r.get("rms_px"), 6), _fmt(r.get("heldout_rms_px"), 6),
+                    f"{r['wall_s']:.2f}", r["status"]])
+    return buf.getvalue()
+
+
+def camera_markdown(label: str, rows) -> list[str]:
+    md = [f"## {label}", "", "| model | params | RMS (px) | held-out RMS (px) | wall time (s) | status |",
+          "|---|---|---|---|---|---|"]
+    for r in rows:
+        md.append(f"| {r['model']} | {r['n_params']} | {_fmt(r.get('rms_px'))} | {_fmt(r.get('heldout_rms_px'))} | "
+                  f"{r['wall_s']:.1f} | {r['status'][:90]} |")
+    return md + [""]
+
+
+def run_camera(obs: Observations, wide: bool, log=print, precomputed=None):
+    """The comparison of one camera as ``make tables`` and ``kbref compare`` run it: (training
+    views, kbref results, rows)."""
+    held = obs.held_out or None
+    res = {}
+    train, _ = split_views(obs, held)
+    rows = compare_camera(obs, held_out_ids=held, wide=wide, log=log, kbref_results=res, include_splined=wide,
+                          precomputed=precomputed)
+    return train, res, rows
+
+
 def write(results: Path, log=print, quick=False) -> dict:
     """Every camera of ``CAMERAS``: {label: (training Observations, kbref results, rows)}."""
     out = {}
@@ -188,51 +231,69 @@ def write(results: Path, log=print, quick=False) -> dict:
     for label, fixture, wide in cams:
         obs = load_fixture(fixture)
         log(f"  {label}: {len(obs.views)} views, {obs.n_points} points")
-        held = obs.held_out or None
-        res, pre = {}, {}
-        train, test = split_views(obs, held)
-        if test is None:          # the same views as Table 2's calibrations: reuse them
+        pre = {}
+        if split_views(obs, obs.held_out or None)[1] is None:     # the same views as Table 2's: reuse them
             for model in models.names():
                 f = results / "calibrations" / fixture / f"{model}.json"
                 if f.exists():
                     pre[model] = Calibration.from_json(json.loads(f.read_text()))
-        rows = compare_camera(obs, held_out_ids=held, wide=wide, log=log, kbref_results=res,
-                              include_splined=wide, precomputed=pre)
+        train, res, rows = run_camera(obs, wide, log, pre)
         for model, c in res.items():
             d = c.to_json()
             d["observations"] = f"fixtures/observations/{fixture}.json"
             atomic_write_json(results / "calibrations" / fixture / f"{model}_train.json", d)
         out[label] = (train, res, rows)
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(COLUMNS)
-        for r in rows:
-            w.writerow([label, r["model"], r["n_params"], _fmt(r.get("rms_px"), 6), _fmt(r.get("heldout_rms_px"), 6),
-                        f"{r['wall_s']:.2f}", r["status"]])
-        atomic_write_text(results / f"comparison_{fixture}.csv", buf.getvalue())
-
-    md = ["# Every model on every camera", "",
-          "RMS residual on the calibration views and on held-out views (intrinsics fixed, only each "
-          "held-out view's pose fitted: the paper's \"additional image\" protocol), recomputed per point "
-          "by kbref from the parameters each tool returned. Held-out views: BabelCalib's own test split; "
-          "otherwise every 5th view when there are ≥ 6 views (none for Heikkilä's sets). Circle targets use "
-          "the centroid correction in kbref's models only (the peers have none). Wall time: kbref's calibration "
-          "as its result reports it; a peer's call including its held-out fit.", ""]
+        atomic_write_text(results / f"comparison_{fixture}.csv", camera_csv(label, rows))
+    md = ["# Every model on every camera", "", INTRO, ""]
     for label, (_, _, rows) in out.items():
-        md += [f"## {label}", "", "| model | params | RMS (px) | held-out RMS (px) | wall time (s) | status |",
-               "|---|---|---|---|---|---|"]
-        for r in rows:
-            md.append(f"| {r['model']} | {r['n_params']} | {_fmt(r.get('rms_px'))} | {_fmt(r.get('heldout_rms_px'))} | "
-                      f"{r['wall_s']:.1f} | {r['status'][:90]} |")
-        md.append("")
+        md += camera_markdown(label, rows)
     diff = p23_against_mrcal(out)
     if diff:
-        md += ["## kbref p23 against mrcal's best model, across the image", "",
-               "Each pixel of a 16-px grid within the data's field of view is back-projected by kbref p23, "
-               "rotated by the best rotation between the two calibrations' camera frames, and projected "
-               "by the mrcal model.", ""] + diff
+        md += ["## kbref p23 against mrcal's best model, across the image", "", DIFF_INTRO, ""] + diff
     atomic_write_text(results / "comparison.md", "\n".join(md) + "\n")
     return out
+
+
+def write_user_camera(obs: Observations, out_dir: Path, label: str, wide: bool, log=print) -> list:
+    """``kbref compare``: the same comparison as make tables on the user's observations, into
+    ``out_dir``: comparison.csv (the columns of results/comparison_<camera>.csv), comparison.md,
+    per_view.csv (every kbref model's RMS per view, held-out views marked), calibrations/<model>.json
+    (kbref's results on the training views), figures/residuals_<model>.png. Returns the rows."""
+    from reference.evaluation import evaluate
+    from ..common.experiments import residuals
+    from ..common.plotting import save_figure, vector_panel
+    train, res, rows = run_camera(obs, wide, log)
+    write_output = atomic_write_text
+    write_output(out_dir / "comparison.csv", camera_csv(label, rows))
+    per_view = ["model,view,held_out,n_points,rms_px"]
+    for model, c in res.items():
+        d = c.to_json()
+        d["observations"] = obs.name
+        atomic_write_json(out_dir / "calibrations" / f"{model}.json", d)
+        ev = evaluate(c, obs)
+        per_view += [f"{model},{v['id']},{int(v['held_out'])},{v['n_points']},{v['rms_px']:.6f}" for v in ev["per_view"]]
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        r, pred = residuals(train, c)
+        m, rr = np.concatenate(pred), np.concatenate(r)
+        fig, ax = plt.subplots(figsize=(8, 5.2))
+        vector_panel(ax, m, rr, 100, "px", f"kbref {model}: residuals on the calibration views ×100 (RMS {c.rms_px:.3f} px)")
+        W, H = obs.image_size
+        ax.set_xlim(0, W)
+        ax.set_ylim(H, 0)
+        ax.set_xlabel("u (px)")
+        ax.set_ylabel("v (px)")
+        save_figure(fig, out_dir / "figures" / f"residuals_{model}.png")
+    write_output(out_dir / "per_view.csv", "\n".join(per_view) + "\n")
+    md = [f"# kbref compare: {label}", "", INTRO, ""] + camera_markdown(label, rows)
+    diff = p23_against_mrcal({label: (train, res, rows)})
+    if diff:
+        md += ["## kbref p23 against mrcal's best model, across the image", "", DIFF_INTRO, ""] + diff + [""]
+    md += ["Per-view RMS of kbref's models: `per_view.csv`; residual plots: `figures/`; the calibrations: "
+           "`calibrations/`."]
+    write_output(out_dir / "comparison.md", "\n".join(md) + "\n")
+    return rows
 
 
 def p23_against_mrcal(cameras: dict) -> list[str]:
