@@ -192,12 +192,15 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
     for w in more:
         warnings.append(w)
         say(f"    warning: {w}")
+    from .uncertainty import parameter_uncertainty
+    unc = parameter_uncertainty(obs, model, v, poses, tmax, bool(centroid_correction))
     return Calibration(model, spec.to_dict(v), theta_result, result.rms_px,
                        len(obs.views), obs.n_points, pose_list([vw.id for vw in obs.views], poses),
                        bool(centroid_correction), total_nfev,
                        "converged: " + result.message if result.success else "NOT CONVERGED: " + result.message,
                        result.success, time.perf_counter() - t0, stages, warnings, step4=step4,
-                       theta_data_max=theta_range(obs.views, poses))
+                       theta_data_max=theta_range(obs.views, poses), noise_sigma_px=unc["noise_sigma_px"],
+                       param_std=unc["param_std"], param_correlation=unc["param_correlation"])
 
 
 def _p23_stage(v, poses, prob: Problem, tmax: float, starts, max_nfev, say, record) -> list:

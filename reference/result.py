@@ -63,6 +63,9 @@ class Calibration:
     held_out_views: list = field(default_factory=list)   # ids of the observations' views left out of the fit
     heldout_rms_px: float | None = None              # RMS on them, intrinsics fixed (evaluation.heldout_fit)
     per_view: list = field(default_factory=list)     # [{"id", "n_points", "rms_px", "held_out"}]
+    noise_sigma_px: float | None = None              # σ̂ per image coordinate (uncertainty.parameter_uncertainty)
+    param_std: dict = field(default_factory=dict)    # paper names → standard deviation (0: held fixed)
+    param_correlation: dict = field(default_factory=dict)   # {"names", "matrix"} of the free intrinsics
 
     @classmethod
     def from_json(cls, d: dict) -> "Calibration":
@@ -75,7 +78,9 @@ class Calibration:
         return cls(**{n: d[n] for n in REQUIRED}, warnings=list(d.get("warnings", [])),
                    outliers=list(d.get("outliers", [])), step4=d.get("step4", "staged"),
                    theta_data_max=d.get("theta_data_max"), held_out_views=list(d.get("held_out_views", [])),
-                   heldout_rms_px=d.get("heldout_rms_px"), per_view=list(d.get("per_view", [])))
+                   heldout_rms_px=d.get("heldout_rms_px"), per_view=list(d.get("per_view", [])),
+                   noise_sigma_px=d.get("noise_sigma_px"), param_std=dict(d.get("param_std", {}) or {}),
+                   param_correlation=dict(d.get("param_correlation", {}) or {}))
 
     def to_json(self) -> dict:
         return {"model": self.model, "params": self.params, "theta_max": self.theta_max,
@@ -85,7 +90,9 @@ class Calibration:
                 "converged": self.converged, "wall_s": self.wall_s, "stages": self.stages,
                 "warnings": self.warnings, "outliers": self.outliers, "step4": self.step4,
                 "theta_data_max": self.theta_data_max, "held_out_views": self.held_out_views,
-                "heldout_rms_px": self.heldout_rms_px, "per_view": self.per_view}
+                "heldout_rms_px": self.heldout_rms_px, "per_view": self.per_view,
+                "noise_sigma_px": self.noise_sigma_px, "param_std": self.param_std,
+                "param_correlation": self.param_correlation}
 
     # -- the camera and poses, read back once here ------------------------------------------
     @property

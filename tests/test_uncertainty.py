@@ -1,0 +1,37 @@
+"""The parameter uncertainty of a calibration (reference/uncertainty.py) against a Monte Carlo
+experiment: the same synthetic views calibrated under 150 independent draws of the noise. The
+reference is the empirical spread of the estimates (an independent source: no covariance is
+computed for it); σ̂ is checked against the noise actually drawn."""
+import copy
+
+import numpy as np
+import pytest
+
+from reference import calibration, forward, vectors
+from reference.observations import Nominal
+from reference.synthetic import synthetic_observations
+
+SIGMA = 0.3
+
+
+@pytest.mark.slow
+def test_predicted_standard_deviations_match_a_monte_carlo():
+    p, tm = vectors.lens_params("fisheye180", "p9")
+    nom = Nominal("equidistance", float(p.mu * p.k[0]), 90.0)
+    base = synthetic_observations(lambda X: forward.project(X, p), tm * 0.9, (1280, 960), nom, n_views=6, seed=3)
+    rng = np.random.default_rng(0)
+
+    def noisy():
+        o = copy.deepcopy(base)
+        for v in o.views:
+            v.image_points = v.image_points + rng.normal(0, SIGMA, v.image_points.shape)
+        return o
+    one = calibration.calibrate(noisy(), "p9")
+    assert one.noise_sigma_px == pytest.approx(SIGMA, rel=0.05)          # ~1,700 degrees of freedom
+    assert one.param_std["k1"] == 0.0 and one.param_std["l1"] == 0.0       # held fixed: a choice, not an estimate
+    names = one.param_correlation["names"]
+    draws = np.array([[c.params[n] for n in names] for c in (calibration.calibrate(noisy(), "p9") for _ in range(150))])
+    empirical = draws.std(axis=0, ddof=1)
+    ratio = np.array([one.param_std[n] for n in names]) / empirical
+    # the issue's criterion, within 20 %; the standard error of a standard deviation from 150 draws is ~6 %
+    assert np.all((ratio > 0.8) & (ratio < 1.25)), dict(zip(names, np.round(ratio, 3)))
