@@ -134,3 +134,47 @@ def test_validate_example_runs_as_documented(tmp_path):
     r = run("-m", "reference.cli", "check", case, tmp_path / "naive" / "pixels.csv")
     assert r.returncode == 1 and "55 of 633 rows exceed" in r.stdout, r.stdout
     assert run(ex, ROOT / "fixtures" / "conformance" / "fisheye190_p23.json", tmp_path / "x").returncode == 1
+
+
+def test_worked_number_matches_the_papers_formulas():
+    # docs/worked-example.md: every row recomputed from Eqs. (6), (8)-(11) written out here in
+    # plain numpy (not kbref's functions), then kbref's projection against the result
+    import json
+
+    import numpy as np
+    page = (ROOT / "docs" / "worked-example.md").read_text()
+    table = dict(re.findall(r"^\| [^|]+ \| `(\w+)` \| ([-+0-9.e]+) \|$", page, re.M))
+    d = json.loads((ROOT / "fixtures" / "conformance" / "fisheye190_p23.json").read_text())["params"]
+    X, Y, Z = 0.4, -0.3, 0.5
+    th, ph = np.arctan2(np.hypot(X, Y), Z), np.arctan2(Y, X)
+    c, s = np.cos(ph), np.sin(ph)
+    c2, s2 = c * c - s * s, 2 * c * s
+    r = sum(d[f"k{n + 1}"] * th ** (2 * n + 1) for n in range(5))                                  # Eq. (6)
+    lp = d["l1"] * th + d["l2"] * th ** 3 + d["l3"] * th ** 5
+    fi = d["i1"] * c + d["i2"] * s + d["i3"] * c2 + d["i4"] * s2
+    mp = d["m1"] * th + d["m2"] * th ** 3 + d["m3"] * th ** 5
+    fj = d["j1"] * c + d["j2"] * s + d["j3"] * c2 + d["j4"] * s2
+    dr, dt = lp * fi, mp * fj                                                                     # Eqs. (8), (9)
+    xd, yd = (r + dr) * c - dt * s, (r + dr) * s + dt * c                                         # Eq. (10)
+    u, v = d["mu"] * xd + d["u0"], d["mv"] * yd + d["v0"]                                         # Eq. (11)
+    expect = {"theta": th, "theta_deg": np.degrees(th), "phi": ph, "cos_phi": c, "sin_phi": s, "cos_2phi": c2,
+              "sin_2phi": s2, "r": r, "l_poly": lp, "i_fourier": fi, "delta_r": dr, "m_poly": mp, "j_fourier": fj,
+              "delta_t": dt, "x_d": xd, "y_d": yd, "u": u, "v": v}
+    assert set(table) == set(expect), set(table) ^ set(expect)
+    for name, value in expect.items():
+        assert abs(float(table[name]) - value) <= 1e-11 * max(1.0, abs(value)), (name, table[name], value)
+    from reference import forward, params as P
+    uv = forward.project(np.array([[X, Y, Z]]), P.Params.from_dict(d, "p23"))[0]
+    assert np.abs(uv - [u, v]).max() < 1e-9
+
+
+def test_parameter_page_follows_the_layout():
+    # docs/parameters.md lists every parameter once, in the layout's order, with its symbol, its
+    # unit and the models that have it (reference/params.py is the one source)
+    from reference import params as P
+    rows = re.findall(r"^\| (\w+) \| (\w+) \| [^|]+ \| ([^|]+) \|[^|]*\|\s*(✓?)\s*\|\s*(✓?)\s*\|\s*(✓?)\s*\|",
+                      (ROOT / "docs" / "parameters.md").read_text(), re.M)
+    assert [r[0] for r in rows] == list(P.NAMES)
+    for (name, symbol, unit, in6, in9, in23), spec in zip(rows, P.LAYOUT):
+        assert symbol == spec.symbol and unit.strip() == spec.unit, name
+        assert (bool(in6), bool(in9), bool(in23)) == tuple(bool(P.MASKS[m][P.INDEX[name]]) for m in ("p6", "p9", "p23"))
