@@ -10,7 +10,7 @@ PY          := $(VENV)/bin/python
 STAMP       := $(VENV)/.kbref-setup-done
 HARNESS     := build/kbref_ocv_harness
 APT_PKGS    := python3-venv python3-mrcal python3-numpy python3-scipy python3-matplotlib python3-yaml \
-               octave libopencv-dev g++ cmake pkg-config time
+               octave libopencv-dev g++ cmake pkg-config time mrgingham
 CONSTRAINTS := $(VENV)/constraints.txt
 QUICK       ?= 0
 PYTEST_ARGS ?=

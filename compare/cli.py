@@ -72,6 +72,49 @@ def add_compare(sub) -> None:
     c.set_defaults(func=cmd_compare)
 
 
+def _board(text: str):
+    try:
+        nx, ny = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not NXxNY inner corners (e.g. 10x10)") from None
+    if nx < 2 or ny < 2:
+        raise argparse.ArgumentTypeError(f"{text!r}: a board needs at least 2x2 inner corners")
+    return nx, ny
+
+
+def cmd_observations(a) -> int:
+    """Corner data → kbref-observations-1 (compare/common/fixture_import.py)."""
+    import json
+    from reference.io import check_output, write_output
+    from .common import fixture_import as imp
+    check_output(a.out)
+    nominal = imp.parse_nominal(a.nominal)
+    if a.format == "mrgingham":
+        if len(a.inputs) != 1 or not a.image_size:
+            raise cli.InputError("mrgingham: give one corners.vnl and --image-size W H")
+        d = imp.from_mrgingham(a.inputs[0], a.board, a.spacing, a.image_size, nominal, a.name)
+    else:
+        d = imp.from_images(a.inputs, a.board, a.spacing, nominal, a.name or "images",
+                            log=lambda s: print(f"kbref observations: {s}", file=sys.stderr))
+    write_output(a.out, json.dumps(d) + "\n")
+    print(f"kbref observations: {len(d['views'])} view(s), {sum(len(v['image_points']) for v in d['views'])} points "
+          f"→ {a.out}", file=sys.stderr)
+    return cli.EXIT_OK
+
+
+def add_observations(sub) -> None:
+    o = sub.add_parser("observations", help="corner data (mrgingham's corners.vnl, or chessboard images) → OBS.json")
+    o.add_argument("format", choices=("mrgingham", "images"))
+    o.add_argument("inputs", nargs="+", help="corners.vnl (mrgingham), or the image files (images)")
+    o.add_argument("--board", type=_board, required=True, help="inner corners NXxNY (mrgingham: its --gridn N, NxN)")
+    o.add_argument("--spacing", type=cli.positive_float, required=True, help="square size, in the unit of the result")
+    o.add_argument("--nominal", required=True, help="PROJECTION:F_PX:THETA_MAX_DEG, e.g. equidistance:350:80")
+    o.add_argument("--image-size", nargs=2, type=image_size_part, metavar=("W", "H"), help="mrgingham: the images' size")
+    o.add_argument("--name", help="the observations' name (default: from the input)")
+    o.add_argument("--out", required=True, type=cli.output_path, help="OBS.json to write")
+    o.set_defaults(func=cmd_observations)
+
+
 def add_interchange(sub) -> None:
     from .interchange import FORMATS
     e = sub.add_parser("export", help="write a kbref calibration or model in a peer's camera format")
@@ -88,7 +131,7 @@ def add_interchange(sub) -> None:
 
 
 def main(argv=None) -> int:
-    return cli.run(cli.build_parser((add_interchange, add_compare)), argv)
+    return cli.run(cli.build_parser((add_interchange, add_compare, add_observations)), argv)
 
 
 if __name__ == "__main__":

@@ -119,6 +119,51 @@ def _plane_points(unproject, R, t, uv):
     return P, ok
 
 
+def render_chessboard(unproject, R, t, corners: tuple[int, int], spacing: float, image_size, supersample: int = 8,
+                      margin: float = 1.0):
+    """Gray levels (H, W) in [0, 1] of a chessboard on the target plane Z = 0 seen through a
+    camera given by its back-projection: ``corners`` = (nx, ny) inner corners at (i·spacing,
+    j·spacing), i < nx, j < ny — the points a detector finds, in the order of
+    ``board_points`` — so (nx + 1) × (ny + 1) squares, on a white board ``margin`` squares wider.
+
+    NOT IN PAPER (the paper's targets are circles). Each pixel's corners are back-projected
+    exactly onto the plane and its ``supersample``² sub-pixels placed by bilinear interpolation
+    between them, each white or black by its square: the gray level is the white fraction. The
+    square at (−1, −1)·spacing is black. Pixels whose rays miss the plane are mid-gray.
+    """
+    W, H = image_size
+    cu, cv = np.meshgrid(np.arange(W + 1) - 0.5, np.arange(H + 1) - 0.5)
+    P, ok = _plane_points(unproject, R, t, np.stack([cu.ravel(), cv.ravel()], -1))
+    P = P.reshape(H + 1, W + 1, 2)
+    ok = ok.reshape(H + 1, W + 1)
+    s = (np.arange(supersample) + 0.5) / supersample
+    a, b = np.meshgrid(s, s)                               # sub-pixel offsets inside a pixel
+    out = np.zeros((H, W))
+    nx, ny = corners
+    for row in range(H):
+        p00, p01 = P[row, :-1], P[row, 1:]                 # (W, 2) top-left, top-right corners
+        p10, p11 = P[row + 1, :-1], P[row + 1, 1:]
+        q = (p00[:, None, None] * ((1 - a) * (1 - b))[None, :, :, None] + p01[:, None, None] * (a * (1 - b))[None, :, :, None]
+             + p10[:, None, None] * ((1 - a) * b)[None, :, :, None] + p11[:, None, None] * (a * b)[None, :, :, None])
+        i = np.floor(q[..., 0] / spacing) + 1              # square index; inner corners at integers
+        j = np.floor(q[..., 1] / spacing) + 1
+        inside = (i >= 0) & (i <= nx) & (j >= 0) & (j <= ny)
+        dark = inside & ((i + j) % 2 == 0)
+        on_board = (i >= -margin) & (i <= nx + margin) & (j >= -margin) & (j <= ny + margin)
+        white = np.where(on_board, ~dark, False).mean(axis=(1, 2))
+        good = ok[row, :-1] & ok[row, 1:] & ok[row + 1, :-1] & ok[row + 1, 1:]
+        out[row] = np.where(good, white, 0.5)
+    return out
+
+
+def board_points(corners: tuple[int, int], spacing: float) -> np.ndarray:
+    """The inner corners of a chessboard, row by row (x fastest): (nx·ny, 3) on the plane Z = 0.
+    NOT IN PAPER."""
+    nx, ny = corners
+    i, j = np.meshgrid(np.arange(nx), np.arange(ny))
+    return np.column_stack([i.ravel() * spacing, j.ravel() * spacing, np.zeros(i.size)])
+
+
 def render_circles(unproject, R, t, centres, radius: float, image_size, supersample: int = 16,
                    valid=None, exact_subsamples: bool = False):
     """Area fraction of each pixel covered by circles of ``radius`` at ``centres`` (N, 2) on the

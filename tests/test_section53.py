@@ -20,7 +20,12 @@ def test_truth_file_is_reproduced_by_its_command(tmp_path):
     a, b = P.Params.from_dict(d["params"]), P.Params.from_dict(stored["params"])
     tm = np.radians(85)
     th, ph = np.meshgrid(np.linspace(0, tm, 30), np.linspace(-np.pi, np.pi, 24))
-    assert np.abs(forward.project_directions(th, ph, a) - forward.project_directions(th, ph, b)).max() < 1e-6
+    # the regenerated p23 agrees to 1e-4 px: LM's stopping point on this problem depends on the
+    # process's memory layout at the 1e-13 level (measured: the same calibration's stage RMS differs
+    # in the 15th digit with what ran before it), which the near-gauge of errata E7 amplifies to
+    # ~1e-5 px in projections (7.2e-6 px seen in a CI run); 1e-4 px is 100× below the smallest
+    # error Section 5.3 reports (0.012 px)
+    assert np.abs(forward.project_directions(th, ph, a) - forward.project_directions(th, ph, b)).max() < 1e-4
     # what the file says it is: 640×480, the whole image inside the monotonic part of r(θ)
     p, trange = fig6.load_truth()
     th, _ = backward.backproject(np.array([[0.0, 0.0], [639.0, 479.0]]), p, trange, exact=True)

@@ -187,3 +187,102 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+# ---------------------------------------------------------------------------------------
+# Importers for anyone's corner data (``kbref observations FORMAT …``)
+# ---------------------------------------------------------------------------------------
+def parse_nominal(text: str):
+    """``PROJECTION:F_PX:THETA_MAX_DEG`` (e.g. ``equidistance:500:90``) → the observations'
+    ``nominal`` object, validated as the observations reader validates it."""
+    from reference.errors import InputError
+    parts = str(text).split(":")
+    if len(parts) != 3:
+        raise InputError(f"--nominal: expected PROJECTION:F_PX:THETA_MAX_DEG, got {text!r}")
+    try:
+        f, tmax = float(parts[1]), float(parts[2])
+    except ValueError:
+        raise InputError(f"--nominal: focal length and θmax must be numbers, got {text!r}") from None
+    return {"projection": parts[0], "focal_length_px": f, "theta_max_deg": tmax}
+
+
+def _validated(d: dict, where: str) -> dict:
+    """Every importer's output goes through the observations reader's checks."""
+    from reference import observations
+    observations.parse(d, where)
+    return d
+
+
+def from_mrgingham(vnl, corners, spacing: float, image_size, nominal: dict, name: str | None = None) -> dict:
+    """mrgingham's ``corners.vnl`` (vnlog: ``filename x y [level]``, one row per corner, ``-`` for
+    an image without a board) → kbref-observations-1. mrgingham reports the nx·ny corners of a
+    square grid row by row in pixels whose (0, 0) is the centre of the top-left pixel (mrcal's
+    convention, kbref's too: no shift). Object points: ``synthetic.board_points`` order."""
+    from reference.errors import InputError
+    from reference.io import read_text
+    from reference.synthetic import board_points
+    text = read_text(vnl, "mrgingham corners.vnl")
+    by_image, order = {}, []
+    for n, line in enumerate(text.splitlines(), 1):
+        if not line.strip() or line.startswith("#"):
+            continue
+        cells = line.split()
+        if len(cells) < 3:
+            raise InputError(f"{vnl}: line {n}: expected 'filename x y [level]', got {line[:60]!r}")
+        if cells[0] not in by_image:
+            by_image[cells[0]] = []
+            order.append(cells[0])
+        if cells[1] == "-":
+            continue
+        try:
+            by_image[cells[0]].append((float(cells[1]), float(cells[2])))
+        except ValueError:
+            raise InputError(f"{vnl}: line {n}: x, y must be numbers, got {cells[1]!r} {cells[2]!r}") from None
+    nx, ny = corners
+    X = board_points(corners, spacing)
+    views = []
+    for img in order:
+        pts = by_image[img]
+        if not pts:
+            continue                                    # mrgingham found no board in this image
+        if len(pts) != nx * ny:
+            raise InputError(f"{vnl}: image {img}: {len(pts)} corners, expected {nx}x{ny} = {nx * ny}")
+        views.append((Path(img).stem, X, np.array(pts)))
+    if not views:
+        raise InputError(f"{vnl}: no image with a detected board")
+    d = _obs(name or Path(vnl).stem, image_size, "chessboard", None, nominal["projection"],
+             nominal["focal_length_px"], nominal["theta_max_deg"], views)
+    return _validated(d, str(vnl))
+
+
+def from_images(paths, corners, spacing: float, nominal: dict, name: str = "images", log=None) -> dict:
+    """Images of a chessboard → kbref-observations-1: ``cv2.findChessboardCornersSB`` then
+    ``cv2.cornerSubPix`` (5×5 window); OpenCV's corner coordinates put (0, 0) at the centre of
+    the top-left pixel, as kbref does. Images without a board are skipped (and said to ``log``);
+    all images must have one size."""
+    import cv2
+    from reference.errors import InputError
+    from reference.synthetic import board_points
+    X = board_points(corners, spacing)
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
+    views, size = [], None
+    for path in sorted(map(str, paths)):
+        img = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
+        if img is None:
+            raise InputError(f"{path}: not an image OpenCV can read")
+        if size is None:
+            size = (img.shape[1], img.shape[0])
+        elif size != (img.shape[1], img.shape[0]):
+            raise InputError(f"{path}: {img.shape[1]}x{img.shape[0]} px, the other images are {size[0]}x{size[1]}")
+        ok, c = cv2.findChessboardCornersSB(img, tuple(corners))
+        if not ok:
+            if log:
+                log(f"{path}: no {corners[0]}x{corners[1]} chessboard found; skipped")
+            continue
+        c = cv2.cornerSubPix(img, c.astype(np.float32), (5, 5), (-1, -1), crit).reshape(-1, 2).astype(float)
+        views.append((Path(path).stem, X, c))
+    if not views:
+        raise InputError(f"none of the {len(list(paths))} images shows a {corners[0]}x{corners[1]} chessboard")
+    d = _obs(name, size, "chessboard", None, nominal["projection"], nominal["focal_length_px"],
+             nominal["theta_max_deg"], views)
+    return _validated(d, name)

@@ -1,0 +1,77 @@
+"""The corner-data importers (``kbref observations``) on rendered chessboard images whose truth is
+known: mrgingham's corners.vnl (Debian's mrgingham, run here) and OpenCV's detector through the
+images importer. Expected values: the true projections of the board's corners (mathematics:
+the renderer's camera and poses), against which each detector's corners are measured."""
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from reference import backward, forward, geometry, params as P, synthetic
+from tests.conftest import ROOT
+
+CAM = P.Params.from_named(k1=1.0, k2=-0.04, k3=0.001, mu=350.0, mv=351.0, u0=319.5, v0=239.5)
+CORNERS, SPACING = (10, 10), 0.03
+
+
+def kbref(*args):
+    return subprocess.run([sys.executable, "-m", "compare.cli", *map(str, args)], capture_output=True, text=True,
+                          cwd=ROOT)
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    d = tmp_path_factory.mktemp("boards")
+    rng = np.random.default_rng(0)
+    truth = {}
+    for k in range(8):
+        c = np.array([rng.uniform(-0.15, 0.15), rng.uniform(-0.1, 0.1), rng.uniform(0.35, 0.5)])
+        w = rng.uniform(-0.5, 0.5, 3) * np.array([1, 1, 0.3])
+        R = geometry.rotation_matrix(w)
+        t = c - R @ np.array([4.5 * SPACING, 4.5 * SPACING, 0])
+        g = synthetic.render_chessboard(lambda uv: backward.ray(*backward.backproject(uv, CAM, 1.4, exact=True)),
+                                        R, t, CORNERS, SPACING, (640, 480), supersample=6)
+        plt.imsave(d / f"view{k}.png", np.clip(np.round(20 + 215 * g), 0, 255).astype(np.uint8), cmap="gray",
+                   vmin=0, vmax=255)
+        truth[f"view{k}"] = forward.project(synthetic.board_points(CORNERS, SPACING) @ R.T + t, CAM)
+    return d, truth
+
+
+def _errors(obs_file, truth):
+    d = json.loads(obs_file.read_text())
+    e = []
+    for v in d["views"]:
+        m, tr = np.array(v["image_points"]), truth[v["id"]]
+        j = np.linalg.norm(m[:, None] - tr[None], axis=2).argmin(1)      # detectors may start the grid at any corner
+        e.append(m - tr[j])
+    return np.concatenate(e), len(d["views"])
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("mrgingham") is None, reason="Debian's mrgingham is installed by make setup")
+def test_mrgingham_and_opencv_corners_import_with_kbrefs_pixel_convention(rendered, tmp_path):
+    d, truth = rendered
+    vnl = tmp_path / "corners.vnl"
+    vnl.write_text(subprocess.run(["mrgingham", "--gridn", "10", *sorted(map(str, d.glob("*.png")))],
+                                  capture_output=True, text=True, check=True).stdout)
+    common = ["--board", "10x10", "--spacing", SPACING, "--nominal", "equidistance:350:80"]
+    assert kbref("observations", "mrgingham", vnl, *common, "--image-size", 640, 480, "--out", tmp_path / "mg.json").returncode == 0
+    r = kbref("observations", "images", *sorted(d.glob("*.png")), *common, "--out", tmp_path / "cv.json")
+    assert r.returncode == 0, r.stderr
+    for name, worst_rms in (("mg", 0.3), ("cv", 0.15)):
+        e, n_views = _errors(tmp_path / f"{name}.json", truth)
+        # no half-pixel shift: both put (0, 0) at the centre of the top-left pixel, as kbref does
+        assert np.abs(e.mean(axis=0)).max() < 0.03, (name, e.mean(axis=0))
+        rms = np.sqrt((e ** 2).sum(1).mean())
+        assert rms < worst_rms and n_views >= 6, (name, rms, n_views)
+        # a p9 calibration of the detections fits to about the detector's own error
+        c = kbref("calibrate", tmp_path / f"{name}.json", "--model", "p9", "--out", tmp_path / f"{name}.p9.json")
+        assert c.returncode == 0, c.stderr
+        fit = json.loads((tmp_path / f"{name}.p9.json").read_text())["rms_px"]
+        assert 0.5 * rms < fit <= rms * 1.05, (name, fit, rms)
