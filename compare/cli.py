@@ -4,6 +4,7 @@ with the peers' camera files, which needs the peers' libraries (OpenCV's FileSto
   kbref export RESULT.json --to opencv|mrcal|kalibr|colmap OUT [--image-size W H]
   kbref import CAMERA.yml --from opencv|kalibr MODEL.json
   kbref compare OBS.json --out DIR      (every kbref model and every peer on your observations)
+  kbref observations FORMAT INPUT… --nominal PROJ:F:THETA --out OBS.json   (corner data → observations)
 
 Same error rules and exit statuses as every kbref command (reference/cli.py, docs/exit-status.md).
 NOT IN PAPER.
@@ -89,10 +90,22 @@ def cmd_observations(a) -> int:
     from .common import fixture_import as imp
     check_output(a.out)
     nominal = imp.parse_nominal(a.nominal)
+    if a.format in ("mrgingham", "images") and (a.board is None or a.spacing is None):
+        raise cli.InputError(f"{a.format}: give --board NXxNY and --spacing S")
+    if a.format in ("mrgingham", "babelcalib", "opencv-xml") and not a.image_size:
+        raise cli.InputError(f"{a.format}: give --image-size W H (the format does not hold it)")
     if a.format == "mrgingham":
-        if len(a.inputs) != 1 or not a.image_size:
-            raise cli.InputError("mrgingham: give one corners.vnl and --image-size W H")
+        if len(a.inputs) != 1:
+            raise cli.InputError("mrgingham: give one corners.vnl")
         d = imp.from_mrgingham(a.inputs[0], a.board, a.spacing, a.image_size, nominal, a.name)
+    elif a.format == "babelcalib":
+        if len(a.inputs) != 1:
+            raise cli.InputError("babelcalib: give the dataset's folder (with its .dsc and corners/)")
+        d = imp.from_babelcalib(a.inputs[0], a.image_size, nominal, a.name or "babelcalib")
+    elif a.format == "opencv-xml":
+        if len(a.inputs) != 2:
+            raise cli.InputError("opencv-xml: give OBJECT_POINTS.xml IMAGE_POINTS.xml")
+        d = imp.from_opencv_xml(a.inputs[0], a.inputs[1], a.image_size, nominal, a.name or "opencv-xml")
     else:
         d = imp.from_images(a.inputs, a.board, a.spacing, nominal, a.name or "images",
                             log=lambda s: print(f"kbref observations: {s}", file=sys.stderr))
@@ -103,11 +116,13 @@ def cmd_observations(a) -> int:
 
 
 def add_observations(sub) -> None:
-    o = sub.add_parser("observations", help="corner data (mrgingham's corners.vnl, or chessboard images) → OBS.json")
-    o.add_argument("format", choices=("mrgingham", "images"))
-    o.add_argument("inputs", nargs="+", help="corners.vnl (mrgingham), or the image files (images)")
-    o.add_argument("--board", type=_board, required=True, help="inner corners NXxNY (mrgingham: its --gridn N, NxN)")
-    o.add_argument("--spacing", type=cli.positive_float, required=True, help="square size, in the unit of the result")
+    o = sub.add_parser("observations", help="corner data → OBS.json: mrgingham's corners.vnl, chessboard images, a "
+                                            "BabelCalib dataset, OpenCV FileStorage point lists")
+    o.add_argument("format", choices=("mrgingham", "images", "babelcalib", "opencv-xml"))
+    o.add_argument("inputs", nargs="+", help="corners.vnl (mrgingham); the image files (images); the dataset folder "
+                                             "(babelcalib); OBJECT_POINTS.xml IMAGE_POINTS.xml (opencv-xml)")
+    o.add_argument("--board", type=_board, help="inner corners NXxNY (mrgingham, images; mrgingham: its --gridn N, NxN)")
+    o.add_argument("--spacing", type=cli.positive_float, help="square size, in the unit of the result (mrgingham, images)")
     o.add_argument("--nominal", required=True, help="PROJECTION:F_PX:THETA_MAX_DEG, e.g. equidistance:350:80")
     o.add_argument("--image-size", nargs=2, type=image_size_part, metavar=("W", "H"), help="mrgingham: the images' size")
     o.add_argument("--name", help="the observations' name (default: from the input)")

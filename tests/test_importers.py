@@ -27,6 +27,7 @@ def rendered(tmp_path_factory):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from scipy import ndimage
     d = tmp_path_factory.mktemp("boards")
     rng = np.random.default_rng(0)
     truth = {}
@@ -37,6 +38,7 @@ def rendered(tmp_path_factory):
         t = c - R @ np.array([4.5 * SPACING, 4.5 * SPACING, 0])
         g = synthetic.render_chessboard(lambda uv: backward.ray(*backward.backproject(uv, CAM, 1.4, exact=True)),
                                         R, t, CORNERS, SPACING, (640, 480), supersample=6)
+        g = ndimage.gaussian_filter(g, 1.0)               # blurred by σ = 1 px, as Section 5.3's synthetic images
         plt.imsave(d / f"view{k}.png", np.clip(np.round(20 + 215 * g), 0, 255).astype(np.uint8), cmap="gray",
                    vmin=0, vmax=255)
         truth[f"view{k}"] = forward.project(synthetic.board_points(CORNERS, SPACING) @ R.T + t, CAM)
@@ -64,14 +66,30 @@ def test_mrgingham_and_opencv_corners_import_with_kbrefs_pixel_convention(render
     assert kbref("observations", "mrgingham", vnl, *common, "--image-size", 640, 480, "--out", tmp_path / "mg.json").returncode == 0
     r = kbref("observations", "images", *sorted(d.glob("*.png")), *common, "--out", tmp_path / "cv.json")
     assert r.returncode == 0, r.stderr
-    for name, worst_rms in (("mg", 0.3), ("cv", 0.15)):
+    # measured on these images: mrgingham's corners err by 0.062 px RMS, OpenCV's by 0.041 px, so p9
+    # fits to them end 0.060 and 0.040 px apart from each other (not within 0.01 px: the detectors differ)
+    for name, worst_rms in (("mg", 0.1), ("cv", 0.07)):
         e, n_views = _errors(tmp_path / f"{name}.json", truth)
         # no half-pixel shift: both put (0, 0) at the centre of the top-left pixel, as kbref does
         assert np.abs(e.mean(axis=0)).max() < 0.03, (name, e.mean(axis=0))
         rms = np.sqrt((e ** 2).sum(1).mean())
-        assert rms < worst_rms and n_views >= 6, (name, rms, n_views)
+        assert rms < worst_rms and n_views == 8, (name, rms, n_views)
         # a p9 calibration of the detections fits to about the detector's own error
         c = kbref("calibrate", tmp_path / f"{name}.json", "--model", "p9", "--out", tmp_path / f"{name}.p9.json")
         assert c.returncode == 0, c.stderr
         fit = json.loads((tmp_path / f"{name}.p9.json").read_text())["rms_px"]
         assert 0.5 * rms < fit <= rms * 1.05, (name, fit, rms)
+
+
+@pytest.mark.parametrize("fixture,args", [
+    ("babelcalib-ov", ["babelcalib", "fixtures/real/babelcalib-ov-plane", "--nominal", "equidistance:400:90"]),
+    ("opencv-jy-left", ["opencv-xml", "fixtures/real/opencv-fisheye-jy/object.xml",
+                        "fixtures/real/opencv-fisheye-jy/left.xml", "--nominal", "equidistance:500:90"]),
+])
+def test_importers_reproduce_the_shipped_observations(tmp_path, fixture, args):
+    # the committed fixtures/observations/*.json (made by `make fixtures`) are what the importers give
+    out = tmp_path / "obs.json"
+    r = kbref("observations", *[str(ROOT / a) if a.startswith("fixtures/") else a for a in args],
+              "--image-size", 1280, 800, "--name", fixture, "--out", out)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(out.read_text()) == json.loads((ROOT / "fixtures" / "observations" / f"{fixture}.json").read_text())

@@ -64,30 +64,49 @@ def _opencv_xml(path, cols):
             for k, body in re.findall(r"<(image_\d+)>(.*?)</\1>", text, re.S)}
 
 
+def from_opencv_xml(object_xml, image_xml, image_size, nominal: dict, name: str) -> dict:
+    """OpenCV FileStorage point lists (the form of OpenCV's fisheye test data): ``object_xml`` and
+    ``image_xml`` hold one matrix per view, ``<image_N>``, of 3-D target points and of pixels, in
+    the same order; OpenCV's pixel (0, 0) is the centre of the top-left pixel, as kbref's."""
+    from reference.errors import InputError
+    obj = _opencv_xml(object_xml, 3)
+    img = _opencv_xml(image_xml, 2)
+    missing = sorted(set(img) - set(obj))
+    if missing:
+        raise InputError(f"{image_xml}: views {missing[:3]} have no target points in {object_xml}")
+    keys = sorted(img, key=lambda k: int(k.split("_")[1]))
+    if not keys:
+        raise InputError(f"{image_xml}: no <image_N> matrices")
+    d = _obs(name, image_size, "chessboard", None, nominal["projection"], nominal["focal_length_px"],
+             nominal["theta_max_deg"], [(k, obj[k], img[k]) for k in keys])
+    return _validated(d, str(image_xml))
+
+
 def opencv_jy() -> dict:
     """OpenCV's fisheye test data "calib-3_stereo_from_JY": 1280×800, 34 chessboard views per
     camera (8×6 corners, 24.4 mm; object points in metres). The lens is undocumented: the
     nominal values (equidistance, f = 500 px, θmax = 90°) are a rough guess, which Step 1 only
     needs to start from (the robustness study varies them: results/init_robustness.csv,
     tests/test_robustness.py)."""
-    obj = _opencv_xml(REAL / "opencv-fisheye-jy" / "object.xml", 3)
-    out = {}
-    for side in ("left", "right"):
-        img = _opencv_xml(REAL / "opencv-fisheye-jy" / f"{side}.xml", 2)
-        keys = sorted(img, key=lambda k: int(k.split("_")[1]))
-        out[f"opencv-jy-{side}"] = _obs(f"opencv-jy-{side}", (1280, 800), "chessboard", None, "equidistance",
-                                        500.0, 90.0, [(k, obj[k], img[k]) for k in keys])
-    return out
+    nominal = {"projection": "equidistance", "focal_length_px": 500.0, "theta_max_deg": 90.0}
+    return {f"opencv-jy-{side}": from_opencv_xml(REAL / "opencv-fisheye-jy" / "object.xml",
+                                                 REAL / "opencv-fisheye-jy" / f"{side}.xml", (1280, 800), nominal,
+                                                 f"opencv-jy-{side}")
+            for side in ("left", "right")}
 
 
-def babelcalib() -> dict:
-    """BabelCalib's "ov_plane": 1280×800 fisheye-type camera, AprilTag checkerboard
-    (22×22 corners, 7.5 mm), corners from the deltille detector (0-based pixels), with the
-    dataset's own train (18) / test (7) split. The lens is undocumented: nominal equidistance,
-    f = 400 px, θmax = 90° (rough; Step 1 only starts from it). Object points in mm."""
-    base = REAL / "babelcalib-ov-plane"
+def from_babelcalib(base, image_size, nominal: dict, name: str, scale: float = 10.0) -> dict:
+    """A BabelCalib dataset folder: the target description ``*.dsc`` (boards of corner nodes,
+    coordinates × ``scale`` — BabelCalib's are in cm, × 10 gives mm) and ``corners/{train,test}/
+    *.orpc`` (per image: rows of board id, node id, …, u, v, 0-based pixels = kbref's). Only the
+    first board (id 0) is read; the dataset's test split becomes ``held_out_views``."""
+    from reference.errors import InputError
+    base = Path(base)
+    dsc = sorted(base.glob("*.dsc"))
+    if len(dsc) != 1:
+        raise InputError(f"{base}: expected one BabelCalib .dsc file, found {len(dsc)}")
     nodes = {}
-    lines = (base / "ov_plane.dsc").read_text().splitlines()
+    lines = dsc[0].read_text().splitlines()
     k = 0
     while k < len(lines):
         head = [x.strip() for x in lines[k].split(",")]
@@ -95,23 +114,31 @@ def babelcalib() -> dict:
             bid, n, m = int(head[0]), int(head[1]), int(head[2])
             count = (n - 1) * (m - 1)
             rows = [list(map(float, ln.split(","))) for ln in lines[k + 2:k + 2 + count]]
-            nodes[bid] = np.array([[r[3] * 10, r[4] * 10, r[5] * 10] for r in rows])
+            nodes[bid] = np.array([[r[3] * scale, r[4] * scale, r[5] * scale] for r in rows])
             k += 2 + count
         else:
             k += 1
-    out = {}
+    if 0 not in nodes:
+        raise InputError(f"{dsc[0]}: no board 0")
     views = {"train": [], "test": []}
     for split in ("train", "test"):
         for f in sorted((base / "corners" / split).glob("*.orpc")):
             rows = [list(map(float, ln.split(","))) for ln in f.read_text().splitlines()[5:] if ln.strip()]
             a = np.array(rows)
-            X = nodes[0][a[:, 1].astype(int)]
-            views[split].append((f"{split}/{f.stem}", X, a[:, 3:5]))
-    obs = _obs("babelcalib-ov", (1280, 800), "chessboard", None, "equidistance", 400.0, 90.0,
-               views["train"] + views["test"])
+            views[split].append((f"{split}/{f.stem}", nodes[0][a[:, 1].astype(int)], a[:, 3:5]))
+    obs = _obs(name, image_size, "chessboard", None, nominal["projection"], nominal["focal_length_px"],
+               nominal["theta_max_deg"], views["train"] + views["test"])
     obs["held_out_views"] = [v[0] for v in views["test"]]
-    out["babelcalib-ov"] = obs
-    return out
+    return _validated(obs, str(base))
+
+
+def babelcalib() -> dict:
+    """BabelCalib's "ov_plane": 1280×800 fisheye-type camera, AprilTag checkerboard
+    (22×22 corners, 7.5 mm), corners from the deltille detector (0-based pixels), with the
+    dataset's own train (18) / test (7) split. The lens is undocumented: nominal equidistance,
+    f = 400 px, θmax = 90° (rough; Step 1 only starts from it). Object points in mm."""
+    nominal = {"projection": "equidistance", "focal_length_px": 400.0, "theta_max_deg": 90.0}
+    return {"babelcalib-ov": from_babelcalib(REAL / "babelcalib-ov-plane", (1280, 800), nominal, "babelcalib-ov")}
 
 
 def bouguet_provided() -> dict:
