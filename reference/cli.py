@@ -187,6 +187,53 @@ def cmd_evaluate(a) -> int:
     return EXIT_OK
 
 
+def cmd_uncertainty(a) -> int:
+    """The projection uncertainty of a calibration (reference.uncertainty.projection_uncertainty)
+    for camera-frame directions (POINTS.csv) or an N × N grid of pixels inside the field."""
+    from . import backward, forward, observations
+    from .io import check_output, format_csv, load_json, read_csv, write_output
+    from .result import Calibration
+    from .uncertainty import projection_uncertainty
+    check_output(a.out)
+    if (a.points is None) == (a.grid is None):
+        raise KbrefError("give either POINTS.csv (X,Y,Z in the camera frame) or --grid N")
+    try:
+        cal = Calibration.from_json(load_json(a.result, "calibration result"))
+        cal.vector
+    except KbrefError as e:
+        raise type(e)(f"{a.result}: {str(e).replace('calibration result: ', '')}") from None
+    if not cal.spec.generic:
+        raise KbrefError(f"{a.result}: model {cal.model}: the uncertainty is computed for the Kannala–Brandt models")
+    obs = observations.load(a.observations)
+    ids = [d["id"] for d in cal.poses]
+    missing = sorted(set(ids) - {v.id for v in obs.views})
+    if missing:
+        raise KbrefError(f"{a.observations}: the views the result was fitted to are needed; missing {missing[:3]}")
+    fitted = obs.subset(ids)
+    fitted.views.sort(key=lambda v: ids.index(v.id))
+    if a.points is not None:
+        X = read_csv(a.points, ("X", "Y", "Z"))
+        if len(X) == 0 or np.any(np.all(X == 0, axis=1)):
+            raise KbrefError(f"{a.points}: expected rows of non-zero camera-frame points")
+        std = projection_uncertainty(cal, fitted, X)
+        uv = forward.project(X, cal.camera)
+        text = format_csv(("X", "Y", "Z", "u", "v", "std_px"), np.column_stack([X, uv, std]))
+    else:
+        W, H = obs.image_size
+        u, v = np.meshgrid(np.linspace(0, W - 1, a.grid), np.linspace(0, H - 1, a.grid))
+        uv = np.column_stack([u.ravel(), v.ravel()])
+        tm = cal.theta_max
+        uv = uv[backward.pixels_in_field(uv, cal.camera, tm)]
+        X = backward.ray(*backward.backproject(uv, cal.camera, tm, exact=True))
+        std = projection_uncertainty(cal, fitted, X)
+        text = format_csv(("u", "v", "std_px"), np.column_stack([uv, std]))
+    write_output(a.out, text)
+    print(f"kbref uncertainty: {len(std)} directions, σ of the projection {std.min():.3g} … {std.max():.3g} px "
+          f"(noise σ̂ {cal.noise_sigma_px if cal.noise_sigma_px is not None else float('nan'):.3g} px per coordinate)",
+          file=sys.stderr)
+    return EXIT_OK
+
+
 def cmd_check(a) -> int:
     from .check import run_check
     return run_check(a.vectors, a.output, a.what, a.require_all)
@@ -269,6 +316,15 @@ def build_parser(more_commands=()) -> argparse.ArgumentParser:
     sp.add_argument("observations", help="OBS.json (kbref-observations-1)")
     sp.add_argument("--out", type=output_path, help="write the report (JSON) here; default stdout")
     sp.set_defaults(func=cmd_evaluate)
+
+    sp = sub.add_parser("uncertainty", help="how far a calibration's pixel may be from the true camera's, per "
+                                            "direction (camera frame) or over a grid of pixels")
+    sp.add_argument("result", help="RESULT.json of kbref calibrate (p6, p9, p23)")
+    sp.add_argument("observations", help="the OBS.json it was calibrated on")
+    sp.add_argument("points", nargs="?", help="CSV X,Y,Z of camera-frame directions (or use --grid N)")
+    sp.add_argument("--grid", type=positive_int, help="an N x N grid of pixels inside the field of view")
+    sp.add_argument("--out", type=output_path, help="CSV to write; default stdout")
+    sp.set_defaults(func=cmd_uncertainty)
 
     sp = sub.add_parser("check", help="check another implementation's outputs against a conformance file")
     sp.add_argument("vectors", help="a kbref-conformance-1 JSON file")

@@ -58,7 +58,32 @@ def parameter_uncertainty(obs, model: str, v, poses, theta_max: float, centroid:
     full = {name: 0.0 for name in spec.names}
     full.update({name: _finite(s) for name, s in zip(names, std)})
     return {"noise_sigma_px": _finite(sigma), "param_std": full, "dof": int(dof),
-            "param_correlation": {"names": names, "matrix": [[_finite(round(float(x), 6)) for x in row] for row in corr]}}
+            "param_correlation": {"names": names, "matrix": [[_finite(round(float(x), 6)) for x in row] for row in corr]},
+            "_cov": cov, "_free": free}
+
+
+def projection_uncertainty(cal, obs, X) -> np.ndarray:
+    """The standard deviation (px) of the pixel where the calibrated camera maps each direction
+    X (N, 3) of its own frame: X (N, 3) → (N,) (the root of the trace of the 2 × 2 covariance,
+    σ_uv = √(σ_u² + σ_v²)).
+
+    Definition (NOT IN PAPER; mrcal discusses the choices in its "projection uncertainty" docs):
+    the direction is fixed in the camera's own frame — the frame of its optical axis and image
+    axes, in which kbref's model is written — and only the intrinsics are uncertain, Cov(p) from
+    ``parameter_uncertainty`` with every view's pose eliminated (the Schur complement: the poses'
+    uncertainty and their correlation with the intrinsics are accounted for, the poses are not
+    kept). Cov(m) = J_p Cov(p) J_pᵀ with J_p = ∂m/∂p at X. Why this frame: it is the one a user of
+    a calibrated camera works in (a ray from another sensor mounted and calibrated against the
+    camera), it needs no choice of a reference pose, and mrcal's alternative — points fixed
+    relative to the calibration objects — has no single such frame when every view has its own
+    pose. What it does not include: how well the camera's frame itself is placed in the world.
+    """
+    unc = parameter_uncertainty(obs, cal.model, cal.vector, cal.pose_pairs, cal.theta_max or np.pi,
+                                cal.centroid_correction)
+    _, _, dp = cal.spec.project(np.asarray(X, float), cal.vector, jacobians=True)
+    J = dp[..., unc["_free"]]                                  # (N, 2, n_free)
+    cov_m = np.einsum("nik,kl,njl->nij", J, unc["_cov"], J)
+    return np.sqrt(np.maximum(cov_m[:, 0, 0] + cov_m[:, 1, 1], 0.0))
 
 
 def _finite(x):
