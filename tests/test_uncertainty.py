@@ -14,8 +14,9 @@ from reference.synthetic import synthetic_observations
 SIGMA = 0.3
 
 
-@pytest.mark.slow
-def test_predicted_standard_deviations_match_a_monte_carlo():
+def noisy_views():
+    """A function giving the same six synthetic views of the p9 fisheye (truth known) with fresh
+    noise of σ = SIGMA px per coordinate at each call."""
     p, tm = vectors.lens_params("fisheye180", "p9")
     nom = Nominal("equidistance", float(p.mu * p.k[0]), 90.0)
     base = synthetic_observations(lambda X: forward.project(X, p), tm * 0.9, (1280, 960), nom, n_views=6, seed=3)
@@ -26,6 +27,12 @@ def test_predicted_standard_deviations_match_a_monte_carlo():
         for v in o.views:
             v.image_points = v.image_points + rng.normal(0, SIGMA, v.image_points.shape)
         return o
+    return noisy
+
+
+@pytest.mark.slow
+def test_predicted_standard_deviations_match_a_monte_carlo():
+    noisy = noisy_views()
     one = calibration.calibrate(noisy(), "p9")
     assert one.noise_sigma_px == pytest.approx(SIGMA, rel=0.05)          # ~1,700 degrees of freedom
     assert one.param_std["k1"] == 0.0 and one.param_std["l1"] == 0.0       # held fixed: a choice, not an estimate
@@ -47,16 +54,7 @@ def test_projection_uncertainty_matches_a_monte_carlo_and_the_command(tmp_path):
     from reference import backward
     from reference.uncertainty import projection_uncertainty
     from tests.conftest import ROOT
-    p, tm = vectors.lens_params("fisheye180", "p9")
-    nom = Nominal("equidistance", float(p.mu * p.k[0]), 90.0)
-    base = synthetic_observations(lambda X: forward.project(X, p), tm * 0.9, (1280, 960), nom, n_views=6, seed=3)
-    rng = np.random.default_rng(0)
-
-    def noisy():
-        o = copy.deepcopy(base)
-        for v in o.views:
-            v.image_points = v.image_points + rng.normal(0, SIGMA, v.image_points.shape)
-        return o
+    noisy = noisy_views()
     th, ph = np.meshgrid(np.radians([0, 15, 30, 45, 60, 75]), np.radians([0, 60, 120, 180, 240, 300]))
     X = backward.ray(th.ravel(), ph.ravel())
     obs = noisy()
