@@ -36,8 +36,8 @@ from . import forward, geometry, initialization, models, params as P, radial
 from .errors import DegenerateError, InputError, KbrefError
 from .observations import Observations, View
 from .prediction import BOUNDARY_SAMPLES, Problem, predict, problem_from
-from .result import (Calibration, check_camera, check_in_front, coverage_warnings, determined, diagnose, pose_list,
-                     theta_range)
+from .result import (RAYLEIGH_MEDIAN, Calibration, check_camera, check_in_front, coverage_warnings, determined,
+                     diagnose, pose_list, theta_range)
 from .solver import EVALUATIONS_PER_UNKNOWN, StageResult, fit_spec, optimise
 
 P23_STARTS = ("relaxed", "zero")
@@ -294,7 +294,6 @@ def initial_asymmetric(v, poses, prob: Problem) -> np.ndarray:
     return out
 
 
-RAYLEIGH_MEDIAN = float(np.sqrt(2 * np.log(2)))   # median of |d| / σ for 2-D Gaussian residuals
 
 
 def residual_norms(cal: Calibration, obs: Observations) -> list:

@@ -31,8 +31,9 @@ def view_rms(cal: Calibration, obs: Observations, poses) -> list[float]:
 
 
 def seed_poses(model: str, v, obs: Observations, theta_max: float | None = None) -> list:
-    """Starts for the poses of views a camera was not fitted to (module docstring): Steps 2–3
-    with the camera itself inside ``theta_max`` (default: where its r(θ) stops increasing)."""
+    """Starts for the poses of views a camera was not fitted to: Steps 2–3 (Section 4.1) with the
+    camera itself inside ``theta_max`` (default: where its r(θ) stops increasing). NOT IN PAPER
+    (the paper does not say how its additional image's pose was started)."""
     spec = models.get(model)
     p0, tmax, poses = calibration.initial_parameters(obs)
     if spec.generic:

@@ -21,6 +21,8 @@ from .observations import Observations
 #: the real fixtures: 46 to 3,350 at the start, 26 to 2.6e4 at the solution, every model; one
 #: oblique view of a plane: p9 550–1,230 (docs/section4.md).
 COND_REFUSE, COND_WARN = 1e10, 1e5
+#: The median of |d| / σ for 2-D Gaussian residuals d (the Rayleigh distribution's median).
+RAYLEIGH_MEDIAN = float(np.sqrt(2 * np.log(2)))
 #: A fitted camera's two scales (mu, mv; δ8's fx, fy) must be positive and within this factor of
 #: each other: real pixels are square to a few per cent, anamorphic lenses reach 2.
 ASPECT_MAX = 10.0
@@ -229,7 +231,7 @@ def coverage_warnings(obs: Observations, model: str, cal_theta_max, theta_data, 
     d = np.concatenate(residual_norms)
     med = float(np.median(d))
     rms = float(np.sqrt(np.mean(d ** 2)))
-    gauss = np.sqrt(2) / np.sqrt(2 * np.log(2))          # RMS / median of |d| for 2-D Gaussian noise
+    gauss = np.sqrt(2) / RAYLEIGH_MEDIAN                  # RMS / median of |d| for 2-D Gaussian noise
     if med > 0 and rms > 3 * gauss * med:
         out.append(f"the RMS ({rms:.3g} px) is {rms / med / gauss:.1f} × what the median residual ({med:.3g} px) "
                    "predicts for Gaussian noise: a few large residuals dominate (outliers: try --reject-outliers 5) "

@@ -10,8 +10,8 @@ import pytest
 from tests.conftest import ROOT
 
 PAPER_MODULES = ["params", "models", "projections", "radial", "asymmetric", "forward", "backward", "fits",
-                 "geometry", "initialization", "prediction", "solver", "calibration", "result", "centroid",
-                 "delta8", "synthetic"]
+                 "geometry", "initialization", "prediction", "solver", "calibration", "result", "evaluation",
+                 "uncertainty", "centroid", "delta8", "synthetic"]
 ROW = re.compile(r"^\|\s*\((\d+)\)\s*\|(.*?)\|(.*?)\|(.*?)\|\s*$")
 CITE = re.compile(r"\((\d+)\)(?:\s*[–-]\s*\((\d+)\))?")
 
