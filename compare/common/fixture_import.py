@@ -155,6 +155,23 @@ def bouguet_provided() -> dict:
     return {"bouguet-provided": _obs("bouguet-provided", (640, 480), "chessboard", None, "perspective", 640.0, 35.0, vs)}
 
 
+def detect_chessboard(img, corners, also_transposed: bool = False):
+    """(corners (nx·ny, 2) in pixels, (nx, ny)) of a chessboard in a grayscale image, or (None,
+    None): OpenCV's ``cv2.findChessboardCornersSB``, then ``cv2.cornerSubPix`` (5×5 window, as
+    Bouguet's toolbox, wintx = winty = 5). With ``also_transposed`` an (ny, nx) board is tried when
+    the (nx, ny) one is not found. OpenCV's pixel (0, 0) is the centre of the top-left pixel, as
+    kbref's. The corners come row by row, x fastest: the order of ``synthetic.board_points``."""
+    import cv2
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
+    shapes = [tuple(corners)] + ([tuple(corners)[::-1]] if also_transposed else [])
+    for shape in shapes:
+        ok, c = cv2.findChessboardCornersSB(img, shape)
+        if ok:
+            c = cv2.cornerSubPix(img, c.astype(np.float32), (5, 5), (-1, -1), crit)
+            return c.reshape(-1, 2).astype(float), shape
+    return None, None
+
+
 def detect_bouguet(log=None):
     """Our own corners: OpenCV's cv2.findChessboardCornersSB on each TIFF (12×13 inner corners),
     then cv2.cornerSubPix (5×5 window, Bouguet's wintx = winty = 5). Object points are assigned
@@ -162,26 +179,18 @@ def detect_bouguet(log=None):
     which only changes each view's pose. Returns (views, per-image comparison with the provided
     corners: nearest-neighbour distances)."""
     import cv2
+    from reference.synthetic import board_points
     provided = bouguet_provided()["bouguet-provided"]
     prov = {v["id"]: np.array(v["image_points"]) for v in provided["views"]}
     views, report = [], []
-    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
     for i in range(1, 21):
         name = f"Image{i}"
         img = cv2.imread(str(REAL / "bouguet-calib-example" / f"{name}.tif"), cv2.IMREAD_GRAYSCALE)
-        ok, c = cv2.findChessboardCornersSB(img, (12, 13))
-        if not ok:
-            ok, c = cv2.findChessboardCornersSB(img, (13, 12))
-            shape = (13, 12)
-        else:
-            shape = (12, 13)
-        if not ok:
+        c, shape = detect_chessboard(img, (12, 13), also_transposed=True)
+        if c is None:
             report.append((name, None, None, "not detected"))
             continue
-        c = cv2.cornerSubPix(img, c.astype(np.float32), (5, 5), (-1, -1), crit).reshape(-1, 2).astype(float)
-        nx, ny = shape
-        X = np.array([[30.0 * (k % nx), 30.0 * (k // nx), 0.0] for k in range(nx * ny)])
-        views.append((name, X, c))
+        views.append((name, board_points(shape, 30.0), c))
         d = np.min(np.linalg.norm(c[:, None, :] - prov[name][None, :, :], axis=2), axis=1)
         report.append((name, float(np.median(d)), float(d.max()), "ok"))
     return views, report
@@ -283,15 +292,12 @@ def from_mrgingham(vnl, corners, spacing: float, image_size, nominal: dict, name
 
 
 def from_images(paths, corners, spacing: float, nominal: dict, name: str = "images", log=None) -> dict:
-    """Images of a chessboard → kbref-observations-1: ``cv2.findChessboardCornersSB`` then
-    ``cv2.cornerSubPix`` (5×5 window); OpenCV's corner coordinates put (0, 0) at the centre of
-    the top-left pixel, as kbref does. Images without a board are skipped (and said to ``log``);
-    all images must have one size."""
+    """Images of a chessboard → kbref-observations-1, the corners found by ``detect_chessboard``.
+    Images without a board are skipped (and said to ``log``); all images must have one size."""
     import cv2
     from reference.errors import InputError
     from reference.synthetic import board_points
     X = board_points(corners, spacing)
-    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
     views, size = [], None
     for path in sorted(map(str, paths)):
         img = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
@@ -301,12 +307,11 @@ def from_images(paths, corners, spacing: float, nominal: dict, name: str = "imag
             size = (img.shape[1], img.shape[0])
         elif size != (img.shape[1], img.shape[0]):
             raise InputError(f"{path}: {img.shape[1]}x{img.shape[0]} px, the other images are {size[0]}x{size[1]}")
-        ok, c = cv2.findChessboardCornersSB(img, tuple(corners))
-        if not ok:
+        c, _ = detect_chessboard(img, corners)
+        if c is None:
             if log:
                 log(f"{path}: no {corners[0]}x{corners[1]} chessboard found; skipped")
             continue
-        c = cv2.cornerSubPix(img, c.astype(np.float32), (5, 5), (-1, -1), crit).reshape(-1, 2).astype(float)
         views.append((Path(path).stem, X, c))
     if not views:
         raise InputError(f"none of the {len(list(paths))} images shows a {corners[0]}x{corners[1]} chessboard")
