@@ -18,8 +18,8 @@ from reference import cli
 
 
 def image_size_part(text: str) -> int:
-    """One of W, H: a whole number of pixels, 1 … ``interchange.MAX_IMAGE_SIDE``."""
-    from .interchange import MAX_IMAGE_SIDE
+    """One of W, H: a whole number of pixels, 1 … ``reference.io.MAX_IMAGE_SIDE``."""
+    from reference.io import MAX_IMAGE_SIDE
     try:
         n = int(text)
     except ValueError:

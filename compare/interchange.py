@@ -27,13 +27,13 @@ import numpy as np
 
 from reference import backward, models, observations, params as P, radial
 from reference.errors import InputError, KbrefError
-from reference.io import check_output, load_json, open_output, quote, read_text, write_output
+from reference.io import (MAX_IMAGE_SIDE, check_output, image_size as checked_size, load_json, open_output, quote,
+                          read_text, write_output)
 
 from . import conversions
 
 FORMATS = ("opencv", "mrcal", "kalibr", "colmap")
-#: The largest image side (pixels) a camera file may state: far beyond any sensor made.
-MAX_IMAGE_SIDE = 100_000
+
 #: The mrcal export fits its spline over the pixels whose rays lie within this fraction of
 #: r(θmax) (the asymmetric terms move the boundary a little; the spline is free beyond it).
 MRCAL_FIT_RADIUS_FRACTION = 0.98
@@ -42,15 +42,6 @@ MRCAL_FIT_RADIUS_FRACTION = 0.98
 # ---------------------------------------------------------------------------------------
 # Reading a kbref calibration or model file
 # ---------------------------------------------------------------------------------------
-def _positive_size(size, where):
-    """[W, H] of whole positive pixel counts up to MAX_IMAGE_SIDE, or InputError naming ``where``."""
-    if (not isinstance(size, (list, tuple)) or len(size) != 2
-            or not all(isinstance(s, int) and not isinstance(s, bool) and 1 <= s <= MAX_IMAGE_SIDE for s in size)):
-        raise InputError(f"{where}: image size must be [W, H], two whole numbers of pixels in 1 … {MAX_IMAGE_SIDE}; "
-                         f"got {quote(size)}")
-    return int(size[0]), int(size[1])
-
-
 def load_calibration(path):
     """(model name, parameter vector, θmax or None, image size or None) from a calibration
     (``kbref calibrate`` output) or model JSON, validated as ``kbref project`` validates a model:
@@ -83,7 +74,7 @@ def load_calibration(path):
             radial.check_monotonic(P.Params(v).k, float(tm), where=f"{path}")
     size = d.get("image_size")
     if size is not None:
-        size = _positive_size(size, f"{path}: field 'image_size'")
+        size = checked_size(size, f"{path}: field 'image_size'")
     elif isinstance(d.get("observations"), str):
         # a calibration result names its observations: their image size, read as observations
         # are (a regular kbref-observations-1 JSON file), else none (then --image-size is asked for)
@@ -218,7 +209,7 @@ def export(path, fmt: str, out, image_size=None) -> str:
         raise InputError(f"--to: unknown format {fmt!r}, expected one of {', '.join(FORMATS)}")
     check_output(out)
     model, v, tm, size = load_calibration(path)
-    size = _positive_size(list(image_size), "--image-size") if image_size else size
+    size = checked_size(list(image_size), "--image-size") if image_size else size
     size = _size(size, path)
     out = Path(out)
     src = Path(path).name
@@ -332,7 +323,7 @@ def read_kalibr(path, camera: str = "cam0"):
         raise InputError(f"{path}: {camera}: intrinsics fu = {fu!r}, fv = {fv!r} must be > 0")
     if not all(float(x).is_integer() for x in (W, H)):
         raise InputError(f"{path}: {camera}: resolution must be whole numbers of pixels, got [{W!r}, {H!r}]")
-    size = _positive_size([int(W), int(H)], f"{path}: {camera}: resolution")
+    size = checked_size([int(W), int(H)], f"{path}: {camera}: resolution")
     K = np.array([[fu, 0, pu], [0, fv, pv], [0, 0, 1.0]])
     return conversions.opencv_fisheye_to_p9(K, D), size
 

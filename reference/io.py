@@ -238,6 +238,20 @@ def number_rows(x, cols, where):
     return np.array(x, dtype=float).reshape(-1, len(cols))
 
 
+#: The largest image side (pixels) a file may state: far beyond any sensor made.
+MAX_IMAGE_SIDE = 100_000
+
+
+def image_size(size, where) -> tuple[int, int]:
+    """[W, H]: two whole numbers of pixels in 1 … ``MAX_IMAGE_SIDE``, or InputError naming
+    ``where``. The one check of an image size, for observations, models and camera files. NOT IN PAPER."""
+    if (not isinstance(size, (list, tuple)) or len(size) != 2
+            or not all(isinstance(s, int) and not isinstance(s, bool) and 1 <= s <= MAX_IMAGE_SIDE for s in size)):
+        raise InputError(f"{where}: image size must be [W, H], two whole numbers of pixels in 1 … {MAX_IMAGE_SIDE}; "
+                         f"got {quote(size)}")
+    return int(size[0]), int(size[1])
+
+
 def _reject_constant(token):
     raise ValueError(f"non-standard JSON constant {token}")
 
@@ -320,9 +334,7 @@ def load_model(path):
         raise type(e)(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
     size = d.get("image_size")
     if size is not None:
-        if (not isinstance(size, list) or len(size) != 2
-                or not all(isinstance(s, int) and not isinstance(s, bool) and s > 0 for s in size)):
-            raise InputError(f"{path}: field 'image_size' must be [W, H], two positive integers; got {size!r}")
+        size = list(image_size(size, f"{path}: field 'image_size'"))
     return p, float(tm), model, size
 
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from .errors import InputError
 from .forward import outside_image
-from .io import load_json, number as _num, number_rows as _array, quote
+from .io import image_size, load_json, number as _num, number_rows as _array, quote
 from .projections import PROJECTIONS
 
 FORMAT = "kbref-observations-1"
@@ -82,10 +82,7 @@ def parse(d, path="observations") -> Observations:
     for key in ("name", "image_size", "target", "nominal", "views"):
         if key not in d:
             raise InputError(f"{path}: missing field {key!r}")
-    size = d["image_size"]
-    if (not isinstance(size, list) or len(size) != 2
-            or not all(isinstance(s, int) and not isinstance(s, bool) and s > 0 for s in size)):
-        raise InputError(f"{path}: image_size must be [W, H], two positive integers; got {size!r}")
+    size = list(image_size(d["image_size"], f"{path}: image_size"))
     tg = d["target"]
     if not isinstance(tg, dict) or tg.get("type") not in ("chessboard", "circles"):
         raise InputError(f"{path}: target.type must be 'chessboard' or 'circles', got {tg!r}")
