@@ -15,6 +15,7 @@ import argparse
 import sys
 
 from reference import cli
+from reference.errors import InputError
 
 
 def image_size_part(text: str) -> int:
@@ -49,9 +50,9 @@ def cmd_compare(a) -> int:
     from .studies.comparison import write_user_camera
     out = Path(a.out)
     if out.exists() and not out.is_dir():
-        raise cli.InputError(f"{out}: exists and is not a folder; --out names a folder to write the comparison into")
+        raise InputError(f"{out}: exists and is not a folder; --out names a folder to write the comparison into")
     if not out.parent.exists():
-        raise cli.InputError(f"{out}: the folder {out.parent} does not exist")
+        raise InputError(f"{out}: the folder {out.parent} does not exist")
     obs = observations.load(a.observations)
     wide = {"yes": True, "no": False}.get(a.wide, obs.nominal.theta_max_deg > 60)
     log = (lambda s: print(s, file=sys.stderr)) if a.verbose else (lambda s: None)
@@ -91,20 +92,20 @@ def cmd_observations(a) -> int:
     check_output(a.out)
     nominal = imp.parse_nominal(a.nominal)
     if a.format in ("mrgingham", "images") and (a.board is None or a.spacing is None):
-        raise cli.InputError(f"{a.format}: give --board NXxNY and --spacing S")
+        raise InputError(f"{a.format}: give --board NXxNY and --spacing S")
     if a.format in ("mrgingham", "babelcalib", "opencv-xml") and not a.image_size:
-        raise cli.InputError(f"{a.format}: give --image-size W H (the format does not hold it)")
+        raise InputError(f"{a.format}: give --image-size W H (the format does not hold it)")
     if a.format == "mrgingham":
         if len(a.inputs) != 1:
-            raise cli.InputError("mrgingham: give one corners.vnl")
+            raise InputError("mrgingham: give one corners.vnl")
         d = imp.from_mrgingham(a.inputs[0], a.board, a.spacing, a.image_size, nominal, a.name)
     elif a.format == "babelcalib":
         if len(a.inputs) != 1:
-            raise cli.InputError("babelcalib: give the dataset's folder (with its .dsc and corners/)")
+            raise InputError("babelcalib: give the dataset's folder (with its .dsc and corners/)")
         d = imp.from_babelcalib(a.inputs[0], a.image_size, nominal, a.name or "babelcalib")
     elif a.format == "opencv-xml":
         if len(a.inputs) != 2:
-            raise cli.InputError("opencv-xml: give OBJECT_POINTS.xml IMAGE_POINTS.xml")
+            raise InputError("opencv-xml: give OBJECT_POINTS.xml IMAGE_POINTS.xml")
         d = imp.from_opencv_xml(a.inputs[0], a.inputs[1], a.image_size, nominal, a.name or "opencv-xml")
     else:
         d = imp.from_images(a.inputs, a.board, a.spacing, nominal, a.name or "images",

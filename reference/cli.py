@@ -27,7 +27,7 @@ import warnings
 import numpy as np
 
 from . import models
-from .errors import InputError, KbrefError
+from .errors import KbrefError
 
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_INTERNAL = 0, 1, 2, 3, 70
 
@@ -340,7 +340,7 @@ def build_parser(more_commands=()) -> argparse.ArgumentParser:
 
 def run(ap: argparse.ArgumentParser, argv=None) -> int:
     """Parse and run one command with kbref's error rules (module docstring)."""
-    from .io import Interrupted, install_signal_handlers
+    from .io import Interrupted, flush_stdout, install_signal_handlers, silence_stdout
     install_signal_handlers()
     try:
         a = ap.parse_args(argv)
@@ -358,14 +358,12 @@ def run(ap: argparse.ArgumentParser, argv=None) -> int:
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore")          # results are checked for finiteness instead
             status = a.func(a)
-        _flush_stdout()
+        flush_stdout()                                  # a full stdout is an error here, not at exit
         return status
     except KbrefError as e:
-        if "standard output" in str(e):
-            _silence_stdout()
         return fail(f"error: {e}", EXIT_INPUT)
     except BrokenPipeError:
-        _silence_stdout()                               # the reader stopped reading: nothing is wrong
+        silence_stdout()                                # the reader stopped reading: nothing is wrong
         return EXIT_OK
     except KeyboardInterrupt:
         return fail("interrupted", 130)
@@ -380,27 +378,6 @@ def run(ap: argparse.ArgumentParser, argv=None) -> int:
     except Exception as e:  # noqa: BLE001 - the last line of defence: one line, never a traceback
         return fail(f"internal error (a bug in kbref; please report it with the command): "
                     f"{type(e).__name__}: {str(e)[:200]}", EXIT_INTERNAL)
-
-
-def _flush_stdout():
-    if sys.stdout is not None:
-        try:
-            sys.stdout.flush()
-        except BrokenPipeError:
-            _silence_stdout()
-        except OSError as e:
-            _silence_stdout()
-            raise InputError(f"standard output: cannot write: {e.strerror or e}") from None
-
-
-def _silence_stdout():
-    """After a broken pipe, point stdout at /dev/null so that Python's exit flush is silent."""
-    import os
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-    except (OSError, ValueError, AttributeError):
-        pass
 
 
 def main(argv=None) -> int:

@@ -81,9 +81,20 @@ def _os_error(path, e: OSError, doing: str = "write") -> InputError:
     return InputError(f"{path}: cannot {doing}: {e.strerror or e}")
 
 
+def silence_stdout() -> None:
+    """Point file descriptor 1 at /dev/null, so that Python's flush at exit writes nothing more
+    after standard output failed (full, or a reader that stopped reading). NOT IN PAPER."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
 class _Stdout:
     """Standard output as a file for ``open_output`` (text or bytes), with write errors made
-    InputError (a closed or full standard output is bad usage, not a crash)."""
+    InputError (a closed or full standard output is bad usage, not a crash) and stdout then
+    silenced (``silence_stdout``)."""
 
     def __init__(self, binary: bool):
         self.binary = binary
@@ -98,8 +109,10 @@ class _Stdout:
             else:
                 sys.stdout.write(data)
         except BrokenPipeError:
+            silence_stdout()
             raise
         except OSError as e:
+            silence_stdout()
             raise _os_error("standard output", e) from None
 
     def flush(self):
@@ -108,9 +121,18 @@ class _Stdout:
         try:
             sys.stdout.flush()
         except BrokenPipeError:
+            silence_stdout()
             raise
         except OSError as e:
+            silence_stdout()
             raise _os_error("standard output", e) from None
+
+
+def flush_stdout() -> None:
+    """Flush standard output now, so that a full or closed one is an InputError here rather than
+    a message from Python at exit. NOT IN PAPER."""
+    if sys.stdout is not None:
+        _Stdout(False).flush()
 
 
 @contextlib.contextmanager
