@@ -17,7 +17,7 @@ import numpy as np
 from . import calibration, initialization, models, radial
 from .errors import KbrefError
 from .observations import Observations
-from .prediction import predict, problem_from
+from .prediction import predict, problem_from, view_rms
 from .result import Calibration
 from .solver import FitSpec, optimise
 
@@ -26,8 +26,7 @@ def view_rms(cal: Calibration, obs: Observations, poses) -> list[float]:
     """RMS (px) of each view of ``obs`` under the calibration's camera and the poses [(w, t)].
     NOT IN PAPER (a report)."""
     prob = problem_from(obs, cal.centroid_correction)
-    pred = predict(cal.spec, cal.vector, poses, prob)
-    return [float(np.sqrt(np.mean(np.sum((p - m) ** 2, axis=1)))) for p, m in zip(pred, prob.m)]
+    return view_rms(predict(cal.spec, cal.vector, poses, prob), prob)
 
 
 def seed_poses(model: str, v, obs: Observations, theta_max: float | None = None) -> list:
@@ -58,9 +57,7 @@ def heldout_fit_camera(model: str, v, obs: Observations, centroid: bool, theta_m
     poses = seed_poses(model, v, obs, theta_max)
     check_in_front(obs, model, poses, "the start of the held-out fit (Steps 2–3)")
     r = optimise(fixed, v, poses, prob)
-    pred = predict(spec, r.v, r.poses, prob)
-    per = [float(np.sqrt(np.mean(np.sum((p - m) ** 2, axis=1)))) for p, m in zip(pred, prob.m)]
-    return r.rms_px, per, r.poses
+    return r.rms_px, view_rms(predict(spec, r.v, r.poses, prob), prob), r.poses
 
 
 def heldout_fit(cal: Calibration, obs: Observations):

@@ -125,6 +125,23 @@ def drotation_factor(w):
     return (np.outer(w, w) + (R.T - np.eye(3)) @ geometry.skew(w)) / a2
 
 
+def jacobian_blocks(model, v, poses, prob: Problem, free):
+    """Per view (m̂_j, A_j, B_j): the predictions (N_j, 2), the Jacobian's columns of the free
+    parameters ``free`` (indices) as A_j (2N_j, len(free)), and of the view's pose (w, t) as
+    B_j (2N_j, 6), rows in the order of the flattened residuals. The block structure of Eq. (18)
+    that the solver, the diagnosis and the uncertainty share. NOT IN PAPER (interface)."""
+    out = []
+    for m, dp, dpose in predict(model, v, poses, prob, jacobians=True):
+        A = dp[..., free].reshape(-1, len(free)) if len(free) else np.zeros((2 * len(dp), 0))
+        out.append((m, A, dpose.reshape(-1, 6)))
+    return out
+
+
+def view_rms(pred, prob: Problem) -> list[float]:
+    """√(mean over each view's points of |m − m̂|²): one RMS per view. NOT IN PAPER."""
+    return [float(np.sqrt(np.mean(np.sum((p - m) ** 2, axis=1)))) for p, m in zip(pred, prob.m)]
+
+
 def rms(pred, prob: Problem) -> float:
     """√(mean over points of |m − m̂|²), the figure every table reports. NOT IN PAPER."""
     d2 = np.concatenate([np.sum((p - m) ** 2, axis=1) for p, m in zip(pred, prob.m)])

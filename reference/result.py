@@ -147,7 +147,7 @@ def conditioning(obs: Observations, model: str, v, poses, theta_max: float):
     to small generic values first: at i = j = 0 (the zero start) the θ-polynomials' columns
     vanish identically (errata E2), which says nothing about the data.
     """
-    from .prediction import predict, problem_from
+    from .prediction import jacobian_blocks, problem_from
     spec = models.get(model)
     v = np.array(v, float).copy()
     if model == "p23" and not np.any(v[P.I]) and not np.any(v[P.J]):
@@ -156,12 +156,10 @@ def conditioning(obs: Observations, model: str, v, poses, theta_max: float):
     free = np.flatnonzero(spec.free(fixed))
     names = [spec.names[i] for i in free] + [f"view {vw.id!r} {c}" for vw in obs.views
                                              for c in ("w1", "w2", "w3", "t1", "t2", "t3")]
-    blocks = predict(spec, v, poses, problem_from(obs, False), jacobians=True)
     rows = []
-    for j, (_, dp, dpose) in enumerate(blocks):
-        A = dp[..., free].reshape(-1, len(free))
+    for j, (_, A, Bj) in enumerate(jacobian_blocks(spec, v, poses, problem_from(obs, False), free)):
         B = np.zeros((len(A), 6 * len(poses)))
-        B[:, 6 * j:6 * j + 6] = dpose.reshape(-1, 6)
+        B[:, 6 * j:6 * j + 6] = Bj
         rows.append(np.hstack([A, B]))
     J = np.vstack(rows)
     J = J / np.maximum(np.linalg.norm(J, axis=0), 1e-300)

@@ -25,7 +25,7 @@ from scipy.optimize import least_squares
 
 from .errors import DegenerateError, KbrefError
 from .models import Model
-from .prediction import Problem, predict, rms
+from .prediction import Problem, jacobian_blocks, predict, rms
 
 #: Stopping rules of the Schur LM (``lm_schur``): relative cost change, step and gradient.
 FTOL, XTOL, GTOL = 1e-13, 1e-15, 1e-15
@@ -129,11 +129,7 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
     def blocks(x):
         """Per view: A_j (2N_j, nv) intrinsic columns, B_j (2N_j, 6) pose columns."""
         v, poses = layout.unpack(x, v_base)
-        out = []
-        for _, dp, dpose in predict(spec.model, v, poses, prob, jacobians=True):
-            A = dp[..., layout.free].reshape(-1, nv) if nv else np.zeros((2 * len(dp), 0))
-            out.append((A, dpose.reshape(-1, 6)))
-        return out
+        return [(A, B) for _, A, B in jacobian_blocks(spec.model, v, poses, prob, layout.free)]
 
     x0 = layout.pack(v_base, poses0)
     if solver == "minpack":

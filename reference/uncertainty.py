@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import models
-from .prediction import predict, problem_from
+from .prediction import jacobian_blocks, problem_from
 
 
 def parameter_uncertainty(obs, model: str, v, poses, theta_max: float, centroid: bool) -> dict:
@@ -32,13 +32,10 @@ def parameter_uncertainty(obs, model: str, v, poses, theta_max: float, centroid:
     _, fixed = spec.gauge(v, theta_max)
     free = np.flatnonzero(spec.free(fixed))
     prob = problem_from(obs, centroid)
-    blocks = predict(spec, v, poses, prob, jacobians=True)
     nv, nviews = len(free), len(poses)
     schur = np.zeros((nv, nv))                                # JᵀJ of the intrinsics, poses eliminated
     ssr, m = 0.0, 0
-    for (pred, dp, dpose), meas in zip(blocks, prob.m):
-        A = dp[..., free].reshape(-1, nv)
-        B = dpose.reshape(-1, 6)
+    for (pred, A, B), meas in zip(jacobian_blocks(spec, v, poses, prob, free), prob.m):
         r = (meas - pred).ravel()
         ssr += float(r @ r)
         m += len(r)
