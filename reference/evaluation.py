@@ -17,7 +17,7 @@ import numpy as np
 from . import calibration, initialization, models, radial
 from .errors import KbrefError
 from .observations import Observations
-from .prediction import predict, problem_from, view_rms
+from .prediction import predict, problem_from, view_rms as rms_of_each_view
 from .result import Calibration
 from .solver import FitSpec, optimise
 
@@ -26,7 +26,7 @@ def view_rms(cal: Calibration, obs: Observations, poses) -> list[float]:
     """RMS (px) of each view of ``obs`` under the calibration's camera and the poses [(w, t)].
     NOT IN PAPER (a report)."""
     prob = problem_from(obs, cal.centroid_correction)
-    return view_rms(predict(cal.spec, cal.vector, poses, prob), prob)
+    return rms_of_each_view(predict(cal.spec, cal.vector, poses, prob), prob)
 
 
 def seed_poses(model: str, v, obs: Observations, theta_max: float | None = None) -> list:
@@ -57,7 +57,7 @@ def heldout_fit_camera(model: str, v, obs: Observations, centroid: bool, theta_m
     poses = seed_poses(model, v, obs, theta_max)
     check_in_front(obs, model, poses, "the start of the held-out fit (Steps 2–3)")
     r = optimise(fixed, v, poses, prob)
-    return r.rms_px, view_rms(predict(spec, r.v, r.poses, prob), prob), r.poses
+    return r.rms_px, rms_of_each_view(predict(spec, r.v, r.poses, prob), prob), r.poses
 
 
 def heldout_fit(cal: Calibration, obs: Observations):
