@@ -74,7 +74,10 @@ def test_mrgingham_and_opencv_corners_import_with_kbrefs_pixel_convention(render
         assert np.abs(e.mean(axis=0)).max() < 0.03, (name, e.mean(axis=0))
         rms = np.sqrt((e ** 2).sum(1).mean())
         assert rms < worst_rms and n_views == 8, (name, rms, n_views)
-        # a p9 calibration of the detections fits to about the detector's own error
+        # a p9 calibration of the detections fits to about the detector's own error: at most that
+        # error (mathematics: the true camera with the true poses already has cost rms²; the 5 %
+        # is the slack of the nearest-corner matching above), and not far below it (the fit has
+        # 9 + 6·8 unknowns against 1,600 coordinates, so it can absorb only a small part)
         c = kbref("calibrate", tmp_path / f"{name}.json", "--model", "p9", "--out", tmp_path / f"{name}.p9.json")
         assert c.returncode == 0, c.stderr
         fit = json.loads((tmp_path / f"{name}.p9.json").read_text())["rms_px"]

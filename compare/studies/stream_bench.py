@@ -64,7 +64,6 @@ def main(argv=None) -> int:
             pts = scratch / f"points_{n}.csv"
             _write_points(pts, n)
             uv = scratch / f"uv_{n}.csv"
-            size_mb = pts.stat().st_size / 2 ** 20
             for op, inp, out in (("project", pts, uv), ("backproject", None, scratch / f"rays_{n}.csv")):
                 src = inp if inp is not None else uv
                 t = _timed([op, MODEL, src, "--out", out])
@@ -75,7 +74,6 @@ def main(argv=None) -> int:
                       f"{rows[-1]['us_per_row']:.2f} µs/row, peak memory {t['max_rss_mb']:.0f} MB", flush=True)
             for f in scratch.glob(f"*_{n}.csv"):
                 f.unlink()
-            del size_mb
     finally:
         if a.scratch is None:
             shutil.rmtree(scratch, ignore_errors=True)
