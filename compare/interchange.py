@@ -55,17 +55,7 @@ def load_calibration(path):
     if spec.generic:
         v = P.Params.from_dict(d["params"], model, where=f"{path}: params").vector
     else:
-        params = d["params"]
-        if not isinstance(params, dict):
-            raise InputError(f"{path}: params: expected an object of parameter names")
-        for n in spec.names:
-            x = params.get(n)
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not np.isfinite(x):
-                raise InputError(f"{path}: params.{n}: expected a finite number, got {quote(x)}")
-        v = spec.vector(params, f"{path}: params")
-        for n in ("fx", "fy"):
-            if not v[spec.names.index(n)] > 0:
-                raise InputError(f"{path}: params.{n}: a focal length must be > 0, got {v[spec.names.index(n)]!r}")
+        v = spec.vector(d["params"], f"{path}: params")
     tm = d.get("theta_max")
     if tm is not None:
         if isinstance(tm, bool) or not isinstance(tm, (int, float)) or not np.isfinite(tm):

@@ -99,6 +99,7 @@ class Model:
     _project: Callable = None
     _gauge: Callable = None
     _start: Callable = None
+    positive: tuple = ()                         # parameters that must be > 0 (the generic ones: Params checks mu, mv)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -141,6 +142,13 @@ class Model:
         missing = [n for n in self.names if n not in params]
         if missing:
             raise InputError(f"{where}: model {self.name} needs {', '.join(self.names)}; missing {missing}")
+        for n in self.names:
+            x = params[n]
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not np.isfinite(x):
+                raise InputError(f"{where}.{n}: expected a finite number, got {x!r}"[:200])
+        for n in self.positive:
+            if not params[n] > 0:
+                raise InputError(f"{where}.{n}: a focal length must be > 0, got {params[n]!r}")
         return np.array([float(params[n]) for n in self.names])
 
     def to_dict(self, v) -> dict[str, float]:
@@ -154,7 +162,7 @@ def _kb(name: str, stages: tuple[str, ...], paper: str) -> Model:
 #: Paper order (Table 2's columns): δ8, p6, p9, p23.
 REGISTRY: dict[str, Model] = {
     "delta8": Model("delta8", "Section 5.1 (Heikkilä's model [3])", delta8.LAYOUT, np.ones(delta8.N_PARAMS, bool),
-                    ("delta8",), False, False, _project_delta8, _gauge_none, _start_delta8),
+                    ("delta8",), False, False, _project_delta8, _gauge_none, _start_delta8, ("fx", "fy")),
     "p6": _kb("p6", ("p6",), "Section 4.1 (k1, k2, mu, mv, u0, v0)"),
     "p9": _kb("p9", ("p6", "p9"), "Section 2.2 (p6 with k3, k4, k5)"),
     "p23": _kb("p23", ("p6", "p9", "p23"), "Section 2.2, Eqs. (6)–(11)"),

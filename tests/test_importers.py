@@ -67,7 +67,9 @@ def test_mrgingham_and_opencv_corners_import_with_kbrefs_pixel_convention(render
     r = kbref("observations", "images", *sorted(d.glob("*.png")), *common, "--out", tmp_path / "cv.json")
     assert r.returncode == 0, r.stderr
     # measured on these images: mrgingham's corners err by 0.062 px RMS, OpenCV's by 0.041 px, so p9
-    # fits to them end 0.060 and 0.040 px apart from each other (not within 0.01 px: the detectors differ)
+    # fits to them end 0.060 and 0.040 px apart from each other (not within 0.01 px: the detectors differ).
+    # The bounds below are those measurements with ~60 % margin: a regression guard on the importers'
+    # geometry, not a property of the detectors.
     for name, worst_rms in (("mg", 0.1), ("cv", 0.07)):
         e, n_views = _errors(tmp_path / f"{name}.json", truth)
         # no half-pixel shift: both put (0, 0) at the centre of the top-left pixel, as kbref does
