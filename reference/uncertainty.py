@@ -74,6 +74,10 @@ def projection_uncertainty(cal, obs, X) -> np.ndarray:
     camera), it needs no choice of a reference pose, and mrcal's alternative — points fixed
     relative to the calibration objects — has no single such frame when every view has its own
     pose. What it does not include: how well the camera's frame itself is placed in the world.
+    For p23 that omission dominates: a principal-point shift is nearly absorbed by a camera
+    rotation with the cos φ / sin φ asymmetric terms, and the linear prediction falls short along
+    it (OpenCV's JY left: 3.2 px predicted, 5.5 px over 40 Monte Carlo calibrations; p9 agrees
+    within 4 %, tests/test_uncertainty.py). docs/formats.md says so where the command is described.
     """
     unc = parameter_uncertainty(obs, cal.model, cal.vector, cal.pose_pairs, cal.theta_max or np.pi,
                                 cal.centroid_correction)
