@@ -99,15 +99,13 @@ class _Stdout:
     def __init__(self, binary: bool):
         self.binary = binary
 
-    def write(self, data):
-        if sys.stdout is None:
-            raise InputError("standard output is closed: give --out FILE")
+    @staticmethod
+    @contextlib.contextmanager
+    def _guarded():
+        """A broken pipe passes through (the command line ends quietly); any other write error
+        becomes InputError. Either way stdout is silenced first."""
         try:
-            if self.binary:
-                sys.stdout.flush()
-                sys.stdout.buffer.write(data)
-            else:
-                sys.stdout.write(data)
+            yield
         except BrokenPipeError:
             silence_stdout()
             raise
@@ -115,17 +113,21 @@ class _Stdout:
             silence_stdout()
             raise _os_error("standard output", e) from None
 
+    def write(self, data):
+        if sys.stdout is None:
+            raise InputError("standard output is closed: give --out FILE")
+        with self._guarded():
+            if self.binary:
+                sys.stdout.flush()
+                sys.stdout.buffer.write(data)
+            else:
+                sys.stdout.write(data)
+
     def flush(self):
         if sys.stdout is None:
             return
-        try:
+        with self._guarded():
             sys.stdout.flush()
-        except BrokenPipeError:
-            silence_stdout()
-            raise
-        except OSError as e:
-            silence_stdout()
-            raise _os_error("standard output", e) from None
 
 
 def flush_stdout() -> None:
