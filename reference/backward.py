@@ -151,7 +151,7 @@ def pixels_in_field(m, p, theta_max: float, exact: bool = False):
     return inside_field(undistort(m, p, theta_max, exact), p.k, theta_max)
 
 
-def backproject(m, p, theta_max: float, exact: bool = False, method: str = "newton"):
+def backproject(m, p, theta_max: float, exact: bool = False, method: str = "newton", engine: str | None = None):
     """Φ = P_c⁻¹(m): ray directions (θ, φ) of pixels.
 
     m : (..., 2) pixels → theta, phi : (...) radians.
@@ -162,7 +162,13 @@ def backproject(m, p, theta_max: float, exact: bool = False, method: str = "newt
     Deviations from the paper: ``exact=True`` is NOT IN PAPER. Pixels whose ideal radius
     exceeds r(θmax) (outside the image of the field of view) raise DomainError, as does a
     model whose r(θ) is not monotonic on [0, θmax].
+
+    The compiled engine computes the same when it is built and ``method`` is "newton"
+    (``reference.engine``); ``engine="numpy"`` runs the code below, the reference.
     """
+    from . import engine as E
+    if method == "newton" and E.choose(engine) == "c":
+        return E.backproject(m, p, theta_max, exact)
     p = as_params(p)
     radial.check_monotonic(p.k, theta_max)
     return F_inverse(undistort(m, p, theta_max, exact), p.k, theta_max, method=method)

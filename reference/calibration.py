@@ -74,7 +74,7 @@ def initial_parameters(obs: Observations):
     Deviations from the paper: see ``initialization.initial_pose`` (non-planar targets).
     """
     p0, tmax = initialization.initial_internal(obs)
-    poses = [initialization.initial_pose(v, p0, tmax) for v in obs.views]
+    poses = initialization.initial_poses(obs.views, p0, tmax)
     return p0, tmax, poses
 
 

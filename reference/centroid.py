@@ -113,19 +113,23 @@ def green_centroid(mb, D=None, jacobian: bool = False):
 
     NOT IN PAPER — equivalent to Eq. (19): with A = ½∮(u dv − v du),
     ū = (1/2A)∮u² dv and v̄ = −(1/2A)∮v² du, evaluated with the trapezoidal rule and the
-    spectral derivative D (A = Δα·uᵀDv since D is antisymmetric).
+    spectral derivative D (A = Δα·uᵀDv since D is antisymmetric). Evaluated about the samples'
+    mean m₀ (the centroid of m − m₀, plus m₀; the derivatives are the same at both, as the centroid
+    moves with a translation): in pixel coordinates a 10 px circle 500 px from the origin loses
+    (500/10)³ ulps to cancellation in ∮u² dv, 1e-9 px.
     """
     N, K, _ = mb.shape
     if D is None:
         D = spectral_derivative_matrix(K)
     da = 2 * np.pi / K
-    u, v = mb[..., 0], mb[..., 1]
+    m0 = mb.mean(axis=1)
+    u, v = mb[..., 0] - m0[:, 0:1], mb[..., 1] - m0[:, 1:2]
     Du, Dv = u @ D.T, v @ D.T
     A = da * np.sum(u * Dv, axis=1)
     Nu = da * np.sum(u * u * Dv, axis=1)
     Nv = -da * np.sum(v * v * Du, axis=1)
     cu, cv = Nu / (2 * A), Nv / (2 * A)
-    c = np.stack([cu, cv], -1)
+    c = np.stack([cu, cv], -1) + m0
     if not jacobian:
         return c
     dA_du, dA_dv = da * Dv, -da * Du

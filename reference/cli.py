@@ -22,6 +22,7 @@ stdout the rows before a failing one have been written already.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import warnings
 
@@ -313,6 +314,9 @@ def build_parser(more_commands=()) -> argparse.ArgumentParser:
     object) adds its own (``compare.cli``: export, import)."""
     ap = OneLineParser(prog="kbref", description="Kannala–Brandt generic camera model (TPAMI 2006), reference "
                                                  "implementation. Exit status: docs/exit-status.md.")
+    ap.add_argument("--engine", choices=("c", "numpy"), default=None,
+                    help="c: the compiled engine (the default when `make setup` has built it); numpy: the "
+                         "reference code (same results to 1e-12 px)")
     sub = ap.add_subparsers(dest="cmd", required=True, parser_class=OneLineParser)
 
     sp = sub.add_parser("project", help="project camera-frame points (CSV X,Y,Z) to pixels (u,v)")
@@ -397,6 +401,8 @@ def run(ap: argparse.ArgumentParser, argv=None) -> int:
     except KeyboardInterrupt:
         return 130
     cmd = f"{ap.prog} {a.cmd}"
+    if a.engine is not None:
+        os.environ["KBREF_ENGINE"] = a.engine           # read by reference.engine.choose, for every call
 
     def fail(msg: str, status: int) -> int:
         try:

@@ -40,7 +40,7 @@ def seed_poses(model: str, v, obs: Observations, theta_max: float | None = None)
         cam = Params(v)
         tm = theta_max or radial.stationary_theta(cam.k)
         try:
-            return [initialization.initial_pose(view, cam, tm) for view in obs.views]
+            return initialization.initial_poses(obs.views, cam, tm)
         except (KbrefError, ValueError):
             pass                                          # fall back on Step 1's p6
     return poses

@@ -122,22 +122,21 @@ def homography_sphere_linear(xp, xs):
     xs = np.asarray(xs, float)
     T = normalising_transform(xp)
     P = (T @ np.column_stack([xp, np.ones(len(xp))]).T).T
-    A = []
-    for (px, py, pw), (x, y, z) in zip(P, xs):
-        pv = np.array([px, py, pw])
-        A.append(np.concatenate([np.zeros(3), -z * pv, y * pv]))
-        A.append(np.concatenate([z * pv, np.zeros(3), -x * pv]))
-        A.append(np.concatenate([-y * pv, x * pv, np.zeros(3)]))
-    _, s, Vt = np.linalg.svd(np.array(A))
+    _, s, Vt = np.linalg.svd(_dlt_rows(P, xs))
     Hn = Vt[-1].reshape(3, 3)
     return Hn @ T
 
 
-def _cross(a, b):
-    """a × b for (N, 3) arrays. NOT IN PAPER (np.cross's axis handling costs more than the product
-    here)."""
-    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], -1)
+def _dlt_rows(P, xs):
+    """The three rows of x̃ × (M P) = 0 per point, linear in the entries of M (row-major): the
+    cross product [x̃]× applied to the rows (x̃_b P) → (3N, 3·len(P[0])). NOT IN PAPER."""
+    n, d = P.shape
+    A = np.zeros((n, 3, 3, d))
+    x, y, z = xs[:, 0, None], xs[:, 1, None], xs[:, 2, None]
+    A[:, 0, 1], A[:, 0, 2] = -z * P, y * P
+    A[:, 1, 0], A[:, 1, 2] = z * P, -x * P
+    A[:, 2, 0], A[:, 2, 1] = -y * P, x * P
+    return A.reshape(3 * n, 3 * d)
 
 
 def sin2_residuals(H, xp, xs, jacobian: bool = False):
@@ -149,37 +148,88 @@ def sin2_residuals(H, xp, xs, jacobian: bool = False):
     x̂ = h/|h|, ∂(x̃ × x̂)/∂H = [x̃]× (I − x̂x̂ᵀ)/|h| (I ⊗ x_pᵀ). Deviations from the paper: None.
     """
     xph = np.column_stack([xp, np.ones(len(xp))])
-    h = xph @ H.T
-    nh = np.linalg.norm(h, axis=1, keepdims=True)
+    out = _sin2_batch(np.asarray(H, float)[None], xph[None], np.asarray(xs, float)[None], jacobian)
+    return (out[0][0], out[1][0]) if jacobian else out[0]
+
+
+def _sin2_batch(H, xph, xs, jacobian: bool = False):
+    """``sin2_residuals`` for V homographies at once: H (V, 3, 3), x_p homogeneous (V, N, 3), x̃
+    (V, N, 3) → r (V, 3N) [, J (V, 3N, 9)]. A row with x̃ = 0 (padding) has r = 0 and J = 0 (where
+    H x_p ≠ 0)."""
+    V, N, _ = xph.shape
+    h = xph @ np.swapaxes(H, 1, 2)
+    nh = np.linalg.norm(h, axis=2, keepdims=True)
     hx = h / nh
-    r = _cross(xs, hx)
+    r = np.cross(xs, hx)
     if not jacobian:
-        return r.ravel()
+        return r.reshape(V, 3 * N)
     # ∂r/∂x̂ = [x̃]×, then the normalisation, then ∂h_a/∂H_bc = δ_ab x_p,c
-    sk = np.zeros((len(xs), 3, 3))
-    sk[:, 0, 1], sk[:, 0, 2], sk[:, 1, 2] = -xs[:, 2], xs[:, 1], -xs[:, 0]
-    sk[:, 1, 0], sk[:, 2, 0], sk[:, 2, 1] = xs[:, 2], -xs[:, 1], xs[:, 0]
-    proj = (np.eye(3)[None] - hx[:, :, None] * hx[:, None, :]) / nh[:, :, None]
-    dr_dh = sk @ proj                                              # (N, 3, 3)
-    J = (dr_dh[:, :, :, None] * xph[:, None, None, :]).reshape(len(xs), 3, 9)
-    return r.ravel(), J.reshape(-1, 9)
+    sk = skew(xs)                                                  # (V, N, 3, 3)
+    proj = (np.eye(3) - hx[..., :, None] * hx[..., None, :]) / nh[..., None]
+    dr_dh = sk @ proj                                              # (V, N, 3, 3)
+    J = (dr_dh[..., None] * xph[:, :, None, None, :]).reshape(V, 3 * N, 9)
+    return r.reshape(V, 3 * N), J
+
+
+#: Stopping rules of the Σ sin² α refinement: relative cost change and step, and an iteration cap.
+HOMOGRAPHY_TOL, HOMOGRAPHY_ITERATIONS = 1e-14, 200
 
 
 def refine_homography(H, xp, xs):
-    """Refine H by minimising Σ sin² α (Step 2, item 4 of Section 4.1), LM over the 9
-    entries with |H| fixed to 1 afterwards.
+    """Refine H by minimising Σ sin² α, LM over the 9 entries with |H| fixed to 1 afterwards
+    (``refine_homographies`` for one view). Paper: Section 4.1, Step 2, item 4."""
+    return refine_homographies([H], [xp], [xs])[0]
 
-    Paper: Section 4.1, Step 2, item 4. Deviations from the paper: None (the scale of H is
-    free in the cost; it is fixed to unit norm after the fit). NOT IN PAPER: the Jacobian is
-    analytic (``sin2_residuals``), not by finite differences.
+
+def refine_homographies(Hs, xps, xss):
+    """Refine each view's H by minimising its Σ sin² α (Step 2, item 4 of Section 4.1): H (3, 3),
+    x_p (N_j, 2), x̃ (N_j, 3) per view → the refined H's, each of unit norm.
+
+    Paper: Section 4.1, Step 2, item 4. Deviations from the paper: None (the scale of H is free in
+    the cost; it is fixed to unit norm after every step). NOT IN PAPER: the Jacobian is analytic
+    (``sin2_residuals``), not by finite differences, and the views are refined together — one
+    Levenberg–Marquardt iteration steps every view not yet converged (its own damping λ_j,
+    Marquardt's scaling diag(JᵀJ)), until its cost changes by less than HOMOGRAPHY_TOL relative, or
+    its step does.
     """
-    from scipy.optimize import least_squares
-    h0 = H.ravel() / np.linalg.norm(H)
-    sol = least_squares(lambda h: sin2_residuals(h.reshape(3, 3), xp, xs), h0, method="lm",
-                        jac=lambda h: sin2_residuals(h.reshape(3, 3), xp, xs, jacobian=True)[1],
-                        xtol=1e-14, ftol=1e-14)
-    H = sol.x.reshape(3, 3)
-    return H / np.linalg.norm(H)
+    V = len(Hs)
+    n = max(len(x) for x in xps)
+    xph, xs = np.zeros((V, n, 3)), np.zeros((V, n, 3))
+    xph[..., 2] = 1.0                                           # padding rows: x_p = 0, x̃ = 0 give r = 0
+    for j, (xp, x) in enumerate(zip(xps, xss)):
+        xph[j, :len(xp)] = np.column_stack([xp, np.ones(len(xp))])
+        xs[j, :len(x)] = x
+    h = np.array([np.asarray(H, float).ravel() / np.linalg.norm(H) for H in Hs])
+    lam = np.full(V, 1e-3)
+    active = np.ones(V, bool)
+    r, J = _sin2_batch(h.reshape(V, 3, 3), xph, xs, jacobian=True)
+    cost = np.einsum("vi,vi->v", r, r)
+    for _ in range(HOMOGRAPHY_ITERATIONS):
+        a = np.flatnonzero(active)
+        if not len(a):
+            break
+        JtJ = np.swapaxes(J[a], 1, 2) @ J[a]
+        g = np.einsum("vij,vi->vj", J[a], r[a])
+        d = np.diagonal(JtJ, axis1=1, axis2=2)
+        M = JtJ + (lam[a, None] * np.maximum(d, 1e-300))[:, :, None] * np.eye(9)
+        step = -np.linalg.solve(M, g[..., None])[..., 0]
+        hn = h[a] + step
+        hn /= np.linalg.norm(hn, axis=1, keepdims=True)
+        rn = _sin2_batch(hn.reshape(-1, 3, 3), xph[a], xs[a])
+        cn = np.einsum("vi,vi->v", rn, rn)
+        better = cn <= cost[a]
+        done = better & ((cost[a] - cn <= HOMOGRAPHY_TOL * cost[a]) |
+                         (np.linalg.norm(step, axis=1) <= HOMOGRAPHY_TOL))
+        ok = a[better]
+        h[ok] = hn[better]
+        cost[ok] = cn[better]
+        lam[ok] /= 3
+        lam[a[~better]] *= 4
+        active[a[done]] = False
+        active[a[lam[a] > 1e30]] = False                          # no decrease possible: at machine precision
+        if len(ok):
+            r[ok], J[ok] = _sin2_batch(h[ok].reshape(-1, 3, 3), xph[ok], xs[ok], jacobian=True)
+    return [x.reshape(3, 3) for x in h]
 
 
 def pose_from_homography(H, xp=None, xs=None):
@@ -218,12 +268,7 @@ def dlt_sphere(X, xs):
     T = np.diag([s, s, s, 1.0])
     T[:3, 3] = -s * c
     Xh = (T @ np.column_stack([X, np.ones(len(X))]).T).T
-    A = []
-    for Xv, (x, y, z) in zip(Xh, xs):
-        A.append(np.concatenate([np.zeros(4), -z * Xv, y * Xv]))
-        A.append(np.concatenate([z * Xv, np.zeros(4), -x * Xv]))
-        A.append(np.concatenate([-y * Xv, x * Xv, np.zeros(4)]))
-    _, _, Vt = np.linalg.svd(np.array(A))
+    _, _, Vt = np.linalg.svd(_dlt_rows(Xh, xs))
     return Vt[-1].reshape(3, 4) @ T
 
 

@@ -80,9 +80,15 @@ def plane_frame(X, where: str = "view"):
 
 
 def initial_pose(view: View, p: P.Params, theta_max: float, refine: bool = True):
-    """Steps 2–3 for one view: the homography on the sphere, then R_j, t_j.
+    """Steps 2–3 for one view (``initial_poses``): (w (3,) rotation vector, t (3,)).
+    Paper: Section 4.1, Steps 2–3."""
+    return initial_poses([view], p, theta_max, refine)[0]
 
-    Returns (w (3,) rotation vector, t (3,)).
+
+def initial_poses(views, p: P.Params, theta_max: float, refine: bool = True) -> list:
+    """Steps 2–3 for every view: the homography on the sphere, then R_j, t_j.
+
+    Returns [(w (3,) rotation vector, t (3,))], one per view.
 
     Paper: Section 4.1, Step 2 (items 3–4: the linear estimate with data normalisation, then
     refinement minimising Σ sin² α) and Step 3 (r1 = λh1, r2 = λh2, r3 = r1 × r2, t = λh3,
@@ -90,25 +96,30 @@ def initial_pose(view: View, p: P.Params, theta_max: float, refine: bool = True)
 
     Deviations from the paper: NOT IN PAPER — a non-planar target (e.g. Heikkilä's two
     orthogonal planes) is initialised by a DLT on the sphere (``geometry.dlt_sphere``) instead
-    of a homography; the sign λ is chosen so that the target lies along the observed rays.
+    of a homography; the sign λ is chosen so that the target lies along the observed rays; the
+    views' refinements run together (``geometry.refine_homographies``).
     ``refine=False`` stops after the linear estimate (item 3), for quick look-ups such as
     identifying control points (``synthetic.identify_circles``).
     """
-    xs = sphere_points(p, theta_max, view.image_points)
-    frame = plane_frame(view.object_points, f"view {view.id!r}")
-    if frame is None:
-        if len(view.object_points) < 6:
-            raise DegenerateError(f"view {view.id!r}: a non-planar target needs at least 6 points")
-        Pm = geometry.dlt_sphere(view.object_points, xs)
-        R, t = geometry.pose_from_dlt(Pm, view.object_points, xs)
-        return geometry.rotation_vector(R), t
-    Rp, tp, xy = frame
-    geometry.check_not_collinear(xy, f"view {view.id!r}")
-    H = geometry.homography_sphere_linear(xy, xs)
-    if refine:
-        H = geometry.refine_homography(H, xy, xs)
-    R, t = geometry.pose_from_homography(H, xy, xs)
-    # compose with the plane frame: X_c = R (Rpᵀ (X − tp)) + t
-    R_full = R @ Rp.T
-    t_full = t - R_full @ tp
-    return geometry.rotation_vector(R_full), t_full
+    out, planar = [None] * len(views), []
+    for j, view in enumerate(views):
+        xs = sphere_points(p, theta_max, view.image_points)
+        frame = plane_frame(view.object_points, f"view {view.id!r}")
+        if frame is None:
+            if len(view.object_points) < 6:
+                raise DegenerateError(f"view {view.id!r}: a non-planar target needs at least 6 points")
+            Pm = geometry.dlt_sphere(view.object_points, xs)
+            R, t = geometry.pose_from_dlt(Pm, view.object_points, xs)
+            out[j] = geometry.rotation_vector(R), t
+            continue
+        geometry.check_not_collinear(frame[2], f"view {view.id!r}")
+        planar.append((j, frame, xs, geometry.homography_sphere_linear(frame[2], xs)))
+    Hs = [H for *_, H in planar]
+    if refine and planar:
+        Hs = geometry.refine_homographies(Hs, [f[2] for _, f, _, _ in planar], [xs for _, _, xs, _ in planar])
+    for (j, (Rp, tp, xy), xs, _), H in zip(planar, Hs):
+        R, t = geometry.pose_from_homography(H, xy, xs)
+        # compose with the plane frame: X_c = R (Rpᵀ (X − tp)) + t
+        R_full = R @ Rp.T
+        out[j] = geometry.rotation_vector(R_full), t - R_full @ tp
+    return out

@@ -71,12 +71,8 @@ def _gauge_none(v, theta_max: float, model: str):
 
 
 def _project_kb(Xc, v, jacobians: bool = False):
-    """Eqs. (7), (10)–(12) (``forward.project``), or the same computed by the compiled engine when
-    ``engine.default()`` says so (KBREF_ENGINE=c; reference/engine/)."""
-    from . import engine
-    if engine.default() == "c":
-        return engine.project(Xc, v, jacobians=jacobians)
-    return forward.project(Xc, P.Params(v), jacobians=jacobians)
+    """Eqs. (7), (10)–(12) (``forward.project``, on the compiled engine when it is built)."""
+    return forward.project(Xc, v, jacobians=jacobians)
 
 
 def _project_delta8(Xc, v, jacobians: bool = False):

@@ -72,7 +72,7 @@ def problem_from(obs: Observations, centroid_correction: bool,
                    [v.normals for v in obs.views], K=boundary_samples)
 
 
-def predict(model, v, poses, prob: Problem, jacobians: bool = False):
+def predict(model, v, poses, prob: Problem, jacobians: bool = False, engine: str | None = None):
     """m̂_j^i for every view: projected points or projected-circle centroids.
 
     model : a ``models.Model`` (its ``project``), v its parameter vector, poses [(w, t)] per view
@@ -81,7 +81,15 @@ def predict(model, v, poses, prob: Problem, jacobians: bool = False):
 
     Paper: Eqs. (17), (18), (19). Deviations from the paper: the centroid uses the boundary
     (Green) form of Eq. (19) with K samples (``centroid.green_centroid``) — NOT IN PAPER.
+    For the Kannala–Brandt models the compiled engine computes the same (``engine.predict``)
+    unless ``engine="numpy"`` (``engine.choose``); the code below is the reference.
     """
+    from . import engine as E
+    if model.generic and E.choose(engine) == "c":
+        out = E.predict(v, poses, *engine_inputs(prob), jacobians=jacobians)
+        if not jacobians:
+            return np.split(out, prob._split)
+        return list(zip(*(np.split(a, prob._split) for a in out)))
     # all views at once: each point (or boundary sample) carries its view's pose
     Rs = np.array([geometry.rotation_matrix(w) for w, _ in poses])
     ts = np.array([t for _, t in poses])
@@ -110,6 +118,16 @@ def predict(model, v, poses, prob: Problem, jacobians: bool = False):
         dpose = dcf @ dpose.reshape(N, 2 * prob.K, 6)
         m = c
     return list(zip(np.split(m, prob._split), np.split(dp, prob._split), np.split(dpose, prob._split)))
+
+
+def engine_inputs(prob: Problem):
+    """(Xt, first, K, D): the Problem as the compiled engine takes it (``engine.predict``, ``engine.normal``):
+    every target point or boundary sample, where each view's observations start, K (1 for points)
+    and the spectral derivative matrix (circles). NOT IN PAPER (interface)."""
+    circles = prob.radius is not None
+    first = np.concatenate([[0], prob._split, [prob.n_points]]).astype(int)
+    return (prob._Xall, first, prob.K if circles else 1,
+            C.spectral_derivative_matrix(prob.K) if circles else None)
 
 
 def drotation_factor(w):

@@ -158,17 +158,30 @@ def conditioning(obs: Observations, model: str, v, poses, theta_max: float):
     free = np.flatnonzero(spec.free(fixed))
     names = [spec.names[i] for i in free] + [f"view {vw.id!r} {c}" for vw in obs.views
                                              for c in ("w1", "w2", "w3", "t1", "t2", "t3")]
-    rows = []
-    for j, (_, A, Bj) in enumerate(jacobian_blocks(spec, v, poses, problem_from(obs, False), free)):
-        B = np.zeros((len(A), 6 * len(poses)))
-        B[:, 6 * j:6 * j + 6] = Bj
-        rows.append(np.hstack([A, B]))
-    J = np.vstack(rows)
-    J = J / np.maximum(np.linalg.norm(J, axis=0), 1e-300)
-    _, s, Vt = np.linalg.svd(J, full_matrices=False)
+    blocks = [(A, B) for _, A, B in jacobian_blocks(spec, v, poses, problem_from(obs, False), free)]
+    _, s, Vt = np.linalg.svd(_scaled_r_factor(blocks), full_matrices=False)
     weak = Vt[-1] ** 2
     order = np.argsort(weak)[::-1]
     return float(s[0] / s[-1]) if s[-1] > 0 else float("inf"), [(names[i], float(weak[i])) for i in order[:4]]
+
+
+def _scaled_r_factor(blocks) -> np.ndarray:
+    """A matrix with the singular values and right singular vectors of J D⁻¹, J the Jacobian of
+    Eq. (18) with columns (intrinsics, then each view's pose) and D its column norms, from the
+    views' blocks [(A_j, B_j)]: per view the QR factor of [A_j  B_j] D_j⁻¹ (view j's rows touch only
+    the intrinsic columns and its own pose's), stacked — an orthogonal transformation of J's
+    rows, so JᵀJ = RᵀR. NOT IN PAPER: the SVD of this (Σ_j min(2N_j, n_a + 6)) × (n_a + 6 J) matrix
+    instead of J's own (2N × …), 34 views of 48 points: 510 rows instead of 3264."""
+    na, nviews = blocks[0][0].shape[1], len(blocks)
+    norm_a = np.sqrt(sum(np.sum(A ** 2, axis=0) for A, _ in blocks))
+    rows = []
+    for j, (A, B) in enumerate(blocks):
+        Rj = np.linalg.qr(np.hstack([A / np.maximum(norm_a, 1e-300),
+                                     B / np.maximum(np.linalg.norm(B, axis=0), 1e-300)]), mode="r")
+        full = np.zeros((len(Rj), na + 6 * nviews))
+        full[:, :na], full[:, na + 6 * j:na + 6 * j + 6] = Rj[:, :na], Rj[:, na:]
+        rows.append(full)
+    return np.vstack(rows)
 
 
 def determined(obs: Observations, model: str, v, poses, theta_max: float, when: str) -> list[str]:

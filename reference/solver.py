@@ -25,7 +25,7 @@ from scipy.optimize import least_squares
 
 from .errors import DegenerateError, KbrefError
 from .models import Model
-from .prediction import Problem, jacobian_blocks, predict, rms
+from .prediction import Problem, engine_inputs, jacobian_blocks, predict, rms
 
 #: Stopping rules of the Schur LM (``lm_schur``): relative cost change, step and gradient.
 FTOL, XTOL, GTOL = 1e-13, 1e-15, 1e-15
@@ -117,35 +117,55 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
     v_base = np.array(v0, float)
     max_nfev = max_nfev or EVALUATIONS_PER_UNKNOWN * (layout.size + 1)
 
-    def resid(x):
-        v, poses = layout.unpack(x, v_base)
-        pred = predict(spec.model, v, poses, prob)
-        r = np.concatenate([(p - m).ravel() for p, m in zip(pred, prob.m)])
+    from . import engine as E
+    compiled = spec.model.generic and E.choose() == "c"
+    if compiled:
+        inputs = engine_inputs(prob)
+        m_all = np.concatenate(prob.m)
+
+    def finite(r):
         if not np.all(np.isfinite(r)):
             raise DegenerateError(f"model {spec.name}: the optimiser met non-finite residuals "
                                   "(a ray left the model's domain)")
         return r
 
-    def blocks(x):
-        """Per view: A_j (2N_j, nv) intrinsic columns, B_j (2N_j, 6) pose columns."""
+    def resid(x):
         v, poses = layout.unpack(x, v_base)
-        return [(A, B) for _, A, B in jacobian_blocks(spec.model, v, poses, prob, layout.free)]
+        if compiled:
+            return finite((E.predict(v, poses, *inputs) - m_all).ravel())
+        pred = predict(spec.model, v, poses, prob)
+        return finite(np.concatenate([(p - m).ravel() for p, m in zip(pred, prob.m)]))
+
+    def blocks(x):
+        """Every view's rows stacked: A (2N, nv) intrinsic columns, B (2N, 6) its own pose's columns."""
+        v, poses = layout.unpack(x, v_base)
+        bl = jacobian_blocks(spec.model, v, poses, prob, layout.free)
+        return np.concatenate([A for _, A, _ in bl]), np.concatenate([B for _, _, B in bl])
+
+    def normal(x, r):
+        """The blocks of the normal equations at x (r: the residuals there)."""
+        if compiled:
+            v, poses = layout.unpack(x, v_base)
+            Xt, first, K, D = inputs
+            return E.normal(v, poses, Xt, first, m_all, layout.free, K, D)[1:]
+        return normal_equations(*blocks(x), r, offsets)
 
     x0 = layout.pack(v_base, poses0)
     if solver == "minpack":
         def jac(x):
             Jm = np.zeros((n_res, layout.size))
-            for j, (A, B) in enumerate(blocks(x)):
+            A, B = blocks(x)
+            Jm[:, :nv] = A
+            for j in range(nviews):
                 rows = slice(offsets[j], offsets[j + 1])
-                Jm[rows, :nv] = A
-                Jm[rows, layout.pose(j)] = B
+                Jm[rows, layout.pose(j)] = B[rows]
             return Jm
         sol = least_squares(resid, x0, jac=jac, method="lm", x_scale="jac", ftol=MINPACK_TOL,
                             xtol=MINPACK_TOL, gtol=MINPACK_TOL, max_nfev=max_nfev)
         x, nfev, status, msg = sol.x, int(sol.nfev), int(sol.status), str(sol.message)
         success = status > 0
     elif solver == "schur":
-        x, nfev, status, msg, success = lm_schur(resid, blocks, x0, layout, offsets, max_nfev)
+        x, nfev, status, msg, success = lm_schur(resid, normal, x0, layout, max_nfev)
     else:
         raise ValueError(f"unknown solver {solver!r}")
     v, poses = layout.unpack(x, v_base)
@@ -153,12 +173,25 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
                        msg, success)
 
 
-def lm_schur(resid, blocks, x0, layout: StateLayout, offsets, max_nfev, ftol=FTOL, xtol=XTOL, gtol=GTOL):
+def normal_equations(A, B, r, offsets):
+    """The blocks of JᵀJ and Jᵀr for Eq. (18)'s block-sparse Jacobian: A (2N, nv) the intrinsic
+    columns, B (2N, 6) the columns of each row's own view's pose, r (2N,) the residuals, ``offsets``
+    where each view's rows start (and the end) → U = AᵀA, ga = Aᵀr, and per view V_j = B_jᵀB_j,
+    W_j = A_jᵀB_j, gb_j = B_jᵀr_j (sums over the view's rows, ``np.add.reduceat``).
+    NOT IN PAPER (the normal equations of the paper's LM)."""
+    starts = np.asarray(offsets[:-1])
+    V = np.add.reduceat(B[:, :, None] * B[:, None, :], starts)          # (views, 6, 6)
+    W = np.add.reduceat(A[:, :, None] * B[:, None, :], starts)          # (views, nv, 6)
+    gb = np.add.reduceat(B * r[:, None], starts)                        # (views, 6)
+    return A.T @ A, A.T @ r, V, W, gb
+
+
+def lm_schur(resid, normal, x0, layout: StateLayout, max_nfev, ftol=FTOL, xtol=XTOL, gtol=GTOL):
     """Levenberg–Marquardt on the normal equations with a Schur complement over the pose blocks.
 
-    resid(x) → r; blocks(x) → per view (A_j, B_j), the intrinsic and pose columns of its rows.
-    Returns (x, nfev, status, message, success); status 1: relative cost change below ftol,
-    2: step below xtol, 3: gradient below gtol, 0: evaluation limit.
+    resid(x) → r; normal(x, r) → (U, ga, V, W, gb), the blocks of JᵀJ and Jᵀr
+    (``normal_equations``). Returns (x, nfev, status, message, success); status 1: relative cost
+    change below ftol, 2: step below xtol, 3: gradient below gtol, 0: evaluation limit.
 
     NOT IN PAPER (an implementation of the paper's LM): Marquardt's scaling D = diag(JᵀJ) kept
     as its running maximum (MINPACK's choice), Nielsen's update of the damping λ.
@@ -171,22 +204,11 @@ def lm_schur(resid, blocks, x0, layout: StateLayout, offsets, max_nfev, ftol=FTO
     nfev = 1
     lam, nu = None, 2.0
     Dmax = None
+    eye6 = np.eye(layout.POSE)
     while True:
-        bl = blocks(x)
-        U = np.zeros((nv, nv))
-        ga = np.zeros(nv)
-        V, W, gb = [], [], []
-        for j, (A, B) in enumerate(bl):
-            rj = r[offsets[j]:offsets[j + 1]]
-            U += A.T @ A
-            ga += A.T @ rj
-            V.append(B.T @ B)
-            W.append(A.T @ B)
-            gb.append(B.T @ rj)
-        g = np.concatenate([ga] + gb)
-        dU = np.diag(U).copy()
-        dV = [np.diag(Vj).copy() for Vj in V]
-        D = np.concatenate([dU] + dV)
+        U, ga, V, W, gb = normal(x, r)
+        g = np.concatenate([ga, gb.ravel()])
+        D = np.concatenate([np.diag(U), np.diagonal(V, axis1=1, axis2=2).ravel()])
         # MINPACK's choice: the scaling is the running maximum of the column norms²
         Dmax = D if Dmax is None else np.maximum(Dmax, D)
         D = np.maximum(Dmax, 1e-12 * max(Dmax.max(), 1e-300))
@@ -196,21 +218,16 @@ def lm_schur(resid, blocks, x0, layout: StateLayout, offsets, max_nfev, ftol=FTO
             lam = LAMBDA_START
         while True:
             Da, Db = D[:nv], D[nv:].reshape(nviews, layout.POSE)
-            S = U + lam * np.diag(Da)
-            rhs = -ga.copy()
-            Vinv = []
-            for j in range(nviews):
-                Vj = V[j] + lam * np.diag(Db[j])
-                Vi = np.linalg.inv(Vj)
-                Vinv.append(Vi)
-                S -= W[j] @ Vi @ W[j].T
-                rhs += W[j] @ Vi @ gb[j]
+            Vinv = np.linalg.inv(V + lam * Db[:, :, None] * eye6)
+            WVi = W @ Vinv                                                  # (views, nv, 6)
+            S = U + lam * np.diag(Da) - np.einsum("jab,jcb->ac", WVi, W)
+            rhs = -ga + np.einsum("jab,jb->a", WVi, gb)
             try:
                 da = cho_solve(cho_factor(S), rhs) if nv else np.zeros(0)
             except (np.linalg.LinAlgError, ValueError):
                 da = np.linalg.lstsq(S, rhs, rcond=None)[0]
-            db = [Vinv[j] @ (-gb[j] - W[j].T @ da) for j in range(nviews)]
-            step = np.concatenate([da] + db)
+            db = np.einsum("jab,jb->ja", Vinv, -gb - np.einsum("jab,a->jb", W, da))
+            step = np.concatenate([da, db.ravel()])
             xn = x + step
             try:
                 rn = resid(xn)

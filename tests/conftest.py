@@ -29,18 +29,40 @@ def lens(request):
     return vectors.lens_params(*request.param)
 
 
-#: The two implementations of the forward model (issue #19: the oracle's Jacobian and property
-#: tests run against both): the numpy reference and the compiled engine, when built.
+#: The two implementations of the model (issue #19): the numpy reference and the compiled engine,
+#: when built. kbref uses the compiled one whenever it is built (``reference.engine.choose``), so
+#: most tests run on it; the oracle's Jacobian and property tests (the ``project`` fixture) and
+#: every test of the reference's own modules (BOTH_ENGINES, through ``kb_engine``) run on both.
 ENGINES = ("numpy", "c")
+BOTH_ENGINES = ("test_forward", "test_backward", "test_radial", "test_centroid", "test_golden_model")
+
+
+def _engine_or_skip(name):
+    from reference import engine
+    if name == "c" and not engine.available():
+        pytest.skip("make setup builds build/libkbref_engine.so")
+    return name
 
 
 @pytest.fixture(scope="session", params=ENGINES)
 def project(request):
-    """``forward.project`` or ``engine.project`` (same signature); the compiled one skips when
-    ``make setup`` has not built it."""
-    from reference import engine, forward
-    if request.param == "numpy":
-        return forward.project
-    if not engine.available():
-        pytest.skip("make setup builds build/libkbref_engine.so")
-    return engine.project
+    """``forward.project`` on one engine or the other (the compiled one skips when ``make setup``
+    has not built it)."""
+    import functools
+    from reference import forward
+    return functools.partial(forward.project, engine=_engine_or_skip(request.param))
+
+
+def pytest_generate_tests(metafunc):
+    if metafunc.module.__name__.rsplit(".", 1)[-1] in BOTH_ENGINES:
+        metafunc.parametrize("kb_engine", ENGINES, indirect=True)
+
+
+@pytest.fixture(autouse=True)
+def kb_engine(request, monkeypatch):
+    """The engine of the modules in BOTH_ENGINES (each of their tests runs once per engine, through
+    KBREF_ENGINE); None elsewhere (the default engine)."""
+    name = getattr(request, "param", None)
+    if name is not None:
+        monkeypatch.setenv("KBREF_ENGINE", _engine_or_skip(name))
+    return name

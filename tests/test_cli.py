@@ -52,6 +52,19 @@ def test_project_and_backproject_match_the_conformance_files(tmp_path, name):
         np.testing.assert_allclose(np.linalg.norm(out[:, 2:], axis=1), 1.0, atol=1e-15)
 
 
+def test_either_engine_from_the_command_line(tmp_path):
+    # --engine numpy runs the reference, --engine c the compiled engine: the conformance file's
+    # pixels from both (its tolerance), and an unknown engine is one line and exit 2
+    from reference import engine
+    case, model, pts, _ = _case_files(tmp_path, "fisheye190_p23")
+    for e in ("numpy", "c") if engine.available() else ("numpy",):
+        r = kbref("--engine", e, "project", model, pts)
+        assert r.returncode == 0, r.stderr
+        assert np.abs(_parse(r.stdout)[1] - np.array(case["pixels"])).max() <= case["tolerance"]["pixels"]
+    r = kbref("--engine", "fortran", "project", model, pts)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "engine" in r.stderr
+
+
 def test_check_passes_on_correct_output_and_fails_on_wrong(tmp_path):
     case, *_ = _case_files(tmp_path, "fisheye180_p9")
     good = tmp_path / "good.csv"

@@ -4,14 +4,16 @@ file, its Jacobians against the reference's, and the same refusals. Its Jacobian
 differences of its own projection (mathematics), and the property tests, are the reference's own
 tests run on both engines (the ``project`` fixture of tests/conftest.py: test_jacobians.py,
 test_properties.py). The expected values are the conformance files (written by
-the numpy reference and checked against Octave and OpenCV) and the mathematics of derivatives."""
+the numpy reference and checked against Octave and OpenCV) and the mathematics of derivatives.
+Step 4's predictions (Eqs. 17-19, ``kb_predict``) are held to the reference's on points and on
+circles, and a calibration on either engine reaches the same minimum."""
 import json
 
 import numpy as np
 import pytest
 
-from reference import check, engine, forward, vectors
-from reference.errors import DomainError, NonMonotonicError
+from reference import backward, check, engine, forward, radial, vectors
+from reference.errors import DomainError, InputError, NonMonotonicError
 from tests.conftest import CONFORMANCE
 
 pytestmark = pytest.mark.skipif(not engine.available(), reason="make setup builds build/libkbref_engine.so")
@@ -40,12 +42,37 @@ def test_every_conformance_file_is_exact_through_the_checker(name, tmp_path):
 @pytest.mark.parametrize("name", CASES)
 def test_the_two_engines_agree_and_so_do_their_jacobians(name):
     case = json.loads((CONFORMANCE / f"{name}.json").read_text())
-    p = vectors.case_params(case)
+    p, tm = vectors.case_params(case), case["theta_max"]
     X = np.array(case["points"])
-    (m1, dX1, dp1), (m2, dX2, dp2) = engine.project(X, p, jacobians=True), forward.project(X, p, jacobians=True)
+    (m1, dX1, dp1), (m2, dX2, dp2) = (forward.project(X, p, jacobians=True, engine=e) for e in ("c", "numpy"))
     assert np.abs(m1 - m2).max() <= 1e-12
     for a, b in ((dX1, dX2), (dp1, dp2)):
         assert np.nanmax(np.abs(a - b) / np.maximum(1.0, np.abs(b))) <= 1e-12
+    q = np.array(case["query_pixels"])
+    for exact in (False, True):
+        (t1, f1), (t2, f2) = (backward.backproject(q, p, tm, exact, engine=e) for e in ("c", "numpy"))
+        assert np.abs(t1 - t2).max() <= 1e-14 and np.abs(np.angle(np.exp(1j * (f1 - f2)))[t2 > 1e-6]).max() <= 1e-14
+
+
+@pytest.mark.parametrize("fixture, circles, model", [("opencv-jy-left", False, "p23"),
+                                                      ("heikkila-cosmicar", True, "p23")])
+def test_the_two_engines_predict_step_4_alike(fixture, circles, model):
+    # Eqs. (17)-(19) with their Jacobian blocks (the centroid correction for Heikkila's circles),
+    # at a p23 camera with asymmetric terms: kb_predict against prediction.predict's numpy code
+    from compare.common.experiments import load_fixture
+    from reference import calibration, models, params as P, prediction
+    obs = load_fixture(fixture)
+    p6, _, poses = calibration.initial_parameters(obs)             # Steps 1-3: the data's own poses
+    v = p6.vector.copy()
+    v[P.K] = [1.0, -0.05, 0.004, -2e-4, 1e-5]
+    v[P.L], v[P.I], v[P.M], v[P.J] = [1e-3, -2e-4, 3e-5], [0.3, -0.2, 0.1, 0.05], [-1e-3, 1e-4, 2e-5], [0.2, 0.1, -0.3, 0.05]
+    prob = prediction.problem_from(obs, circles)
+    a = prediction.predict(models.get(model), v, poses, prob, True, engine="c")
+    b = prediction.predict(models.get(model), v, poses, prob, True, engine="numpy")
+    for (m1, dp1, dx1), (m2, dp2, dx2) in zip(a, b):
+        assert np.abs(m1 - m2).max() <= 1e-11
+        for x, y in ((dp1, dp2), (dx1, dx2)):
+            assert np.abs(x - y).max() <= 1e-12 * np.abs(y).max()
 
 
 def test_the_same_refusals():
@@ -58,17 +85,58 @@ def test_the_same_refusals():
         engine.backproject(np.array([[5000.0, 5000.0]]), p, tm)
     with pytest.raises(NonMonotonicError):
         engine.backproject(np.array([[500.0, 400.0]]), p, np.pi)
-    assert engine.default() in ("numpy", "c")
 
 
-def test_a_calibration_through_the_engine_reaches_the_references_minimum(monkeypatch):
-    # the same Steps 1-4 with every projection and Jacobian computed by kb.c: the same RMS
+def test_which_engine(monkeypatch):
+    monkeypatch.delenv("KBREF_ENGINE", raising=False)
+    assert engine.default() == "c" and engine.choose(None) == "c"           # built: the default
+    monkeypatch.setenv("KBREF_ENGINE", "numpy")
+    assert engine.default() == "numpy" and engine.choose("c") == "c"        # an argument wins
+    monkeypatch.setenv("KBREF_ENGINE", "fortran")
+    with pytest.raises(InputError, match="KBREF_ENGINE"):
+        engine.default()
+    with pytest.raises(InputError, match="engine"):
+        engine.choose("gpu")
+
+
+def test_a_calibration_through_the_reference_reaches_the_engines_minimum(monkeypatch):
+    # the same Steps 1-4 with every projection and Jacobian computed by numpy, then by kb.c
     from compare.common.experiments import load_fixture
     from reference import calibration
     obs = load_fixture("opencv-jy-left")
+    monkeypatch.setenv("KBREF_ENGINE", "numpy")
     a = calibration.calibrate(obs, "p9")
     monkeypatch.setenv("KBREF_ENGINE", "c")
-    assert engine.default() == "c"
     b = calibration.calibrate(obs, "p9")
-    assert abs(a.rms_px - b.rms_px) < 1e-9 and b.converged
+    assert abs(a.rms_px - b.rms_px) < 1e-9 and a.converged and b.converged
     assert max(abs(a.params[k] - b.params[k]) / max(1.0, abs(a.params[k])) for k in a.params) < 1e-6
+
+
+@pytest.mark.parametrize("lens", vectors.LENSES)
+def test_many_points_take_the_tables_and_still_agree(lens):
+    # from 1024 points on, kb.c starts θ(r) from an interpolated table and takes its own atan2
+    # (kb.c: TABLE_MIN_POINTS): 20,000 rays over the whole field, and the pixels they project to,
+    # held to the reference as the conformance files are (1e-12 px, 1e-14 rad)
+    rng = np.random.default_rng(19)
+    for model in ("p9", "p23"):
+        p, tm = vectors.lens_params(lens, model)
+        th = np.concatenate([rng.uniform(0, tm, 19_990), [0.0, 1e-12, 1e-8, tm, tm * (1 - 1e-12)] * 2])
+        ph = np.concatenate([rng.uniform(-np.pi, np.pi, 19_990), [0.0, np.pi, -np.pi / 2, np.pi / 2, 3.0] * 2])
+        X = backward.ray(th, ph)
+        m1, m2 = (forward.project(X, p, engine=e) for e in ("c", "numpy"))
+        assert np.abs(m1 - m2).max() <= 1e-12
+        for exact in (False, True):
+            out = {}
+            for e in ("c", "numpy"):
+                try:
+                    out[e] = backward.backproject(m2, p, tm, exact, engine=e)
+                except DomainError as err:        # a rim pixel Eq. (16) takes outside r's range
+                    out[e] = str(err)
+            if isinstance(out["numpy"], str):
+                assert out["c"] == out["numpy"]           # both refuse, with the same words
+                continue
+            (t1, f1), (t2, f2) = out["c"], out["numpy"]
+            assert np.abs(t1 - t2).max() <= 1e-14
+            assert np.abs(np.angle(np.exp(1j * (f1 - f2)))[t2 > 1e-6]).max() <= 1e-14
+    r = np.linspace(0, float(radial.r_of_theta(tm, p.k)), 5000)
+    assert np.abs(engine.theta_of_r(r, p.k, tm) - radial.theta_of_r(r, p.k, tm)).max() <= 1e-14

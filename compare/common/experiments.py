@@ -6,6 +6,7 @@ nothing private of each other.
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -105,3 +106,15 @@ def projection_difference(p23: P.Params, theta_max, project_peer, image_size, fr
         rays, uv = rays[front], uv[front]
     e = _rotation_fitted_errors(project_peer, uv, rays)
     return float(np.nanmax(e)), float(np.sqrt(np.nanmean(e ** 2)))
+
+
+def _one_engine_thread():
+    os.environ["KBREF_THREADS"] = "1"
+
+
+def process_pool(n_jobs: int | None = None):
+    """A pool of forked worker processes, one per core (at most 2) unless ``n_jobs``, each running
+    kbref's compiled engine on one thread (KBREF_THREADS=1: the processes already use the cores)."""
+    import multiprocessing
+    n = n_jobs or max(1, min(2, os.cpu_count() or 1))
+    return multiprocessing.get_context("fork").Pool(processes=n, initializer=_one_engine_thread)

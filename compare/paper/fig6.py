@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import csv
 import json
-import multiprocessing
 import os
 import sys
 import time
@@ -47,7 +46,7 @@ from reference.observations import Nominal, Observations, View
 from reference.prediction import predict, problem_from
 from reference.result import pose_pairs
 
-from ..common.experiments import ROOT, field_error as field_error_of, split_views
+from ..common.experiments import ROOT, field_error as field_error_of, process_pool, split_views
 TRUTH_FILE = ROOT / "fixtures" / "synthetic" / "section53_truth.json"
 SOURCE_OBS = ROOT / "fixtures" / "observations" / "opencv-jy-left.json"
 IMAGE_SIZE = (640, 480)
@@ -177,8 +176,7 @@ def _render(j):
 
 
 def _pool(n_jobs):
-    ctx = multiprocessing.get_context("fork")
-    return ctx.Pool(processes=n_jobs)
+    return process_pool(n_jobs)
 
 
 def _workers() -> int:

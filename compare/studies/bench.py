@@ -1,10 +1,13 @@
 """``make bench``: points per second of kbref against OpenCV fisheye and mrcal, one process.
 
 NOT A TEST (timings are noisy on a 2-core machine). Writes results/bench.csv with the
-best of ``--repeat`` runs and prints ratios. Each peer runs on the same 10⁶ inputs:
-kbref p9 / p23 forward, Taylor (Eq. 16) and exact backward; ``cv2.fisheye.projectPoints`` /
-``undistortPoints`` (KB4, the p9 lens converted); ``mrcal.project`` / ``mrcal.unproject``
-(LENSMODEL_OPENCV4 with comparable intrinsics).
+best of ``--repeat`` runs and prints ratios (speed of kbref / speed of the peer, issue #19's aims
+beside them) for both of kbref's engines. Each peer runs on the same 10⁶ inputs: kbref p9 / p23
+forward, Taylor (Eq. 16) and exact backward; ``cv2.fisheye.projectPoints`` / ``undistortPoints``
+(KB4, the p9 lens converted); ``mrcal.project`` / ``mrcal.unproject`` (LENSMODEL_OPENCV4 with
+comparable intrinsics). Then whole calibrations of JY left (34 views): kbref p9 and p23 (Steps
+1–4) against ``cv2.fisheye.calibrate`` (CALIB_RECOMPUTE_EXTRINSIC, its own start) and mrcal's
+splined model (seeded from kbref's p9 as in the comparison tables), each RMS recomputed per point.
 """
 from __future__ import annotations
 
@@ -66,74 +69,89 @@ def main(argv=None) -> int:
         print(f"  {op:<20} {impl:<38} {n / t / 1e6:8.2f} M points/s", flush=True)
 
     print(f"kbref bench: {n} points, best of {a.repeat}")
+    import os
     from reference import engine
-    compiled = engine.available()
-    run("forward", "kbref p9", lambda: forward.project(X, p9))
-    run("forward", "kbref p23", lambda: forward.project(X, p23))
-    if compiled:
-        run("forward", "kbref p9 (C engine)", lambda: engine.project(X, p9))
-        run("forward", "kbref p23 (C engine)", lambda: engine.project(X, p23))
+    nthreads = engine.threads() if engine.available() else 1
+    # (label, engine, KBREF_THREADS): the numpy reference, kb.c on one thread — like for like with
+    # the peers, which use one — and kb.c as kbref runs it by default (its calls split over the cores)
+    engines = [("numpy", "numpy", "1")]
+    if engine.available():
+        engines.append(("C engine, 1 thread", "c", "1"))
+        if nthreads > 1:
+            engines.append((f"C engine, {nthreads} threads", "c", str(nthreads)))
+
+    def each_engine(fn):
+        for L, e, k in engines:
+            os.environ["KBREF_THREADS"] = k
+            fn(L, e)
+        os.environ.pop("KBREF_THREADS")
+
+    def fwd(L, e):
+        run("forward", f"kbref p9 ({L})", lambda: forward.project(X, p9, engine=e))
+        run("forward", f"kbref p23 ({L})", lambda: forward.project(X, p23, engine=e))
+    each_engine(fwd)
     run("forward", "cv2.fisheye.projectPoints (KB4)", lambda: cv2.fisheye.projectPoints(Xcv, zero, zero, K, D))
     run("forward", "mrcal.project (OPENCV4)", lambda: mrcal.project(Xm, *lens_cv4))
-    run("backward", "kbref p9 (exact: no asymmetric part)", lambda: backward.backproject(m9, p9, tm))
-    run("backward", "kbref p23 Taylor (Eq. 16)", lambda: backward.backproject(m23, p23, tm))
-    run("backward", "kbref p23 exact", lambda: backward.backproject(m23, p23, tm, exact=True))
-    if compiled:
-        run("backward", "kbref p9 (C engine)", lambda: engine.backproject(m9, p9, tm))
-        run("backward", "kbref p23 Taylor (C engine)", lambda: engine.backproject(m23, p23, tm))
-        run("backward", "kbref p23 exact (C engine)", lambda: engine.backproject(m23, p23, tm, exact=True))
+
+    def bwd(L, e):
+        run("backward", f"kbref p9 ({L})", lambda: backward.backproject(m9, p9, tm, engine=e))
+        run("backward", f"kbref p23 Taylor ({L})", lambda: backward.backproject(m23, p23, tm, engine=e))
+        run("backward", f"kbref p23 exact ({L})", lambda: backward.backproject(m23, p23, tm, exact=True, engine=e))
+    each_engine(bwd)
     run("backward", "cv2.fisheye.undistortPoints (KB4)", lambda: cv2.fisheye.undistortPoints(m9cv, K, D))
     run("backward", "mrcal.unproject (OPENCV4)", lambda: mrcal.unproject(mm, *lens_cv4))
 
-    # whole calibrations on the same real data (JY left, 34 views × 48 corners, p9 ≡ KB4): the
-    # rate is observed points per second of wall time, from each tool's own start
+    # whole calibrations on the same real data (JY left, 34 views × 48 corners): wall time from each
+    # tool's own start, the RMS recomputed per point (Mrcal, OpenCVFisheyePython) beside it
     from reference import calibration
     from ..common.experiments import load_fixture
     from ..peers.mrcal_models import Mrcal
     from ..peers.opencv_fisheye import OpenCVFisheyePython
+    from .comparison import splined_seed
     obs = load_fixture("opencv-jy-left")
     seed = calibration.calibrate(obs, "p9", centroid_correction=False)
-    poses = seed.pose_pairs
-    intr8 = np.zeros(12)
-    intr8[:4] = [obs.nominal.focal_length_px, obs.nominal.focal_length_px, *forward.image_centre(obs.image_size)]
+    lens, intr = splined_seed(obs, seed)
 
     def run_cal(impl, fn, repeat=max(1, a.repeat - 1)):
-        t = _best(fn, repeat)
+        out = {}
+        def once():
+            out["rms"] = fn().rms_px
+        t = _best(once, repeat)
         rows.append({"operation": "calibrate", "implementation": impl, "points": obs.n_points, "seconds": t,
-                     "points_per_second": obs.n_points / t})
-        print(f"  {'calibrate':<20} {impl:<38} {t:8.3f} s", flush=True)
-    run_cal("kbref p9 (Steps 1-4)", lambda: calibration.calibrate(obs, "p9", centroid_correction=False))
-    if compiled:
-        import os
-        os.environ["KBREF_ENGINE"] = "c"
-        run_cal("kbref p9 (Steps 1-4, C engine)", lambda: calibration.calibrate(obs, "p9", centroid_correction=False))
-        os.environ.pop("KBREF_ENGINE")
+                     "points_per_second": obs.n_points / t, "rms_px": out["rms"]})
+        print(f"  {'calibrate':<20} {impl:<38} {t:8.3f} s   RMS {out['rms']:.6f} px", flush=True)
+    cal_engines = [(L, e) for L, e, k in engines if k == "1"]        # a calibration's calls are small: one thread
+    for L, e in cal_engines:
+        os.environ["KBREF_ENGINE"] = e
+        run_cal(f"kbref p9 ({L})", lambda: calibration.calibrate(obs, "p9", centroid_correction=False))
+        run_cal(f"kbref p23 ({L})", lambda: calibration.calibrate(obs, "p23", centroid_correction=False))
+    os.environ.pop("KBREF_ENGINE")
     run_cal("cv2.fisheye.calibrate (KB4)", lambda: OpenCVFisheyePython.calibrate(obs))
-    run_cal("mrcal.optimize (OPENCV8, kbref poses)", lambda: Mrcal.calibrate(obs, "LENSMODEL_OPENCV8", intr8, poses))
+    run_cal(f"mrcal.optimize ({lens.replace('LENSMODEL_', '')[:28]})",
+            lambda: Mrcal.calibrate(obs, lens, intr, seed.pose_pairs, regularization=True))
 
     rate = {(r["operation"], r["implementation"]): r["points_per_second"] for r in rows}
-    ratios = [
-        ("kbref p9 forward / cv2.fisheye.projectPoints", rate["forward", "kbref p9"] / rate["forward", "cv2.fisheye.projectPoints (KB4)"], "> 1"),
-        ("kbref p23 forward / mrcal.project", rate["forward", "kbref p23"] / rate["forward", "mrcal.project (OPENCV4)"], ">= 1/3"),
-        ("kbref p23 Taylor backward / mrcal.unproject", rate["backward", "kbref p23 Taylor (Eq. 16)"] / rate["backward", "mrcal.unproject (OPENCV4)"], "> 1"),
-        ("kbref p9 backward / cv2.fisheye.undistortPoints", rate["backward", "kbref p9 (exact: no asymmetric part)"] / rate["backward", "cv2.fisheye.undistortPoints (KB4)"], "(info)"),
-        ("kbref p9 calibrate / cv2.fisheye.calibrate", rate["calibrate", "kbref p9 (Steps 1-4)"] / rate["calibrate", "cv2.fisheye.calibrate (KB4)"], "(info)"),
-        ("kbref p9 calibrate / mrcal.optimize OPENCV8", rate["calibrate", "kbref p9 (Steps 1-4)"] / rate["calibrate", "mrcal.optimize (OPENCV8, kbref poses)"], "(info)"),
-    ]
-    if compiled:
+    splined = [k for k in rate if k[1].startswith("mrcal.optimize")][0]
+    ratios = []
+    for L, e, k in engines:
+        Lc = L if k == "1" else next(c for c, _ in cal_engines if c.startswith("C engine"))
         ratios += [
-            ("C engine p23 forward / mrcal.project", rate["forward", "kbref p23 (C engine)"] / rate["forward", "mrcal.project (OPENCV4)"], ">= 1"),
-            ("C engine p9 forward / cv2.fisheye.projectPoints", rate["forward", "kbref p9 (C engine)"] / rate["forward", "cv2.fisheye.projectPoints (KB4)"], ">= 2"),
-            ("C engine p9 backward / cv2.fisheye.undistortPoints", rate["backward", "kbref p9 (C engine)"] / rate["backward", "cv2.fisheye.undistortPoints (KB4)"], ">= 1"),
-            ("C engine p23 Taylor backward / cv2.fisheye.undistortPoints", rate["backward", "kbref p23 Taylor (C engine)"] / rate["backward", "cv2.fisheye.undistortPoints (KB4)"], ">= 1"),
-            ("C engine p23 exact backward / mrcal.unproject", rate["backward", "kbref p23 exact (C engine)"] / rate["backward", "mrcal.unproject (OPENCV4)"], ">= 2"),
-            ("C engine p9 calibrate / cv2.fisheye.calibrate", rate["calibrate", "kbref p9 (Steps 1-4, C engine)"] / rate["calibrate", "cv2.fisheye.calibrate (KB4)"], ">= 1"),
+            (f"{L}: p23 forward / mrcal.project", rate["forward", f"kbref p23 ({L})"] / rate["forward", "mrcal.project (OPENCV4)"], ">= 1"),
+            (f"{L}: p9 forward / cv2.fisheye.projectPoints", rate["forward", f"kbref p9 ({L})"] / rate["forward", "cv2.fisheye.projectPoints (KB4)"], ">= 2"),
+            (f"{L}: p9 backward / cv2.fisheye.undistortPoints", rate["backward", f"kbref p9 ({L})"] / rate["backward", "cv2.fisheye.undistortPoints (KB4)"], ">= 1"),
+            (f"{L}: p23 Taylor backward / cv2.fisheye.undistortPoints", rate["backward", f"kbref p23 Taylor ({L})"] / rate["backward", "cv2.fisheye.undistortPoints (KB4)"], ">= 1"),
+            (f"{L}: p23 exact backward / mrcal.unproject", rate["backward", f"kbref p23 exact ({L})"] / rate["backward", "mrcal.unproject (OPENCV4)"], ">= 2"),
         ]
+        if k == "1":
+            ratios += [
+                (f"{L}: p9 calibrate / cv2.fisheye.calibrate", rate["calibrate", f"kbref p9 ({Lc})"] / rate["calibrate", "cv2.fisheye.calibrate (KB4)"], ">= 1"),
+                (f"{L}: p23 calibrate / mrcal splined", rate["calibrate", f"kbref p23 ({Lc})"] / rate[splined], ">= 1"),
+            ]
     print("\nratios (speed of kbref / speed of peer; aim in the last column)")
     for name, r, aim in ratios:
         print(f"  {name:<50} {r:6.2f}   aim {aim}")
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]) + ["rms_px"])
     w.writeheader()
     w.writerows(rows)
     buf.write(f"# machine: {platform.machine()} {platform.processor()} | numpy {np.__version__} | "

@@ -170,7 +170,7 @@ def mrcal_heldout(test: Observations, lensmodel, intrinsics, seed9: Calibration)
     from ..peers.mrcal_models import Mrcal
     p = seed9.camera
     tm = seed9.theta_max or np.pi / 2
-    poses = [initialization.initial_pose(v, p, tm) for v in test.views]
+    poses = initialization.initial_poses(test.views, p, tm)
     return Mrcal.calibrate(test, lensmodel, intrinsics, poses, fix_intrinsics=True).rms_px
 
 

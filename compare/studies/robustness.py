@@ -116,7 +116,7 @@ def _mrcal(o, pp):
     f = o.nominal.focal_length_px
     c = pp or forward.image_centre(o.image_size)
     p0, tmax = initialization.initial_internal(o)
-    poses = [initialization.initial_pose(v, p0, tmax) for v in o.views]
+    poses = initialization.initial_poses(o.views, p0, tmax)
     intr = np.zeros(12)
     intr[:4] = [f, f, c[0], c[1]]
     r = Mrcal.calibrate(o, "LENSMODEL_OPENCV8", intr, poses)

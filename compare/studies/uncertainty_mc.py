@@ -111,11 +111,11 @@ def _case(args):
 
 
 def write(results, log=print, quick=False) -> dict:
-    import multiprocessing
     n = N_DRAWS_QUICK if quick else N_DRAWS
     jobs = [(cam, model, n, k) for k, (cam, model) in enumerate((c, m) for c in cameras() for m in MODELS)]
     log(f"  {len(jobs)} cases × {n} calibrations from resampled noise (σ = {SIGMA_PX} px), 2 processes")
-    with multiprocessing.get_context("fork").Pool(processes=max(1, min(2, multiprocessing.cpu_count()))) as pool:
+    from ..common.experiments import process_pool
+    with process_pool() as pool:
         done = pool.map(_case, jobs)
     rows = {f: [] for f in uncertainty.FRAMES}
     prows, summary, cases = [], [], {}

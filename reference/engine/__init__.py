@@ -7,9 +7,11 @@ the system's gcc, as it builds the OpenCV harness; ``available()`` says whether 
 Python, before the C loop); tests/test_engine.py holds the two engines to 1e-12 px and 1e-14 rad
 on every conformance file and to 1e-12 (relative) on every Jacobian entry.
 
-``engine="numpy"`` (or the environment variable ``KBREF_ENGINE=numpy``) keeps the reference
-path; which one the rest of kbref uses is ``default()``: the reference, unless
-``KBREF_ENGINE=c`` — the compiled engine is checked here but not yet the default (issue #19).
+Which engine the rest of kbref uses is ``choose(engine)``: the compiled one whenever it is built,
+the numpy reference when it is not, or when asked for by ``engine="numpy"`` (every public function
+that projects takes that argument), ``--engine numpy`` on the command line, or the environment
+variable ``KBREF_ENGINE=numpy``. ``predict`` is Step 4's predictions with their Jacobian blocks
+(``reference.prediction.predict``: Eqs. 17–19, the centroid correction included).
 """
 from __future__ import annotations
 
@@ -41,6 +43,11 @@ def _load():
         lib.kb_theta_of_r.restype = None
         lib.kb_backproject.argtypes = [_D, ctypes.c_double, _D, ctypes.c_long, ctypes.c_int, _D, _D, _L]
         lib.kb_backproject.restype = ctypes.c_int
+        lib.kb_predict.argtypes = [_D, ctypes.c_long, _L, _D, _D, ctypes.c_long, _D, _D, _D, _D, _L]
+        lib.kb_predict.restype = ctypes.c_int
+        lib.kb_normal.argtypes = [_D, ctypes.c_long, _L, _D, _D, ctypes.c_long, _D, _D, ctypes.c_long, _L,
+                                  _D, _D, _D, _D, _D, _D, _L]
+        lib.kb_normal.restype = ctypes.c_int
         _lib = lib
     return _lib
 
@@ -49,18 +56,82 @@ def available() -> bool:
     return LIBRARY.exists()
 
 
+ENGINES = ("c", "numpy")
+
+
 def default() -> str:
-    """The engine kbref uses: "numpy" (the reference) unless KBREF_ENGINE=c and the engine is built."""
-    return "c" if os.environ.get("KBREF_ENGINE") == "c" and available() else "numpy"
+    """The engine kbref uses when none is asked for: "c" when built, unless KBREF_ENGINE=numpy."""
+    env = os.environ.get("KBREF_ENGINE", "")
+    if env not in ("",) + ENGINES:
+        raise InputError(f"KBREF_ENGINE={env!r}: expected one of {', '.join(ENGINES)}")
+    if env == "c" and not available():
+        raise InputError(f"KBREF_ENGINE=c: the compiled engine is not built ({LIBRARY}); `make setup` builds it")
+    return "numpy" if env == "numpy" or not available() else "c"
 
 
-def _ptr(a):
-    return a.ctypes.data_as(_D) if a is not None else None
+def choose(engine: str | None = None) -> str:
+    """``engine`` ("c", "numpy") checked, or ``default()`` when it is None."""
+    if engine is None:
+        return default()
+    if engine not in ENGINES:
+        raise InputError(f"engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
+    if engine == "c" and not available():
+        raise InputError(f"engine 'c': the compiled engine is not built ({LIBRARY}); `make setup` builds it")
+    return engine
+
+
+def _ptr(a, row: int = 0):
+    """A pointer to row ``row`` of the C-contiguous array a (None for None)."""
+    if a is None:
+        return None
+    return ctypes.cast(a.ctypes.data + row * (a.strides[0] if a.ndim else 0), _D)
+
+
+#: Calls on at least this many points are split over ``threads()`` threads (ctypes releases the GIL
+#: while kb.c runs; each thread runs the same single-threaded C on its share). NOT IN PAPER.
+PARALLEL_MIN = 65_536
+_pool = None
+
+
+def _forget_pool():
+    global _pool
+    _pool = None                  # a forked child has none of its parent's threads: make its own
+
+
+os.register_at_fork(after_in_child=_forget_pool)
+
+
+def threads() -> int:
+    """How many threads a large call uses: KBREF_THREADS (≥ 1), else the machine's cores, at most 8."""
+    env = os.environ.get("KBREF_THREADS", "")
+    if env:
+        if not env.isdigit() or int(env) < 1:
+            raise InputError(f"KBREF_THREADS={env!r}: expected a whole number ≥ 1")
+        return int(env)
+    return max(1, min(8, os.cpu_count() or 1))
+
+
+def _split(n: int, call) -> tuple[int, int]:
+    """Run call(start, count) → (status, bad) over [0, n), in threads() parts when n ≥ PARALLEL_MIN;
+    → the first failing part's (status, bad), bad counted from 0, or (0, -1)."""
+    k = threads() if n >= PARALLEL_MIN else 1
+    if k == 1:
+        return call(0, n)
+    global _pool
+    from concurrent.futures import ThreadPoolExecutor
+    if _pool is None or _pool._max_workers != k:
+        _pool = ThreadPoolExecutor(max_workers=k, thread_name_prefix="kbref-engine")
+    edges = np.linspace(0, n, k + 1).astype(int)
+    results = list(_pool.map(lambda a: call(int(edges[a]), int(edges[a + 1] - edges[a])), range(k)))
+    for a, (status, bad) in enumerate(results):
+        if status:
+            return status, int(edges[a]) + bad
+    return 0, -1
 
 
 def _vec(p) -> np.ndarray:
-    v = p.vector if isinstance(p, P.Params) else np.asarray(p, float)
-    return np.ascontiguousarray(v, dtype=np.float64)
+    """The 23-vector of p (Params, or anything ``forward.as_params`` accepts, with its checks)."""
+    return np.ascontiguousarray(forward.as_params(p).vector, dtype=np.float64)
 
 
 def project(X, p, theta_max: float | None = None, jacobians: bool = False):
@@ -76,8 +147,11 @@ def project(X, p, theta_max: float | None = None, jacobians: bool = False):
     m = np.empty((n, 2))
     dX = np.empty((n, 2, 3)) if jacobians else None
     dp = np.empty((n, 2, P.N_PARAMS)) if jacobians else None
-    bad = ctypes.c_long(-1)
-    status = lib.kb_project(_ptr(v), _ptr(Xc), n, _ptr(m), _ptr(dX), _ptr(dp), ctypes.byref(bad))
+
+    def call(a, c):
+        bad = ctypes.c_long(-1)
+        return lib.kb_project(_ptr(v), _ptr(Xc, a), c, _ptr(m, a), _ptr(dX, a), _ptr(dp, a), ctypes.byref(bad)), bad.value
+    status, _ = _split(n, call)
     if status == 1:
         raise DomainError("a point at the camera centre (0, 0, 0) has no direction")
     if theta_max is not None:
@@ -111,12 +185,73 @@ def backproject(m, p, theta_max: float, exact: bool = False):
     mc = np.ascontiguousarray(m.reshape(-1, 2))
     n = len(mc)
     th, ph = np.empty(n), np.empty(n)
-    bad = ctypes.c_long(-1)
-    status = lib.kb_backproject(_ptr(v), float(theta_max), _ptr(mc), n, int(bool(exact)), _ptr(th), _ptr(ph),
-                                ctypes.byref(bad))
-    if status == 2:
-        raise DomainError(f"pixel {mc[bad.value].tolist()} is outside r's range (θmax = {np.degrees(theta_max):.6g}°)")
-    if status == 3:
-        raise DomainError("exact backward model did not converge: the distorted mapping may not be "
-                          "invertible at these pixels (asymmetric terms too large?)")
+
+    def call(a, c):
+        bad = ctypes.c_long(-1)
+        return lib.kb_backproject(_ptr(v), float(theta_max), _ptr(mc, a), c, int(bool(exact)), _ptr(th, a),
+                                  _ptr(ph, a), ctypes.byref(bad)), bad.value
+    status, bad = _split(n, call)
+    if status in (2, 3):
+        # a refusal: the reference says why, in its own words (it raises on the same pixels)
+        from .. import backward
+        backward.backproject(m, p, theta_max, exact, engine="numpy")
+        raise DomainError(f"pixel {mc[bad].tolist()} is outside r's range (θmax = {np.degrees(theta_max):.6g}°)"
+                          if status == 2 else "exact backward model did not converge: the distorted mapping may not "
+                          "be invertible at these pixels (asymmetric terms too large?)")
     return th.reshape(m.shape[:-1]), ph.reshape(m.shape[:-1])
+
+
+def _poses(poses) -> np.ndarray:
+    return np.ascontiguousarray(np.concatenate([np.concatenate([w, t]) for w, t in poses]) if len(poses) else np.zeros(0))
+
+
+def _status(status: int) -> None:
+    if status == 1:
+        raise DomainError("a target point at the camera centre (0, 0, 0) has no direction")
+    if status == 4:
+        raise MemoryError("kb.c: out of memory")
+
+
+def predict(v, poses, Xt, first, K: int = 1, D=None, jacobians: bool = False):
+    """``reference.prediction.predict``'s arithmetic computed by kb.c, for all views at once.
+
+    v (23,); poses [(w, t)] per view; Xt (N·K, 3) the target points (K = 1) or each circle's K
+    boundary samples in turn (K ≥ 2, with D (K, K) the spectral derivative matrix); first
+    (n_views + 1,) where each view's observations start. → m (N, 2) [, dm_dp (N, 2, 23),
+    dm_dpose (N, 2, 6)]."""
+    lib = _load()
+    v = _vec(v)
+    P_ = _poses(poses)
+    Xt = np.ascontiguousarray(Xt, dtype=np.float64)
+    first = np.ascontiguousarray(first, dtype=np.int_)
+    n = int(first[-1])
+    m = np.empty((n, 2))
+    dp = np.empty((n, 2, P.N_PARAMS)) if jacobians else None
+    dpose = np.empty((n, 2, 6)) if jacobians else None
+    Dc = np.ascontiguousarray(D, dtype=np.float64) if K > 1 else None
+    bad = ctypes.c_long(-1)
+    _status(lib.kb_predict(_ptr(v), len(poses), first.ctypes.data_as(_L), _ptr(P_), _ptr(Xt), int(K), _ptr(Dc),
+                           _ptr(m), _ptr(dp), _ptr(dpose), ctypes.byref(bad)))
+    return (m, dp, dpose) if jacobians else m
+
+
+def normal(v, poses, Xt, first, m_meas, free, K: int = 1, D=None):
+    """Step 4's normal-equation blocks (``reference.solver.normal_equations``) computed by kb.c from
+    the same predictions as ``predict``: → r (N, 2) = m̂ − m_meas, U (nf, nf), ga (nf,), V (views,
+    6, 6), W (views, nf, 6), gb (views, 6), over the free parameter indices ``free``."""
+    lib = _load()
+    v = _vec(v)
+    P_ = _poses(poses)
+    Xt = np.ascontiguousarray(Xt, dtype=np.float64)
+    first = np.ascontiguousarray(first, dtype=np.int_)
+    free = np.ascontiguousarray(free, dtype=np.int_)
+    mm = np.ascontiguousarray(m_meas, dtype=np.float64)
+    n, nf, nv = int(first[-1]), len(free), len(poses)
+    r, U, ga = np.empty((n, 2)), np.empty((nf, nf)), np.empty(nf)
+    V, W, gb = np.empty((nv, 6, 6)), np.empty((nv, nf, 6)), np.empty((nv, 6))
+    Dc = np.ascontiguousarray(D, dtype=np.float64) if K > 1 else None
+    bad = ctypes.c_long(-1)
+    _status(lib.kb_normal(_ptr(v), nv, first.ctypes.data_as(_L), _ptr(P_), _ptr(Xt), int(K), _ptr(Dc), _ptr(mm), nf,
+                          free.ctypes.data_as(_L), _ptr(r), _ptr(U), _ptr(ga), _ptr(V), _ptr(W), _ptr(gb),
+                          ctypes.byref(bad)))
+    return r, U, ga, V, W, gb

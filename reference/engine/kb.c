@@ -5,8 +5,14 @@
  */
 #include <math.h>
 #include <stddef.h>
+#include <stdlib.h>
 
 #include "kb.h"
+
+static const double PI = 3.14159265358979323846;
+
+/* max(a, b) without libm's call (fmax is one at -O2): b when a is NaN, as fmax. */
+static double dmax(double a, double b) { return a > b ? a : b; }
 
 enum { K1 = 0, L1 = 5, I1 = 8, M1 = 12, J1 = 15, MU = 19, MV = 20, U0 = 21, V0 = 22 };
 
@@ -40,17 +46,49 @@ static int has_asymmetric(const double *p) {
     return 0;
 }
 
+/* atan2(y, x) for the many-point loops (NOT IN PAPER; speed only: libm's costs about as much as
+ * the rest of a p9 back-projection). z = min(|x|, |y|)/max(|x|, |y|) ∈ [0, 1] goes to its nearest
+ * node z_i = i/16, atan z = atan z_i + atan u with u = (z − z_i)/(1 + z z_i), |u| ≤ 1/31, and atan u
+ * by its series to u¹¹ (the first term left out, u¹³/13, is below 1e-20); atan z_i from libm,
+ * π/2 and π in two parts. Within 2 ulps of libm's (tests/test_engine.py); zeros, infinities and
+ * NaNs go to libm. */
+#define TABLE_MIN_POINTS 1024        /* fewer points: a table (this one, θ(r)'s) costs more than it saves */
+typedef struct { double atan_node[17]; } atan_table;
+static const double PIO2_HI = 1.5707963267948966, PIO2_LO = 6.123233995736766e-17;
+static const double PI_HI = 3.141592653589793, PI_LO = 1.2246467991473532e-16;
+
+static void atan_build(atan_table *A) {
+    for (int i = 0; i <= 16; i++) A->atan_node[i] = atan(i / 16.0);
+}
+
+static double fast_atan2(const atan_table *A, double y, double x) {
+    double ax = fabs(x), ay = fabs(y);
+    if (!A || !(ax > 0 || ay > 0) || !(ax < INFINITY && ay < INFINITY)) return atan2(y, x);
+    /* without branches on the quadrant (they are unpredictable over a field of rays): the two
+     * reflections are a = s (π/2 − a) + (1 − s) a, exact for s ∈ {0, 1} */
+    double s = ay > ax, q = signbit(x) != 0;
+    double z = (ay > ax ? ax : ay) / (ay > ax ? ay : ax);
+    int i = (int)(z * 16 + 0.5);
+    double zi = i / 16.0, u = (z - zi) / (1 + z * zi), u2 = u * u;
+    double a = A->atan_node[i] + (u + u * u2 * (-1.0 / 3 + u2 * (1.0 / 5 + u2 * (-1.0 / 7 + u2 * (1.0 / 9 - u2 / 11)))));
+    a = (s * PIO2_HI + (1 - 2 * s) * a) + s * PIO2_LO;
+    a = (q * PI_HI + (1 - 2 * q) * a) + q * PI_LO;
+    return copysign(a, y);
+}
+
 /* Φ of a camera-frame point (forward.directions): θ = atan2(ρ, Z) and (cos φ, sin φ) = (X, Y)/ρ,
  * φ = 0 on the axis; coordinates beyond 1e150 or below 1e-150 are scaled first (θ, φ do not
  * depend on the distance), so that ρ = √(X² + Y²) neither overflows nor underflows. */
-static int directions(const double *X, double *theta, double *c, double *s, double *rho, double *Z) {
+static int directions(const double *X, double *theta, double *c, double *s, double *rho, double *Z,
+                      const atan_table *AT) {
     double x = X[0], y = X[1], z = X[2];
-    double big = fmax(fabs(x), fmax(fabs(y), fabs(z)));
+    double big = dmax(fabs(x), dmax(fabs(y), fabs(z)));
     if (big > 1e150 || (big < 1e-150 && big > 0)) { x /= big; y /= big; z /= big; }
     *rho = sqrt(x * x + y * y);
     if (*rho == 0 && z == 0) return KB_NO_DIRECTION;
-    *theta = atan2(*rho, z);
-    if (*rho > 0) { *c = x / *rho; *s = y / *rho; } else { *c = 1.0; *s = 0.0; }
+    *theta = fast_atan2(AT, *rho, z);
+    double inv_rho = 1 / *rho;
+    if (*rho > 0) { *c = x * inv_rho; *s = y * inv_rho; } else { *c = 1.0; *s = 0.0; }
     *Z = z;
     return KB_OK;
 }
@@ -76,9 +114,14 @@ static void shift(const double *p, double t, double c, double s, double S[2], do
 int kb_project(const double *p, const double *X, long n, double *m, double *dm_dX, double *dm_dp, long *bad) {
     const double *k = p + K1;
     int asym = has_asymmetric(p);
+    atan_table atable, *AT = NULL;
+    if (n >= TABLE_MIN_POINTS) {
+        atan_build(&atable);
+        AT = &atable;
+    }
     for (long q = 0; q < n; q++) {
         double t, c, s, rho, Z;
-        if (directions(X + 3 * q, &t, &c, &s, &rho, &Z) != KB_OK) {
+        if (directions(X + 3 * q, &t, &c, &s, &rho, &Z, AT) != KB_OK) {
             if (bad) *bad = q;
             return KB_NO_DIRECTION;
         }
@@ -157,38 +200,162 @@ static double theta_of_r_from(const double *k, double theta_max, double rmax, do
         if (f == 0) tn = t;
         double step = fabs(tn - t);
         t = tn;
-        if (step <= 1e-15 * fmax(1.0, t)) break;
+        if (step <= 1e-15 * dmax(1.0, t)) break;
     }
     return t;
 }
 
-static double theta_of_r1(const double *k, double theta_max, double r) {
-    return theta_of_r_from(k, theta_max, r_of_theta(k, theta_max), r, r / k[0]);
+/* θ(r) for many radii with one r(θ) (NOT IN PAPER; speed only). A table holds θ at TABLE_N + 1
+ * equally spaced radii on [0, r(θmax)] and dθ/dr = 1/r'(θ) there; cubic Hermite interpolation
+ * between them starts each radius within about 1e-10 rad of its root (the lenses of the
+ * conformance files), and one Newton step from there leaves an error of at most C δ², δ the
+ * step and C ≥ |r''| / 2r' on the table (Newton's error bound, with a factor 2 for the gaps
+ * between the nodes). When C δ² is below THETA_ACCEPT the step's result is the root to the
+ * last bit the reference's stopping rule gives (tests/test_engine.py: 1e-14 rad); otherwise —
+ * and wherever r'(θ) → 0 makes C infinite (θmax at r's turning point) — theta_of_r_from iterates
+ * on from there, as without a table. */
+#define TABLE_N 128
+#define THETA_ACCEPT 1e-17
+typedef struct { double inv_h, C, theta[TABLE_N + 1], slope[TABLE_N + 1]; } theta_table;
+
+static void table_build(const double *k, double theta_max, double rmax, theta_table *T) {
+    double h = rmax / TABLE_N, t = 0, d1_min = INFINITY, d2_max = 0;
+    T->inv_h = 1 / h;
+    for (int i = 0; i <= TABLE_N; i++) {
+        t = theta_of_r_from(k, theta_max, rmax, i * h, t);
+        double d = dr_dtheta(k, t), t2 = t * t;
+        double d2 = t * (6 * k[1] + t2 * (20 * k[2] + t2 * (42 * k[3] + t2 * 72 * k[4])));
+        T->theta[i] = t;
+        T->slope[i] = d > 0 ? h / d : NAN;          /* dθ/dr in units of the node spacing */
+        d1_min = fmin(d1_min, d);
+        d2_max = fmax(d2_max, fabs(d2));
+    }
+    T->C = d1_min > 0 ? 2 * d2_max / (2 * d1_min) : INFINITY;
 }
 
+static double table_start(const theta_table *T, const double *k, double r) {
+    if (!T) return r / k[0];
+    double x = r * T->inv_h;
+    int i = x < 0 ? 0 : (x >= TABLE_N ? TABLE_N - 1 : (int)x);
+    double s = x - i, s1 = 1 - s;
+    double t = (1 + 2 * s) * s1 * s1 * T->theta[i] + s * s1 * s1 * T->slope[i]
+             + s * s * (3 - 2 * s) * T->theta[i + 1] - s * s * s1 * T->slope[i + 1];
+    return isfinite(t) ? t : r / k[0];
+}
+
+/* θ(r): with a table, its start and one Newton step when that step is provably final (above);
+ * else theta_of_r_from from the best start there is. */
+static double theta_of_r_with(const theta_table *T, const double *k, double theta_max, double rmax, double r) {
+    if (!T) return theta_of_r_from(k, theta_max, rmax, r, r / k[0]);
+    double rc = r < 0 ? 0 : (r > rmax ? rmax : r);
+    double t = table_start(T, k, rc), t2 = t * t;
+    double f = t * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * (k[3] + t2 * k[4])))) - rc;
+    double d = k[0] + t2 * (3 * k[1] + t2 * (5 * k[2] + t2 * (7 * k[3] + t2 * 9 * k[4])));
+    double step = f / d, tn = t - step;
+    if (d > 0 && tn >= 0 && tn <= theta_max && T->C * step * step <= THETA_ACCEPT) return tn;
+    return theta_of_r_from(k, theta_max, rmax, r, t);
+}
+
+
+
 void kb_theta_of_r(const double *k, double theta_max, const double *r, long n, double *theta) {
-    for (long q = 0; q < n; q++) theta[q] = theta_of_r1(k, theta_max, r[q]);
+    double rmax = r_of_theta(k, theta_max);
+    theta_table table, *T = NULL;
+    if (n >= TABLE_MIN_POINTS) {
+        table_build(k, theta_max, rmax, &table);
+        T = &table;
+    }
+    for (long q = 0; q < n; q++) theta[q] = theta_of_r_with(T, k, theta_max, rmax, r[q]);
 }
 
 /* One Newton step for G(x) = x + S(F⁻¹(x)) − x_d (backward._newton_step): the matrix
  * I + (∂S/∂Φ)(∂F/∂Φ)⁻¹ of Eq. (15), in the quotient form finite on the axis. */
-static double newton_step(const double *p, double theta_max, double rmax, double x[2], const double xd[2], double *t) {
-    double r = sqrt(x[0] * x[0] + x[1] * x[1]);
-    double c = r > 0 ? x[0] / r : 1.0, s = r > 0 ? x[1] / r : 0.0;
-    *t = theta_of_r_from(p + K1, theta_max, rmax, r, *t);
+static inline double newton_step_at(const double *p, double x[2], const double xd[2], double r, double t) {
+    double inv_r = 1 / r;
+    double c = r > 0 ? x[0] * inv_r : 1.0, s = r > 0 ? x[1] * inv_r : 0.0;
     double S[2], dS_dt[2], dS_dp_t[2];
-    shift(p, *t, c, s, S, dS_dt, dS_dp_t);
+    shift(p, t, c, s, S, dS_dt, dS_dp_t);
     double G[2] = {x[0] + S[0] - xd[0], x[1] + S[1] - xd[1]};
-    double d1 = dr_dtheta(p + K1, *t), rt = r_over_theta(p + K1, *t);
+    double inv_d1 = 1 / dr_dtheta(p + K1, t), inv_rt = 1 / r_over_theta(p + K1, t);
     double ur[2] = {c, s}, uphi[2] = {-s, c}, A[2][2];
     for (int a = 0; a < 2; a++)
         for (int b = 0; b < 2; b++)
-            A[a][b] = (a == b) + dS_dt[a] * ur[b] / d1 + dS_dp_t[a] * uphi[b] / rt;
-    double det = A[0][0] * A[1][1] - A[0][1] * A[1][0];
-    double st[2] = {(A[1][1] * G[0] - A[0][1] * G[1]) / det, (A[0][0] * G[1] - A[1][0] * G[0]) / det};
+            A[a][b] = (a == b) + dS_dt[a] * inv_d1 * ur[b] + dS_dp_t[a] * inv_rt * uphi[b];
+    double inv_det = 1 / (A[0][0] * A[1][1] - A[0][1] * A[1][0]);
+    double st[2] = {(A[1][1] * G[0] - A[0][1] * G[1]) * inv_det, (A[0][0] * G[1] - A[1][0] * G[0]) * inv_det};
     x[0] -= st[0];
     x[1] -= st[1];
     return sqrt(st[0] * st[0] + st[1] * st[1]);
+}
+
+/* The step at x, θ = θ(|x|) found first (from the table, or warm from *t). */
+static double newton_step(const double *p, double theta_max, double rmax, double x[2], const double xd[2], double *t,
+                          const theta_table *T) {
+    double r = sqrt(x[0] * x[0] + x[1] * x[1]);
+    *t = T ? theta_of_r_with(T, p + K1, theta_max, rmax, r) : theta_of_r_from(p + K1, theta_max, rmax, r, *t);
+    return newton_step_at(p, x, xd, r, *t);
+}
+
+/* θ(r) for a block of radii (theta_of_r_with, stage by stage): the table's start and one Newton
+ * step for all, without branches, so that the processor overlaps the points; then the points whose
+ * step was not provably final iterate on one by one. */
+#define BLOCK 64
+static void theta_block(const theta_table *T, const double *k, double theta_max, double rmax, const double *r,
+                        long nb, double *theta) {
+    long retry[BLOCK], nr = 0;
+    for (long i = 0; i < nb; i++) {
+        double rc = r[i] > 0 ? (r[i] < rmax ? r[i] : rmax) : 0;
+        double x = rc * T->inv_h;
+        int j = (int)x;
+        j = j < TABLE_N - 1 ? j : TABLE_N - 1;
+        double s = x - j, s1 = 1 - s;
+        double t = (1 + 2 * s) * s1 * s1 * T->theta[j] + s * s1 * s1 * T->slope[j]
+                 + s * s * (3 - 2 * s) * T->theta[j + 1] - s * s * s1 * T->slope[j + 1];
+        double t2 = t * t;
+        double f = t * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * (k[3] + t2 * k[4])))) - rc;
+        double d = k[0] + t2 * (3 * k[1] + t2 * (5 * k[2] + t2 * (7 * k[3] + t2 * 9 * k[4])));
+        double step = f / d, tn = t - step;
+        theta[i] = tn;
+        retry[nr] = i;
+        nr += !(d > 0 && tn >= 0 && tn <= theta_max && T->C * step * step <= THETA_ACCEPT);
+    }
+    for (long a = 0; a < nr; a++) {
+        long i = retry[a];
+        theta[i] = theta_of_r_from(k, theta_max, rmax, r[i], table_start(T, k, r[i]));
+    }
+}
+
+/* kb_backproject for many pixels and the paper's inverse (Eq. 16, or none for p6/p9): the same
+ * arithmetic as the loop below it, in blocks of BLOCK pixels, one stage after the other. */
+static int backproject_blocks(const double *p, double theta_max, double rmax, const theta_table *T,
+                              const atan_table *AT, const double *m, long n, double *theta, double *phi, long *bad) {
+    const double *k = p + K1;
+    int asym = has_asymmetric(p);
+    double inv_mu = 1 / p[MU], inv_mv = 1 / p[MV], limit = rmax * (1 + 1e-12) + 1e-300;
+    double xd[BLOCK][2], x[BLOCK][2], r[BLOCK], t[BLOCK];
+    for (long q0 = 0; q0 < n; q0 += BLOCK) {
+        long nb = n - q0 < BLOCK ? n - q0 : BLOCK;
+        for (long i = 0; i < nb; i++) {                                        /* A⁻¹ */
+            x[i][0] = xd[i][0] = (m[2 * (q0 + i)] - p[U0]) * inv_mu;
+            x[i][1] = xd[i][1] = (m[2 * (q0 + i) + 1] - p[V0]) * inv_mv;
+            r[i] = sqrt(xd[i][0] * xd[i][0] + xd[i][1] * xd[i][1]);
+        }
+        if (asym) {                                                            /* D⁻¹ by Eq. (16) */
+            theta_block(T, k, theta_max, rmax, r, nb, t);
+            for (long i = 0; i < nb; i++) {
+                newton_step_at(p, x[i], xd[i], r[i], t[i]);
+                r[i] = sqrt(x[i][0] * x[i][0] + x[i][1] * x[i][1]);
+            }
+        }
+        for (long i = 0; i < nb; i++)
+            if (!(r[i] <= limit)) {
+                if (bad) *bad = q0 + i;
+                return KB_OUTSIDE_FIELD;
+            }
+        theta_block(T, k, theta_max, rmax, r, nb, theta + q0);               /* F⁻¹ */
+        for (long i = 0; i < nb; i++) phi[q0 + i] = fast_atan2(AT, x[i][1], x[i][0]);
+    }
+    return KB_OK;
 }
 
 /* backward.backproject: F⁻¹ ∘ D⁻¹ ∘ A⁻¹ (Eq. 13), D⁻¹ by Eq. (16) or to machine precision. */
@@ -197,19 +364,30 @@ int kb_backproject(const double *p, double theta_max, const double *m, long n, i
     const double *k = p + K1;
     double rmax = r_of_theta(k, theta_max);
     int asym = has_asymmetric(p);
+    theta_table table, *T = NULL;
+    atan_table atable, *AT = NULL;
+    if (n >= TABLE_MIN_POINTS) {
+        table_build(k, theta_max, rmax, &table);
+        atan_build(&atable);
+        T = &table;
+        AT = &atable;
+    }
+    if (T && !(asym && exact)) return backproject_blocks(p, theta_max, rmax, T, AT, m, n, theta, phi, bad);
+    double inv_mu = 1 / p[MU], inv_mv = 1 / p[MV];
     for (long q = 0; q < n; q++) {
-        double xd[2] = {(m[2 * q] - p[U0]) / p[MU], (m[2 * q + 1] - p[V0]) / p[MV]};
+        double xd[2] = {(m[2 * q] - p[U0]) * inv_mu, (m[2 * q + 1] - p[V0]) * inv_mv};
         double x[2] = {xd[0], xd[1]};
         double t = sqrt(xd[0] * xd[0] + xd[1] * xd[1]) / k[0];      /* θ's start, warm from step to step */
         if (asym) {
             if (!exact) {
-                newton_step(p, theta_max, rmax, x, xd, &t);
+                newton_step(p, theta_max, rmax, x, xd, &t, T);
             } else {
-                double scale = fmax(sqrt(xd[0] * xd[0] + xd[1] * xd[1]), 1e-300);
+                double scale = dmax(sqrt(xd[0] * xd[0] + xd[1] * xd[1]), 1e-300);
                 int done = 0;
+                /* the first step from the table's start, the later ones warm from the step before */
                 for (int it = 0; it < 50; it++) {
-                    if (newton_step(p, theta_max, rmax, x, xd, &t) <= 1e-15 * fmax(scale, 1.0)) {
-                        newton_step(p, theta_max, rmax, x, xd, &t);    /* one more removes the last rounding */
+                    if (newton_step(p, theta_max, rmax, x, xd, &t, it == 0 ? T : NULL) <= 1e-15 * dmax(scale, 1.0)) {
+                        newton_step(p, theta_max, rmax, x, xd, &t, NULL);    /* one more removes the last rounding */
                         done = 1;
                         break;
                     }
@@ -225,8 +403,221 @@ int kb_backproject(const double *p, double theta_max, const double *m, long n, i
             if (bad) *bad = q;
             return KB_OUTSIDE_FIELD;
         }
-        theta[q] = theta_of_r_from(k, theta_max, rmax, r, t);
-        phi[q] = atan2(x[1], x[0]);
+        theta[q] = asym && exact ? theta_of_r_from(k, theta_max, rmax, r, t) : theta_of_r_with(T, k, theta_max, rmax, r);
+        phi[q] = fast_atan2(AT, x[1], x[0]);
     }
     return KB_OK;
+}
+
+/* ---------------------------------------------------------------------------------------------
+ * Step 4's predictions m̂_j^i and their Jacobian blocks (prediction.predict): Eq. (17), then
+ * Eqs. (7), (10)–(12), and for circles the centroid of Eq. (19) in its Green form.
+ * ------------------------------------------------------------------------------------------- */
+
+/* R = exp([w]×) by Rodrigues (geometry.rotation_matrix) and M(w) with ∂(R X)/∂w = −R [X]× M(w)
+ * (prediction.drotation_factor): M = (w wᵀ + (Rᵀ − I)[w]×)/|w|², the identity at w = 0. */
+static void rotation(const double w[3], double R[3][3], double M[3][3]) {
+    double a2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2], a = sqrt(a2);
+    double K[3][3] = {{0, -w[2], w[1]}, {w[2], 0, -w[0]}, {-w[1], w[0], 0}}, KK[3][3];
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            KK[i][j] = K[i][0] * K[0][j] + K[i][1] * K[1][j] + K[i][2] * K[2][j];
+    double c1 = a < 1e-12 ? 1.0 : sin(a) / a, c2 = a < 1e-12 ? 0.5 : (1 - cos(a)) / a2;
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            R[i][j] = (i == j) + c1 * K[i][j] + c2 * KK[i][j];
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) {
+            if (a2 < 1e-20) { M[i][j] = (i == j); continue; }
+            double s = 0;
+            for (int l = 0; l < 3; l++) s += (R[l][i] - (i == l)) * K[l][j];
+            M[i][j] = (w[i] * w[j] + s) / a2;
+        }
+}
+
+/* One point of one view: X_c = R X + t (Eq. 17), m = P_c(X_c), ∂m/∂p (2 × 23) and ∂m/∂(w, t)
+ * (2 × 6) by ∂X_c/∂w = −[R X]× (R M) and ∂X_c/∂t = I. */
+static int predict_point(const double *p, double R[3][3], double RM[3][3], const double t[3], const double *X,
+                         double m[2], double *dm_dp, double dm_dpose[12]) {
+    double Xr[3], Xc[3], dX[6];
+    for (int a = 0; a < 3; a++) {
+        Xr[a] = R[a][0] * X[0] + R[a][1] * X[1] + R[a][2] * X[2];
+        Xc[a] = Xr[a] + t[a];
+    }
+    int st = kb_project(p, Xc, 1, m, dm_dpose ? dX : NULL, dm_dp, NULL);
+    if (st != KB_OK || !dm_dpose) return st;
+    for (int c = 0; c < 3; c++) {
+        /* column c of ∂X_c/∂w: −(R X) × (R M)_c */
+        double g[3] = {RM[0][c], RM[1][c], RM[2][c]};
+        double col[3] = {-(Xr[1] * g[2] - Xr[2] * g[1]), -(Xr[2] * g[0] - Xr[0] * g[2]), -(Xr[0] * g[1] - Xr[1] * g[0])};
+        for (int a = 0; a < 2; a++)
+            dm_dpose[6 * a + c] = dX[3 * a] * col[0] + dX[3 * a + 1] * col[1] + dX[3 * a + 2] * col[2];
+    }
+    for (int a = 0; a < 2; a++)
+        for (int b = 0; b < 3; b++) dm_dpose[6 * a + 3 + b] = dX[3 * a + b];
+    return KB_OK;
+}
+
+/* The area centroid of one projected circle from its K boundary samples mb (K × 2), by Green's
+ * theorem with the spectral derivative D (K × K) — centroid.green_centroid, the form of Eq. (19)
+ * that Step 4 uses: A = Δα Σ u (D v), ū = Δα Σ u² (D v) / 2A, v̄ = −Δα Σ v² (D u) / 2A, Δα = 2π/K.
+ * With dbp (K × 2 × 23) and dbx (K × 2 × 6), the samples' Jacobians, also the centroid's
+ * (chain rule through ∂(ū, v̄)/∂(u_k, v_k)). */
+static void green_centroid(long K, const double *D, double *mb, const double *dbp, const double *dbx,
+                          double *work, double c[2], double *dc_dp, double *dc_dpose) {
+    double da = 2 * PI / K, A = 0, Nu = 0, Nv = 0, m0[2] = {0, 0};
+    double *Du = work, *Dv = Du + K, *Du2 = Du + 2 * K, *Dv2 = Du + 3 * K;
+    /* about the samples' mean m0, as the reference (the cancellation it removes is written there) */
+    for (long k = 0; k < K; k++) { m0[0] += mb[2 * k]; m0[1] += mb[2 * k + 1]; }
+    m0[0] /= K; m0[1] /= K;
+    for (long k = 0; k < K; k++) { mb[2 * k] -= m0[0]; mb[2 * k + 1] -= m0[1]; }
+    for (long k = 0; k < K; k++) {
+        double su = 0, sv = 0, su2 = 0, sv2 = 0;
+        for (long l = 0; l < K; l++) {
+            double d = D[K * k + l], u = mb[2 * l], v = mb[2 * l + 1];
+            su += d * u; sv += d * v; su2 += d * u * u; sv2 += d * v * v;
+        }
+        Du[k] = su; Dv[k] = sv; Du2[k] = su2; Dv2[k] = sv2;
+    }
+    for (long k = 0; k < K; k++) {
+        double u = mb[2 * k], v = mb[2 * k + 1];
+        A += da * u * Dv[k];
+        Nu += da * u * u * Dv[k];
+        Nv -= da * v * v * Du[k];
+    }
+    c[0] = Nu / (2 * A);
+    c[1] = Nv / (2 * A);
+    if (dc_dp) {
+        for (int i = 0; i < 2 * KB_N_PARAMS; i++) dc_dp[i] = 0;
+        for (int i = 0; i < 12; i++) dc_dpose[i] = 0;
+        for (long k = 0; k < K; k++) {
+            double u = mb[2 * k], v = mb[2 * k + 1];
+            double dA[2] = {da * Dv[k], -da * Du[k]};
+            double dN[2][2] = {{2 * da * u * Dv[k], -da * Du2[k]}, {da * Dv2[k], -2 * da * v * Du[k]}};
+            for (int a = 0; a < 2; a++)
+                for (int b = 0; b < 2; b++) {
+                    double g = (dN[a][b] - 2 * c[a] * dA[b]) / (2 * A);        /* ∂c_a/∂(u, v)_b of sample k */
+                    const double *sp = dbp + 2 * KB_N_PARAMS * k + KB_N_PARAMS * b, *sx = dbx + 12 * k + 6 * b;
+                    for (int i = 0; i < KB_N_PARAMS; i++) dc_dp[KB_N_PARAMS * a + i] += g * sp[i];
+                    for (int i = 0; i < 6; i++) dc_dpose[6 * a + i] += g * sx[i];
+                }
+        }
+    }
+    c[0] += m0[0];
+    c[1] += m0[1];
+}
+
+/* Scratch for one circle's K boundary samples: their pixels (2K) and green_centroid's work (4K),
+ * their Jacobians (2K × 23, 2K × 6). */
+typedef struct { long K; double *mb, *dbp, *dbx; } scratch;
+
+static int scratch_alloc(scratch *S, long K, int jac) {
+    S->K = K;
+    S->mb = S->dbp = S->dbx = NULL;
+    if (K <= 1) return KB_OK;
+    S->mb = malloc(sizeof(double) * 6 * K);
+    if (jac) {
+        S->dbp = malloc(sizeof(double) * 2 * KB_N_PARAMS * K);
+        S->dbx = malloc(sizeof(double) * 12 * K);
+    }
+    return S->mb && (!jac || (S->dbp && S->dbx)) ? KB_OK : KB_NO_MEMORY;
+}
+
+static void scratch_free(scratch *S) { free(S->mb); free(S->dbp); free(S->dbx); }
+
+/* R(w) and R M(w) of one view's pose. */
+static void view_rotation(const double *w, double R[3][3], double RM[3][3]) {
+    double M[3][3];
+    rotation(w, R, M);
+    for (int a = 0; a < 3; a++)
+        for (int c = 0; c < 3; c++) RM[a][c] = R[a][0] * M[0][c] + R[a][1] * M[1][c] + R[a][2] * M[2][c];
+}
+
+/* m̂ of observation q (a point, or the centroid of circle q's K samples) [and its Jacobians]. */
+static int predict_one(const double *p, double R[3][3], double RM[3][3], const double *t, const double *Xt, long q,
+                       const double *D, scratch *S, double m[2], double *Jp, double *Jx) {
+    long K = S->K;
+    if (K <= 1) return predict_point(p, R, RM, t, Xt + 3 * q, m, Jp, Jx);
+    int jac = Jp != NULL;
+    for (long k = 0; k < K; k++) {
+        int st = predict_point(p, R, RM, t, Xt + 3 * (q * K + k), S->mb + 2 * k,
+                               jac ? S->dbp + 2 * KB_N_PARAMS * k : NULL, jac ? S->dbx + 12 * k : NULL);
+        if (st != KB_OK) return st;
+    }
+    green_centroid(K, D, S->mb, S->dbp, S->dbx, S->mb + 2 * K, m, Jp, Jx);
+    return KB_OK;
+}
+
+int kb_predict(const double *p, long n_views, const long *first, const double *poses, const double *Xt,
+               long K, const double *D, double *m, double *dm_dp, double *dm_dpose, long *bad) {
+    int jac = dm_dp != NULL;
+    scratch S;
+    int status = scratch_alloc(&S, K, jac);
+    for (long j = 0; j < n_views && status == KB_OK; j++) {
+        double R[3][3], RM[3][3];
+        view_rotation(poses + 6 * j, R, RM);
+        for (long q = first[j]; q < first[j + 1]; q++) {
+            status = predict_one(p, R, RM, poses + 6 * j + 3, Xt, q, D, &S, m + 2 * q,
+                                 jac ? dm_dp + 2 * KB_N_PARAMS * q : NULL, jac ? dm_dpose + 12 * q : NULL);
+            if (status != KB_OK) {
+                if (bad) *bad = q;
+                break;
+            }
+        }
+    }
+    scratch_free(&S);
+    return status;
+}
+
+int kb_normal(const double *p, long n_views, const long *first, const double *poses, const double *Xt, long K,
+              const double *D, const double *m_meas, long n_free, const long *free_idx, double *r, double *U,
+              double *ga, double *V, double *W, double *gb, long *bad) {
+    long nf = n_free;
+    for (long i = 0; i < nf * nf; i++) U[i] = 0;
+    for (long i = 0; i < nf; i++) ga[i] = 0;
+    for (long i = 0; i < 36 * n_views; i++) V[i] = 0;
+    for (long i = 0; i < 6 * nf * n_views; i++) W[i] = 0;
+    for (long i = 0; i < 6 * n_views; i++) gb[i] = 0;
+    scratch S;
+    int status = scratch_alloc(&S, K, 1);
+    double *a = malloc(sizeof(double) * 2 * (nf > 0 ? nf : 1));
+    if (!a) status = KB_NO_MEMORY;
+    for (long j = 0; j < n_views && status == KB_OK; j++) {
+        double R[3][3], RM[3][3], *Vj = V + 36 * j, *Wj = W + 6 * nf * j, *gbj = gb + 6 * j;
+        view_rotation(poses + 6 * j, R, RM);
+        for (long q = first[j]; q < first[j + 1]; q++) {
+            double Jp[2 * KB_N_PARAMS], Jx[12], *e = r + 2 * q;
+            status = predict_one(p, R, RM, poses + 6 * j + 3, Xt, q, D, &S, e, Jp, Jx);
+            if (status != KB_OK) {
+                if (bad) *bad = q;
+                break;
+            }
+            e[0] -= m_meas[2 * q];
+            e[1] -= m_meas[2 * q + 1];
+            /* both rows of the observation at once: U += a0 a0ᵀ + a1 a1ᵀ over the upper triangle, … */
+            double *restrict a0 = a, *restrict a1 = a + nf;
+            const double *x0 = Jx, *x1 = Jx + 6;
+            for (long f = 0; f < nf; f++) {
+                a0[f] = Jp[free_idx[f]];
+                a1[f] = Jp[KB_N_PARAMS + free_idx[f]];
+            }
+            for (long f = 0; f < nf; f++) {
+                double *restrict Uf = U + nf * f, *restrict Wf = Wj + 6 * f, u0 = a0[f], u1 = a1[f];
+                for (long g = f; g < nf; g++) Uf[g] += u0 * a0[g] + u1 * a1[g];
+                for (int b = 0; b < 6; b++) Wf[b] += u0 * x0[b] + u1 * x1[b];
+                ga[f] += u0 * e[0] + u1 * e[1];
+            }
+            for (int b = 0; b < 6; b++) {
+                for (int c = b; c < 6; c++) Vj[6 * b + c] += x0[b] * x0[c] + x1[b] * x1[c];
+                gbj[b] += x0[b] * e[0] + x1[b] * e[1];
+            }
+        }
+        for (int b = 0; b < 6; b++)
+            for (int c = 0; c < b; c++) Vj[6 * b + c] = Vj[6 * c + b];
+    }
+    for (long f = 0; f < nf; f++)
+        for (long g = 0; g < f; g++) U[nf * f + g] = U[nf * g + f];
+    free(a);
+    scratch_free(&S);
+    return status;
 }

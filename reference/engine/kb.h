@@ -28,18 +28,39 @@
 #define KB_NO_DIRECTION 1     /* a point at the camera centre (0, 0, 0) */
 #define KB_OUTSIDE_FIELD 2    /* a pixel whose ideal radius exceeds r(θmax) */
 #define KB_NO_CONVERGENCE 3   /* the exact inverse of D did not converge */
+#define KB_NO_MEMORY 4        /* malloc failed */
 
 /* m = A(D(F(Φ(X)))) for n points; dm_dX, dm_dp may be NULL. Returns KB_OK or the status of the
  * first failing point, whose index goes to *bad (if bad is not NULL). */
 int kb_project(const double *p, const double *X, long n, double *m, double *dm_dX, double *dm_dp, long *bad);
 
 /* θ(r): the root of r(θ) = r in [0, θmax] (bracketed Halley steps, bisection when a step leaves
- * the bracket), for n radii; r is clipped to [0, r(θmax)]. */
+ * the bracket), for n radii; r is clipped to [0, r(θmax)]. From 1024 radii on, each starts from a
+ * table of θ(r) and usually ends after one Newton step (kb.c says when that step is final). */
 void kb_theta_of_r(const double *k, double theta_max, const double *r, long n, double *theta);
 
 /* Φ = (θ, φ) of n pixels: A⁻¹, then D⁻¹ by the paper's first-order inverse (Eq. 16, exact = 0)
- * or by Newton to machine precision (exact = 1), then F⁻¹. */
+ * or by Newton to machine precision (exact = 1), then F⁻¹. Single-threaded; reentrant (no state
+ * outside the call), so a caller may split a large array over threads, as kbref's binding does. */
 int kb_backproject(const double *p, double theta_max, const double *m, long n, int exact,
                    double *theta, double *phi, long *bad);
+
+/* Step 4's predictions m̂_j^i (Eqs. 17–19) for n_views views: view j's observations are
+ * first[j] … first[j+1] − 1, its pose poses[6j … 6j+5] = (w, t) with X_c = R(w) X + t (Eq. 17,
+ * R by Rodrigues). K ≤ 1: an observation is the target point Xt[q] (3); K ≥ 2: a circle, given by
+ * its K boundary samples Xt[q][0 … K−1] (3 each, at α_k = 2πk/K), and m̂ is the area centroid of
+ * their projections (Eq. 19 in its Green form, D the K × K spectral derivative matrix).
+ * Writes m[q] (2) and, when dm_dp is not NULL, dm_dp[q] (2 × 23) and dm_dpose[q] (2 × 6, columns
+ * w1 w2 w3 t1 t2 t3). Returns KB_OK or the status of the first failing observation (*bad). */
+int kb_predict(const double *p, long n_views, const long *first, const double *poses, const double *Xt,
+               long K, const double *D, double *m, double *dm_dp, double *dm_dpose, long *bad);
+
+/* Step 4's normal equations (solver.lm_schur) at the same predictions: with e_q = m̂_q − m_meas[q]
+ * (written to r, n × 2), A_q = ∂m̂_q/∂p restricted to the n_free parameters free_idx, and B_q =
+ * ∂m̂_q/∂(w_j, t_j) of its own view j: U = Σ AᵀA (n_free²), ga = Σ Aᵀe, and per view V_j = Σ BᵀB
+ * (6 × 6), W_j = Σ AᵀB (n_free × 6), gb_j = Σ Bᵀe (6), all row-major. Returns as kb_predict. */
+int kb_normal(const double *p, long n_views, const long *first, const double *poses, const double *Xt, long K,
+              const double *D, const double *m_meas, long n_free, const long *free_idx, double *r, double *U,
+              double *ga, double *V, double *W, double *gb, long *bad);
 
 #endif
