@@ -150,7 +150,6 @@ def mrcal_fit(p: P.Params, theta_max: float, size, nx: int = 16, ny: int = 10, s
     pixels is back-projected exactly by kbref and mrcal's intrinsics are fitted (LM, mrcal's own
     gradients) to reproject them. Returns (lensmodel, intrinsics, max error px, RMS error px)."""
     import mrcal
-    from scipy.optimize import least_squares
     W, H = size
     uu, vv = np.meshgrid(np.arange(0, W, step, dtype=float), np.arange(0, H, step, dtype=float))
     uv = np.stack([uu.ravel(), vv.ravel()], -1)
@@ -167,12 +166,42 @@ def mrcal_fit(p: P.Params, theta_max: float, size, nx: int = 16, ny: int = 10, s
     def resid(x):
         return (mrcal.project(rays, lens, x) - uv).ravel()
 
-    def jac(x):
+    def normal(x):
+        # each pixel depends on the 4 core parameters and order+1 squared knots: J is sparse, and
+        # JᵀJ (n × n) from its non-zeros costs what MINPACK's dense QR of J (2N × n) does not
+        from scipy import sparse
         _, _, dq_di = mrcal.project(rays, lens, x, get_gradients=True)
-        return dq_di.reshape(-1, n)
-    sol = least_squares(resid, x0, jac=jac, method="lm", xtol=1e-12, ftol=1e-12, max_nfev=200)
-    e = np.hypot(*resid(sol.x).reshape(-1, 2).T)
-    return lens, sol.x, float(e.max()), float(np.sqrt(np.mean(e ** 2)))
+        J = sparse.csr_matrix(dq_di.reshape(-1, n))
+        return (J.T @ J).toarray(), J.T @ resid(x)
+    x = levenberg_marquardt(resid, normal, x0, tol=1e-12, max_iter=200)
+    e = np.hypot(*resid(x).reshape(-1, 2).T)
+    return lens, x, float(e.max()), float(np.sqrt(np.mean(e ** 2)))
+
+
+def levenberg_marquardt(resid, normal, x0, tol: float = 1e-12, max_iter: int = 200):
+    """A plain Levenberg–Marquardt on the normal equations: resid(x) → r, normal(x) → (JᵀJ, Jᵀr);
+    Marquardt's damping λ·diag(JᵀJ); stops when the cost or the step changes by less than ``tol``
+    (relative) or after ``max_iter`` Jacobians. For fits whose Jacobian is sparse (``mrcal_fit``)."""
+    x = np.array(x0, float)
+    r = resid(x)
+    cost, lam = r @ r, 1e-3
+    for _ in range(max_iter):
+        A, g = normal(x)
+        d = np.maximum(np.diag(A), 1e-300 + 1e-12 * np.diag(A).max())
+        while True:
+            step = np.linalg.solve(A + lam * np.diag(d), -g)
+            rn = resid(x + step)
+            cn = rn @ rn
+            if cn <= cost:
+                break
+            lam *= 4
+            if lam > 1e30:
+                return x
+        done = cost - cn <= tol * cost or np.linalg.norm(step) <= tol * (np.linalg.norm(x) + tol)
+        x, r, cost, lam = x + step, rn, cn, lam / 3
+        if done:
+            return x
+    return x
 
 
 def write_mrcal(model, v, theta_max, size, out: Path, source=""):

@@ -51,6 +51,30 @@ PARTS = (
 )
 
 
+#: Parts run in a background process, beside the others, at a lower priority (``os.nice``): the
+#: Section 5.3 sweep is independent of every other part and parallel in itself (a process per
+#: core), so it takes whatever core the sequential parts leave free. NOT IN PAPER (scheduling).
+BACKGROUND = ("synthetic",)
+BACKGROUND_NICE = 10
+
+
+def _background(part, results, quick, conn):
+    """Run one part in this (forked) process; send (status, summary or message, seconds)."""
+    key, title, maker, takes_quick = part
+    os.nice(BACKGROUND_NICE)
+    t0 = time.perf_counter()
+    try:
+        out = run_part(maker, takes_quick, results, quick, lambda s: print(f"  [{key}] {s.strip()}", flush=True))
+        conn.send(("ok", out or {}, time.perf_counter() - t0))
+    except KbrefError as e:
+        conn.send(("error", str(e), time.perf_counter() - t0))
+    except BaseException:  # noqa: BLE001 - a bug: its traceback goes to the parent, which exits 1
+        import traceback
+        conn.send(("crash", traceback.format_exc(), time.perf_counter() - t0))
+    finally:
+        conn.close()
+
+
 def run_part(maker, takes_quick, results, quick, log) -> dict:
     if callable(maker):
         return maker(results, quick, log)
@@ -71,16 +95,45 @@ def main(argv=None) -> int:
     t_all = time.perf_counter()
     t_wall0 = time.time()
     selected = [p for p in PARTS if not a.only or p[0] in a.only]
+    background = {}
+    if len(selected) > 1:
+        import multiprocessing
+        ctx = multiprocessing.get_context("fork")
+        for n, part in enumerate(selected, 1):
+            if part[0] in BACKGROUND:
+                print(f"[{n}/{len(selected)}] {part[1]} ... (in the background: its lines start with "
+                      f"[{part[0]}])", flush=True)
+                here, there = ctx.Pipe(duplex=False)
+                proc = ctx.Process(target=_background, args=(part, results, bool(a.quick), there))
+                proc.start()
+                there.close()
+                background[part[0]] = (proc, here)
     for n, (key, title, maker, takes_quick) in enumerate(selected, 1):
+        if key in background:
+            continue
         print(f"[{n}/{len(selected)}] {title} ...", flush=True)
         t0 = time.perf_counter()
         try:
             summaries[key] = run_part(maker, takes_quick, results, bool(a.quick), lambda s: print(s, flush=True)) or {}
         except KbrefError as e:
             print(f"make tables: error in {key}: {e}", file=sys.stderr)
+            for proc, _ in background.values():
+                proc.terminate()
             return 2
         timings[key] = time.perf_counter() - t0
         print(f"      done in {timings[key]:.1f} s", flush=True)
+    for key, (proc, conn) in background.items():
+        try:
+            status, out, seconds = conn.recv()
+        except EOFError:
+            status, out, seconds = "crash", f"the process of part {key} ended without a result", 0.0
+        proc.join()
+        if status != "ok":
+            print(f"make tables: error in {key}: {out}", file=sys.stderr)
+            return 2 if status == "error" else 1
+        summaries[key], timings[key] = out, seconds
+        print(f"  [{key}] done in {seconds:.1f} s (in the background)", flush=True)
+    timings = {k: timings[k] for k, *_ in selected if k in timings}       # paper order in the report
     from compare.common import report
     report.write(results, timings, summaries, time.perf_counter() - t_all, bool(a.quick))
     if not a.quick:

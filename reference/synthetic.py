@@ -254,19 +254,31 @@ def image_from_fraction(frac, rng=None, noise_std: float = 0.0, blur_sigma: floa
                         fg: float = 180.0, bg: float = 5.0):
     """Gray levels as in Section 5.3: circles 180, background 5, Gaussian blur σ = 1 px,
     quantisation to 256 levels, then additive Gaussian noise (quantised again, clipped).
+    ``add_noise(ideal_image(…), …)``.
 
     Paper: Section 5.3. Deviations from the paper: the order blur → quantise → noise →
     quantise is kbref's reading; the paper lists blur and quantisation, then noise.
     """
+    return add_noise(ideal_image(frac, blur_sigma, fg, bg), rng, noise_std)
+
+
+def ideal_image(frac, blur_sigma: float = 1.0, fg: float = 180.0, bg: float = 5.0):
+    """The noise-free image of ``image_from_fraction``: gray levels, blur, quantisation → uint8.
+    Paper: Section 5.3 (as ``image_from_fraction``)."""
     from scipy.ndimage import gaussian_filter
     img = bg + (fg - bg) * np.asarray(frac, float)
     if blur_sigma:
         img = gaussian_filter(img, blur_sigma, mode="nearest")
-    img = np.clip(np.round(img), 0, 255)
-    if noise_std:
-        rng = rng or np.random.default_rng(0)
-        img = np.clip(np.round(img + rng.normal(0, noise_std, img.shape)), 0, 255)
-    return img.astype(np.uint8)
+    return np.clip(np.round(img), 0, 255).astype(np.uint8)
+
+
+def add_noise(img, rng=None, noise_std: float = 0.0):
+    """The noise of ``image_from_fraction``: additive Gaussian, quantised again and clipped → uint8.
+    Paper: Section 5.3 (as ``image_from_fraction``)."""
+    if not noise_std:
+        return np.asarray(img, np.uint8)
+    rng = rng or np.random.default_rng(0)
+    return np.clip(np.round(img + rng.normal(0, noise_std, img.shape)), 0, 255).astype(np.uint8)
 
 
 def detect_centroids(img, threshold: float, min_area: int = 4, background: float = 0.0,
@@ -286,8 +298,15 @@ def detect_centroids(img, threshold: float, min_area: int = 4, background: float
     if n == 0:
         return np.zeros((0, 2)), np.zeros(0, int)
     idx = np.arange(1, n + 1)
-    areas = ndimage.sum(np.ones_like(img), labels, idx).astype(int)
-    com = np.array(ndimage.center_of_mass(np.maximum(img - background, 0), labels, idx))
+    # areas and weighted centres of mass of the labelled regions, over the labelled pixels only
+    at = np.flatnonzero(labels)
+    lab = labels.ravel()[at]
+    w = np.maximum(img.ravel()[at] - background, 0)
+    rows, cols = np.divmod(at, img.shape[1])
+    areas = np.bincount(lab, minlength=n + 1)[1:]
+    sw = np.bincount(lab, w, minlength=n + 1)[1:]
+    com = np.stack([np.bincount(lab, w * rows, minlength=n + 1)[1:] / sw,
+                    np.bincount(lab, w * cols, minlength=n + 1)[1:] / sw], -1)
     keep = areas >= min_area
     if drop_border:
         edge = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))

@@ -65,3 +65,25 @@ def test_docs_figures_come_only_from_this_run(tmp_path):
     copied = report.copy_doc_figures(tmp_path / "results", tmp_path / "docs", since=start)
     assert copied == ["atlas.png"] and not (tmp_path / "docs" / "fig6.png").exists()
     assert (tmp_path / "docs" / "atlas.png").read_bytes() == b"this run"
+
+
+def test_a_background_part_writes_what_it_writes_in_the_foreground(tmp_path, monkeypatch, capsys):
+    # make tables runs the Section 5.3 part beside the others (compare.tables.BACKGROUND): the same
+    # files as when it runs in turn, its timing in the report, and its error is make tables' error
+    from compare import tables
+    from reference.errors import DegenerateError
+    fg, bg = tmp_path / "fg", tmp_path / "bg"
+    assert tables.main(["--quick", "1", "--only", "table1", "toolbox", "--results", str(fg)]) == 0
+    monkeypatch.setattr(tables, "BACKGROUND", ("table1",))
+    assert tables.main(["--quick", "1", "--only", "table1", "toolbox", "--results", str(bg)]) == 0
+    assert "in the background" in capsys.readouterr().out
+    for name in ("table1.md", "table1.csv"):
+        assert (fg / name).read_text() == (bg / name).read_text()
+    assert "table1 " in (bg / "REPORT.md").read_text()
+
+    def broken(results, quick, log):
+        raise DegenerateError("made to fail")
+    parts = tuple((k, t, broken if k == "table1" else m, q) for k, t, m, q in tables.PARTS)
+    monkeypatch.setattr(tables, "PARTS", parts)
+    assert tables.main(["--quick", "1", "--only", "table1", "toolbox", "--results", str(tmp_path / "x")]) == 2
+    assert "error in table1: made to fail" in capsys.readouterr().err

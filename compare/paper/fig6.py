@@ -224,7 +224,7 @@ def _trial(args):
     noise, trial = args
     t0 = time.perf_counter()
     rng = np.random.default_rng([53, int(round(noise * 10)), trial])
-    images = [synthetic.image_from_fraction(f, rng, noise, 1.0, FG, BG) for f in _S["frac"]]
+    images = [synthetic.add_noise(img, rng, noise) for img in _S["ideal"]]
     obs, ids = observe_images(images, rng)
     cal = calibration.calibrate(obs, "p23", centroid_correction=True, centroid_stages="last",
                                 p23_starts=P23_STARTS, boundary_samples=K_FIT)
@@ -251,6 +251,7 @@ def setup(log=print, n_jobs=None):
     with _pool(n_jobs) as pool:
         frac = pool.map(_render, range(len(ps)))
     _S["frac"] = np.array(frac)
+    _S["ideal"] = [synthetic.ideal_image(f, 1.0, FG, BG) for f in _S["frac"]]      # blurred and quantised, once
     log(f"    rendered {len(ps)} views of {IMAGE_SIZE[0]}x{IMAGE_SIZE[1]} px in {time.perf_counter() - t0:.1f} s "
         f"({n_jobs} processes); {sum(len(v) for v in _S['visible'])} circles wholly in the images")
 
