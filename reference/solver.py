@@ -130,9 +130,11 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
         return r
 
     def resid(x):
+        if compiled:                      # the poses straight from the state vector: (w, t) per view
+            v = v_base.copy()
+            v[layout.free] = x[:nv]
+            return finite((E.predict(v, x[nv:], *inputs) - m_all).ravel())
         v, poses = layout.unpack(x, v_base)
-        if compiled:
-            return finite((E.predict(v, poses, *inputs) - m_all).ravel())
         pred = predict(spec.model, v, poses, prob)
         return finite(np.concatenate([(p - m).ravel() for p, m in zip(pred, prob.m)]))
 
@@ -145,9 +147,10 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
     def normal(x, r):
         """The blocks of the normal equations at x (r: the residuals there)."""
         if compiled:
-            v, poses = layout.unpack(x, v_base)
+            v = v_base.copy()
+            v[layout.free] = x[:nv]
             Xt, first, K, D = inputs
-            return E.normal(v, poses, Xt, first, m_all, layout.free, K, D)[1:]
+            return E.normal(v, x[nv:], Xt, first, m_all, layout.free, K, D)[1:]
         return normal_equations(*blocks(x), r, offsets)
 
     x0 = layout.pack(v_base, poses0)

@@ -202,7 +202,10 @@ def backproject(m, p, theta_max: float, exact: bool = False):
 
 
 def _poses(poses) -> np.ndarray:
-    return np.ascontiguousarray(np.concatenate([np.concatenate([w, t]) for w, t in poses]) if len(poses) else np.zeros(0))
+    """Poses as one contiguous (views, 6) array of (w, t): from [(w, t)] or such an array itself."""
+    if isinstance(poses, np.ndarray):
+        return np.ascontiguousarray(poses, dtype=np.float64).reshape(-1, 6)
+    return np.ascontiguousarray(np.array([np.concatenate([w, t]) for w, t in poses], float).reshape(-1, 6))
 
 
 def _status(status: int) -> None:
@@ -215,7 +218,7 @@ def _status(status: int) -> None:
 def predict(v, poses, Xt, first, K: int = 1, D=None, jacobians: bool = False):
     """``reference.prediction.predict``'s arithmetic computed by kb.c, for all views at once.
 
-    v (23,); poses [(w, t)] per view; Xt (N·K, 3) the target points (K = 1) or each circle's K
+    v (23,); poses [(w, t)] per view, or a (views, 6) array of them; Xt (N·K, 3) the target points (K = 1) or each circle's K
     boundary samples in turn (K ≥ 2, with D (K, K) the spectral derivative matrix); first
     (n_views + 1,) where each view's observations start. → m (N, 2) [, dm_dp (N, 2, 23),
     dm_dpose (N, 2, 6)]."""
@@ -230,7 +233,7 @@ def predict(v, poses, Xt, first, K: int = 1, D=None, jacobians: bool = False):
     dpose = np.empty((n, 2, 6)) if jacobians else None
     Dc = np.ascontiguousarray(D, dtype=np.float64) if K > 1 else None
     bad = ctypes.c_long(-1)
-    _status(lib.kb_predict(_ptr(v), len(poses), first.ctypes.data_as(_L), _ptr(P_), _ptr(Xt), int(K), _ptr(Dc),
+    _status(lib.kb_predict(_ptr(v), len(P_), first.ctypes.data_as(_L), _ptr(P_), _ptr(Xt), int(K), _ptr(Dc),
                            _ptr(m), _ptr(dp), _ptr(dpose), ctypes.byref(bad)))
     return (m, dp, dpose) if jacobians else m
 
@@ -246,7 +249,7 @@ def normal(v, poses, Xt, first, m_meas, free, K: int = 1, D=None):
     first = np.ascontiguousarray(first, dtype=np.int_)
     free = np.ascontiguousarray(free, dtype=np.int_)
     mm = np.ascontiguousarray(m_meas, dtype=np.float64)
-    n, nf, nv = int(first[-1]), len(free), len(poses)
+    n, nf, nv = int(first[-1]), len(free), len(P_)
     r, U, ga = np.empty((n, 2)), np.empty((nf, nf)), np.empty(nf)
     V, W, gb = np.empty((nv, 6, 6)), np.empty((nv, nf, 6)), np.empty((nv, 6))
     Dc = np.ascontiguousarray(D, dtype=np.float64) if K > 1 else None

@@ -569,6 +569,13 @@ int kb_predict(const double *p, long n_views, const long *first, const double *p
     return status;
 }
 
+/* u[g] += c0 a0[g] + c1 a1[g], g < n: one row of a symmetric rank-2 update (its own function, so
+ * that the compiler sees the arrays apart and uses vector instructions). */
+static void rank2_update(double *restrict u, const double *restrict a0, const double *restrict a1, double c0,
+                         double c1, long n) {
+    for (long g = 0; g < n; g++) u[g] += c0 * a0[g] + c1 * a1[g];
+}
+
 int kb_normal(const double *p, long n_views, const long *first, const double *poses, const double *Xt, long K,
               const double *D, const double *m_meas, long n_free, const long *free_idx, double *r, double *U,
               double *ga, double *V, double *W, double *gb, long *bad) {
@@ -595,15 +602,16 @@ int kb_normal(const double *p, long n_views, const long *first, const double *po
             e[0] -= m_meas[2 * q];
             e[1] -= m_meas[2 * q + 1];
             /* both rows of the observation at once: U += a0 a0ᵀ + a1 a1ᵀ over the upper triangle, … */
-            double *restrict a0 = a, *restrict a1 = a + nf;
+            double *a0 = a, *a1 = a + nf;
             const double *x0 = Jx, *x1 = Jx + 6;
             for (long f = 0; f < nf; f++) {
                 a0[f] = Jp[free_idx[f]];
                 a1[f] = Jp[KB_N_PARAMS + free_idx[f]];
             }
+            for (long f = 0; f < nf; f++)
+                rank2_update(U + nf * f + f, a0 + f, a1 + f, a0[f], a1[f], nf - f);
             for (long f = 0; f < nf; f++) {
-                double *restrict Uf = U + nf * f, *restrict Wf = Wj + 6 * f, u0 = a0[f], u1 = a1[f];
-                for (long g = f; g < nf; g++) Uf[g] += u0 * a0[g] + u1 * a1[g];
+                double *Wf = Wj + 6 * f, u0 = a0[f], u1 = a1[f];
                 for (int b = 0; b < 6; b++) Wf[b] += u0 * x0[b] + u1 * x1[b];
                 ga[f] += u0 * e[0] + u1 * e[1];
             }
