@@ -8,7 +8,10 @@ the nominal θmax ± 20° (kbref only: no peer takes it), and 3-view subsets. Da
 fisheye (the conformance lens ``fisheye180`` p9, 8 views, 0.1 px noise, truth known) and the
 real JY left camera (``fixtures/observations/opencv-jy-left.json``). A run succeeds when it
 converges to the tool's own minimum from the unperturbed start on the same data (RMS within
-1 % + 1e-4 px). What each tool is given:
+1 % + 1e-4 px). Each run is repeated on the data with every image point moved by at most
+``JITTER_PX`` = 1e-10 px; a verdict that differs between the two is reported as flipping (the
+peers' are chaotic on the hard starts: 2e-13 px of the synthetic data flips them). What each tool
+is given:
 
 - kbref p9: the perturbed nominal lens (Step 1 input; a principal point guess enters as the
   ``image_circle`` centre) — Steps 1–4 as always.
@@ -27,6 +30,7 @@ truth, and how many of the injected points were rejected.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from pathlib import Path
 
@@ -129,12 +133,41 @@ TOOLS = (("kbref p9", lambda o, pp: _kbref(o)),
          ("mrcal OPENCV8", lambda o, pp: _mrcal(o, pp)))
 
 
+#: Every verdict is taken twice: on the data, and on the data with every image point moved by at
+#: most JITTER_PX (uniform, seeded). A verdict that differs between the two is chaotic, not a
+#: property of the start: OpenCV's fisheye calibrate and mrcal's OPENCV8 flip on changes of 2e-13 px
+#: of the synthetic fixture (the rounding difference of kbref's two engines).
+JITTER_PX = 1e-10
+
+
+def jittered(obs, seed: int = 19):
+    """obs with its image points moved by at most JITTER_PX. NOT IN PAPER."""
+    rng = np.random.default_rng(seed)
+    o = copy.copy(obs)
+    o.views = [dataclasses.replace(v, image_points=v.image_points + rng.uniform(-JITTER_PX, JITTER_PX, v.image_points.shape))
+               for v in obs.views]
+    return o
+
+
+def _attempt(fn, o, pp, ref):
+    """(rms, success, error text) of one tool from one start; success: its own minimum within 1 %."""
+    try:
+        rms, ok = fn(o, pp)
+        err = ""
+    except Exception as e:              # noqa: BLE001 - peers' exceptions are data here
+        rms, ok, err = float("nan"), False, f"{type(e).__name__}: {str(e).strip().splitlines()[-1][:100]}"
+    return rms, bool(ok and np.isfinite(ref) and rms <= ref * 1.01 + 1e-4), err
+
+
 def init_rows(log=print):
+    """Rows (fixture, perturbation, tool, rms, reference rms, success, error, success on the
+    jittered data)."""
     rows = []
     for name, obs in (("synthetic-fisheye180", synthetic_fisheye()[0]), ("opencv-jy-left", jy_left())):
         base = {}
+        obs_j = jittered(obs)
         for label, nom, pp, subset in perturbations(obs):
-            o = _with_nominal(obs, nom, pp, subset)
+            o, o_j = _with_nominal(obs, nom, pp, subset), _with_nominal(obs_j, nom, pp, subset)
             for tool, fn in TOOLS:
                 if label.startswith("theta_max") and not tool.startswith("kbref"):
                     continue                         # θmax is an input of kbref's Step 1 only
@@ -144,16 +177,11 @@ def init_rows(log=print):
                         base[key] = fn(_with_nominal(obs, obs.nominal, None, subset), None)[0]
                     except Exception:                # noqa: BLE001 - a failed reference is a row too
                         base[key] = float("nan")
-                try:
-                    rms, ok = fn(o, pp)
-                    err = ""
-                except Exception as e:              # noqa: BLE001 - peers' exceptions are data here
-                    rms, ok, err = float("nan"), False, f"{type(e).__name__}: {str(e).strip().splitlines()[-1][:100]}"
                 ref = base[key]
-                success = bool(ok and np.isfinite(ref) and rms <= ref * 1.01 + 1e-4)
-                rows.append((name, label, tool, rms, ref, success, err))
+                rms, success, err = _attempt(fn, o, pp, ref)
+                rows.append((name, label, tool, rms, ref, success, err, _attempt(fn, o_j, pp, ref)[1]))
             log(f"    init robustness {name:22s} {label:14s}: "
-                + ", ".join(f"{r[2].split(' (')[0].split(' +')[0]} {'ok' if r[5] else 'FAIL'}"
+                + ", ".join(f"{r[2].split(' (')[0].split(' +')[0]} {'ok' if r[5] else 'FAIL'}{'' if r[5] == r[7] else ' (flips)'}"
                             for r in rows if r[0] == name and r[1] == label))
     return rows
 
@@ -244,8 +272,8 @@ def outlier_rows(log=print):
 def write(results: Path, log=print, quick: bool = False) -> dict:
     results = Path(results)
     irows = init_rows(log)
-    text = "fixture,perturbation,tool,rms_px,reference_rms_px,success,error\n" + "".join(
-        f"{a},{b},{c},{d:.6f},{e:.6f},{int(f)},\"{g}\"\n" for a, b, c, d, e, f, g in irows)
+    text = "fixture,perturbation,tool,rms_px,reference_rms_px,success,error,success_jittered\n" + "".join(
+        f"{a},{b},{c},{d:.6f},{e:.6f},{int(f)},\"{g}\",{int(h)}\n" for a, b, c, d, e, f, g, h in irows)
     atomic_write_text(results / "init_robustness.csv", text)
     orows = outlier_rows(log)
     text = "tool,clean_rms_px,field_error_max_px,rejected,injected_found,injected\n" + "".join(
@@ -259,7 +287,9 @@ def write(results: Path, log=print, quick: bool = False) -> dict:
 def markdown(irows, orows) -> str:
     tools = [t for t, _ in TOOLS]
     out = ["Each tool from a perturbed start; **ok** = it reached its own minimum from the nominal start on the "
-           "same views (RMS within 1 %), else its RMS (px) or the error. `results/init_robustness.csv`.", "",
+           "same views (RMS within 1 %), else its RMS (px) or the error. `results/init_robustness.csv`. Each "
+           f"verdict is taken twice, on the data and on the data with every image point moved by at most "
+           f"{JITTER_PX:g} px; **(flips)** marks a verdict that differs between the two: chaos, not the start.", "",
            "| fixture | perturbation | " + " | ".join(tools) + " |", "|---|---|" + "---|" * len(tools)]
     keys = list(dict.fromkeys((r[0], r[1]) for r in irows))
     for fx, lab in keys:
@@ -268,15 +298,16 @@ def markdown(irows, orows) -> str:
             r = [x for x in irows if x[0] == fx and x[1] == lab and x[2] == t]
             if not r:
                 cells.append("—")
-            elif r[0][5]:
-                cells.append("ok")
             else:
-                cells.append(r[0][6].split(":")[0] if r[0][6] else f"{r[0][3]:.3g} px")
+                cell = "ok" if r[0][5] else (r[0][6].split(":")[0] if r[0][6] else f"{r[0][3]:.3g} px")
+                cells.append(cell + ("" if r[0][5] == r[0][7] else " (flips)"))
         out.append(f"| {fx} | {lab} | " + " | ".join(cells) + " |")
     pert = [r for r in irows if r[1] != "baseline"]
     out += ["", "Success rate over the perturbed starts (baselines excluded): " + "; ".join(
         f"{t} {100 * np.mean([r[5] for r in pert if r[2] == t]):.0f} % "
-        f"({sum(r[5] for r in pert if r[2] == t)}/{sum(1 for r in pert if r[2] == t)})" for t in tools), "",
+        f"({sum(r[5] for r in pert if r[2] == t)}/{sum(1 for r in pert if r[2] == t)})" for t in tools),
+        "", "Verdicts that flip when the image points move by at most " f"{JITTER_PX:g} px (all rows): " + "; ".join(
+        f"{t} {sum(r[5] != r[7] for r in irows if r[2] == t)}/{sum(1 for r in irows if r[2] == t)}" for t in tools), "",
         f"Outliers: {100 * OUTLIER_FRACTION:.0f} % of the synthetic fisheye's points moved by 5–30 px "
         "(`results/outliers.csv`):", "",
         "Compare each tool with its own reference row (the same tool on the data without outliers): mrcal's "
