@@ -110,6 +110,35 @@ static void shift(const double *p, double t, double c, double s, double S[2], do
     }
 }
 
+/* kb_project without Jacobians for many points: the same arithmetic in blocks of BLOCK points,
+ * one stage after the other (Φ for all, then r(θ) and S for all, then A), so that the processor
+ * overlaps the points instead of waiting on each one's chain of divisions. */
+#define BLOCK 64
+static int project_blocks(const double *p, const double *X, long n, double *m, const atan_table *AT, long *bad) {
+    const double *k = p + K1;
+    int asym = has_asymmetric(p);
+    double t[BLOCK], c[BLOCK], s[BLOCK], rho[BLOCK], Z[BLOCK];
+    for (long q0 = 0; q0 < n; q0 += BLOCK) {
+        long nb = n - q0 < BLOCK ? n - q0 : BLOCK;
+        int status = KB_OK;
+        for (long i = 0; i < nb; i++) status |= directions(X + 3 * (q0 + i), t + i, c + i, s + i, rho + i, Z + i, AT);
+        if (status != KB_OK) {
+            for (long i = 0; i < nb; i++)
+                if (directions(X + 3 * (q0 + i), t + i, c + i, s + i, rho + i, Z + i, AT) != KB_OK) {
+                    if (bad) *bad = q0 + i;
+                    return KB_NO_DIRECTION;
+                }
+        }
+        for (long i = 0; i < nb; i++) {
+            double r = r_of_theta(k, t[i]), S[2] = {0, 0};
+            if (asym) shift(p, t[i], c[i], s[i], S, NULL, NULL);
+            m[2 * (q0 + i)] = p[MU] * (r * c[i] + S[0]) + p[U0];
+            m[2 * (q0 + i) + 1] = p[MV] * (r * s[i] + S[1]) + p[V0];
+        }
+    }
+    return KB_OK;
+}
+
 /* forward.project: m = A(D(F(Φ))) (Eqs. 7, 10–12) and the Jacobians by the chain X → Φ → x_d → m. */
 int kb_project(const double *p, const double *X, long n, double *m, double *dm_dX, double *dm_dp, long *bad) {
     const double *k = p + K1;
@@ -118,6 +147,7 @@ int kb_project(const double *p, const double *X, long n, double *m, double *dm_d
     if (n >= TABLE_MIN_POINTS) {
         atan_build(&atable);
         AT = &atable;
+        if (!dm_dX && !dm_dp) return project_blocks(p, X, n, m, AT, bad);
     }
     for (long q = 0; q < n; q++) {
         double t, c, s, rho, Z;
@@ -299,7 +329,6 @@ static double newton_step(const double *p, double theta_max, double rmax, double
 /* θ(r) for a block of radii (theta_of_r_with, stage by stage): the table's start and one Newton
  * step for all, without branches, so that the processor overlaps the points; then the points whose
  * step was not provably final iterate on one by one. */
-#define BLOCK 64
 static void theta_block(const theta_table *T, const double *k, double theta_max, double rmax, const double *r,
                         long nb, double *theta) {
     long retry[BLOCK], nr = 0;
