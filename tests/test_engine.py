@@ -79,6 +79,10 @@ def test_the_same_refusals():
     p, tm = vectors.lens_params("fisheye190", "p23")
     with pytest.raises(DomainError, match="camera centre"):
         engine.project(np.zeros((1, 3)), p)
+    many = np.tile([[0.1, 0.2, 1.0]], (3000, 1))
+    many[2500] = 0.0                                   # past TABLE_MIN_POINTS: the blocked loop refuses it too
+    with pytest.raises(DomainError, match="camera centre"):
+        engine.project(many, p)
     with pytest.raises(DomainError, match="beyond the model's"):
         engine.project(np.array([[0.0, 1.0, -1.0]]), p, theta_max=np.radians(95))
     with pytest.raises(DomainError):
