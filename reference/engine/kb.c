@@ -70,7 +70,7 @@ static double fast_atan2(const atan_table *A, double y, double x) {
     double z = (ay > ax ? ax : ay) / (ay > ax ? ay : ax);
     int i = (int)(z * 16 + 0.5);
     double zi = i / 16.0, u = (z - zi) / (1 + z * zi), u2 = u * u;
-    double a = A->atan_node[i] + (u + u * u2 * (-1.0 / 3 + u2 * (1.0 / 5 + u2 * (-1.0 / 7 + u2 * (1.0 / 9 - u2 / 11)))));
+    double a = A->atan_node[i] + (u + u * u2 * (-1.0 / 3 + u2 * (1.0 / 5 + u2 * (-1.0 / 7 + u2 * (1.0 / 9 - u2 * (1.0 / 11))))));
     a = (s * PIO2_HI + (1 - 2 * s) * a) + s * PIO2_LO;
     a = (q * PI_HI + (1 - 2 * q) * a) + q * PI_LO;
     return copysign(a, y);
@@ -79,41 +79,74 @@ static double fast_atan2(const atan_table *A, double y, double x) {
 /* Φ of a camera-frame point (forward.directions): θ = atan2(ρ, Z) and (cos φ, sin φ) = (X, Y)/ρ,
  * φ = 0 on the axis; coordinates beyond 1e150 or below 1e-150 are scaled first (θ, φ do not
  * depend on the distance), so that ρ = √(X² + Y²) neither overflows nor underflows. */
-static int directions(const double *X, double *theta, double *c, double *s, double *rho, double *Z,
-                      const atan_table *AT) {
+static int direction_parts(const double *X, double *c, double *s, double *rho, double *Z) {
     double x = X[0], y = X[1], z = X[2];
     double big = dmax(fabs(x), dmax(fabs(y), fabs(z)));
     if (big > 1e150 || (big < 1e-150 && big > 0)) { x /= big; y /= big; z /= big; }
     *rho = sqrt(x * x + y * y);
-    if (*rho == 0 && z == 0) return KB_NO_DIRECTION;
-    *theta = fast_atan2(AT, *rho, z);
     double inv_rho = 1 / *rho;
     if (*rho > 0) { *c = x * inv_rho; *s = y * inv_rho; } else { *c = 1.0; *s = 0.0; }
     *Z = z;
-    return KB_OK;
+    return *rho == 0 && z == 0 ? KB_NO_DIRECTION : KB_OK;
 }
 
-/* The shift S(Φ) = Δr u_r + Δt u_φ (Eq. 14) and its partials ∂S/∂θ, (∂S/∂φ)/θ (forward.shift_partials). */
-static void shift(const double *p, double t, double c, double s, double S[2], double dS_dt[2], double dS_dp_t[2]) {
-    double fi = fourier(p + I1, c, s), fj = fourier(p + J1, c, s);
-    double pl = poly(p + L1, t), pm = poly(p + M1, t);
-    double ur[2] = {c, s}, uphi[2] = {-s, c};
-    for (int a = 0; a < 2; a++) S[a] = pl * fi * ur[a] + pm * fj * uphi[a];
-    if (dS_dt) {
-        double dpl = dpoly(p + L1, t), dpm = dpoly(p + M1, t);
-        double plt = poly_over_theta(p + L1, t), pmt = poly_over_theta(p + M1, t);
-        double dfi = dfourier(p + I1, c, s), dfj = dfourier(p + J1, c, s);
+static int directions(const double *X, double *theta, double *c, double *s, double *rho, double *Z,
+                      const atan_table *AT) {
+    int status = direction_parts(X, c, s, rho, Z);
+    if (status == KB_OK) *theta = fast_atan2(AT, *rho, *Z);
+    return status;
+}
+
+/* The shift S(Φ) = Δr u_r + Δt u_φ (Eq. 14) and its partials ∂S/∂θ, (∂S/∂φ)/θ (forward.shift_partials),
+ * for nb ≤ BLOCK directions (θ, cos φ, sin φ) at once, stage by stage (the Fourier factors of
+ * all, then the θ-polynomials of all, then S): short loops over independent points, which the
+ * processor overlaps and the compiler vectorises. dS_dt NULL: S alone. */
+#define BLOCK 64
+static void shift_block(const double *p, long nb, const double *t, const double *c, const double *s, double (*S)[2],
+                        double (*dS_dt)[2], double (*dS_dp_t)[2]) {
+    double fi[BLOCK], fj[BLOCK], dfi[BLOCK], dfj[BLOCK], pl[BLOCK], pm[BLOCK];
+    double dpl[BLOCK], dpm[BLOCK], plt[BLOCK], pmt[BLOCK];
+    int deriv = dS_dt != NULL;
+    for (long q = 0; q < nb; q++) {
+        fi[q] = fourier(p + I1, c[q], s[q]);
+        fj[q] = fourier(p + J1, c[q], s[q]);
+    }
+    for (long q = 0; q < nb; q++) {
+        pl[q] = poly(p + L1, t[q]);
+        pm[q] = poly(p + M1, t[q]);
+    }
+    for (long q = 0; q < nb; q++) {
+        S[q][0] = pl[q] * fi[q] * c[q] - pm[q] * fj[q] * s[q];          /* u_r = (c, s), u_φ = (−s, c) */
+        S[q][1] = pl[q] * fi[q] * s[q] + pm[q] * fj[q] * c[q];
+    }
+    if (!deriv) return;
+    for (long q = 0; q < nb; q++) {
+        dfi[q] = dfourier(p + I1, c[q], s[q]);
+        dfj[q] = dfourier(p + J1, c[q], s[q]);
+    }
+    for (long q = 0; q < nb; q++) {
+        dpl[q] = dpoly(p + L1, t[q]);
+        dpm[q] = dpoly(p + M1, t[q]);
+        plt[q] = poly_over_theta(p + L1, t[q]);
+        pmt[q] = poly_over_theta(p + M1, t[q]);
+    }
+    for (long q = 0; q < nb; q++) {
+        double ur[2] = {c[q], s[q]}, uphi[2] = {-s[q], c[q]};
         for (int a = 0; a < 2; a++) {
-            dS_dt[a] = dpl * fi * ur[a] + dpm * fj * uphi[a];
-            dS_dp_t[a] = plt * (dfi * ur[a] + fi * uphi[a]) + pmt * (dfj * uphi[a] - fj * ur[a]);
+            dS_dt[q][a] = dpl[q] * fi[q] * ur[a] + dpm[q] * fj[q] * uphi[a];
+            dS_dp_t[q][a] = plt[q] * (dfi[q] * ur[a] + fi[q] * uphi[a]) + pmt[q] * (dfj[q] * uphi[a] - fj[q] * ur[a]);
         }
     }
+}
+
+/* shift_block for one direction. */
+static void shift(const double *p, double t, double c, double s, double S[2], double dS_dt[2], double dS_dp_t[2]) {
+    shift_block(p, 1, &t, &c, &s, (double (*)[2])S, (double (*)[2])dS_dt, (double (*)[2])dS_dp_t);
 }
 
 /* kb_project without Jacobians for many points: the same arithmetic in blocks of BLOCK points,
  * one stage after the other (Φ for all, then r(θ) and S for all, then A), so that the processor
  * overlaps the points instead of waiting on each one's chain of divisions. */
-#define BLOCK 64
 static int project_blocks(const double *p, const double *X, long n, double *m, const atan_table *AT, long *bad) {
     const double *k = p + K1;
     int asym = has_asymmetric(p);
@@ -121,19 +154,21 @@ static int project_blocks(const double *p, const double *X, long n, double *m, c
     for (long q0 = 0; q0 < n; q0 += BLOCK) {
         long nb = n - q0 < BLOCK ? n - q0 : BLOCK;
         int status = KB_OK;
-        for (long i = 0; i < nb; i++) status |= directions(X + 3 * (q0 + i), t + i, c + i, s + i, rho + i, Z + i, AT);
+        for (long i = 0; i < nb; i++) status |= direction_parts(X + 3 * (q0 + i), c + i, s + i, rho + i, Z + i);
         if (status != KB_OK) {
             for (long i = 0; i < nb; i++)
-                if (directions(X + 3 * (q0 + i), t + i, c + i, s + i, rho + i, Z + i, AT) != KB_OK) {
+                if (direction_parts(X + 3 * (q0 + i), c + i, s + i, rho + i, Z + i) != KB_OK) {
                     if (bad) *bad = q0 + i;
                     return KB_NO_DIRECTION;
                 }
         }
+        for (long i = 0; i < nb; i++) t[i] = fast_atan2(AT, rho[i], Z[i]);
+        double S[BLOCK][2] = {{0, 0}};
+        if (asym) shift_block(p, nb, t, c, s, S, NULL, NULL);
         for (long i = 0; i < nb; i++) {
-            double r = r_of_theta(k, t[i]), S[2] = {0, 0};
-            if (asym) shift(p, t[i], c[i], s[i], S, NULL, NULL);
-            m[2 * (q0 + i)] = p[MU] * (r * c[i] + S[0]) + p[U0];
-            m[2 * (q0 + i) + 1] = p[MV] * (r * s[i] + S[1]) + p[V0];
+            double r = r_of_theta(k, t[i]);
+            m[2 * (q0 + i)] = p[MU] * (r * c[i] + S[i][0]) + p[U0];
+            m[2 * (q0 + i) + 1] = p[MV] * (r * s[i] + S[i][1]) + p[V0];
         }
     }
     return KB_OK;
@@ -300,22 +335,33 @@ void kb_theta_of_r(const double *k, double theta_max, const double *r, long n, d
 
 /* One Newton step for G(x) = x + S(F⁻¹(x)) − x_d (backward._newton_step): the matrix
  * I + (∂S/∂Φ)(∂F/∂Φ)⁻¹ of Eq. (15), in the quotient form finite on the axis. */
-static inline double newton_step_at(const double *p, double x[2], const double xd[2], double r, double t) {
-    double inv_r = 1 / r;
-    double c = r > 0 ? x[0] * inv_r : 1.0, s = r > 0 ? x[1] * inv_r : 0.0;
-    double S[2], dS_dt[2], dS_dp_t[2];
-    shift(p, t, c, s, S, dS_dt, dS_dp_t);
-    double G[2] = {x[0] + S[0] - xd[0], x[1] + S[1] - xd[1]};
-    double inv_d1 = 1 / dr_dtheta(p + K1, t), inv_rt = 1 / r_over_theta(p + K1, t);
-    double ur[2] = {c, s}, uphi[2] = {-s, c}, A[2][2];
-    for (int a = 0; a < 2; a++)
-        for (int b = 0; b < 2; b++)
-            A[a][b] = (a == b) + dS_dt[a] * inv_d1 * ur[b] + dS_dp_t[a] * inv_rt * uphi[b];
-    double inv_det = 1 / (A[0][0] * A[1][1] - A[0][1] * A[1][0]);
-    double st[2] = {(A[1][1] * G[0] - A[0][1] * G[1]) * inv_det, (A[0][0] * G[1] - A[1][0] * G[0]) * inv_det};
-    x[0] -= st[0];
-    x[1] -= st[1];
-    return sqrt(st[0] * st[0] + st[1] * st[1]);
+/* Newton steps for nb ≤ BLOCK points at once, stage by stage as shift_block: x ← x − A⁻¹ G at
+ * each x (radius r, θ = θ(r) given); the size of each step goes to step (if not NULL). */
+static void newton_block(const double *p, long nb, double (*x)[2], const double (*xd)[2], const double *r,
+                         const double *t, double *step) {
+    double c[BLOCK], s[BLOCK], S[BLOCK][2], dS_dt[BLOCK][2], dS_dp_t[BLOCK][2], inv_d1[BLOCK], inv_rt[BLOCK];
+    for (long q = 0; q < nb; q++) {
+        double inv_r = 1 / r[q];
+        c[q] = r[q] > 0 ? x[q][0] * inv_r : 1.0;
+        s[q] = r[q] > 0 ? x[q][1] * inv_r : 0.0;
+    }
+    shift_block(p, nb, t, c, s, S, dS_dt, dS_dp_t);
+    for (long q = 0; q < nb; q++) {
+        inv_d1[q] = 1 / dr_dtheta(p + K1, t[q]);
+        inv_rt[q] = 1 / r_over_theta(p + K1, t[q]);
+    }
+    for (long q = 0; q < nb; q++) {
+        double G[2] = {x[q][0] + S[q][0] - xd[q][0], x[q][1] + S[q][1] - xd[q][1]};
+        double ur[2] = {c[q], s[q]}, uphi[2] = {-s[q], c[q]}, A[2][2];
+        for (int a = 0; a < 2; a++)
+            for (int b = 0; b < 2; b++)
+                A[a][b] = (a == b) + dS_dt[q][a] * inv_d1[q] * ur[b] + dS_dp_t[q][a] * inv_rt[q] * uphi[b];
+        double inv_det = 1 / (A[0][0] * A[1][1] - A[0][1] * A[1][0]);
+        double st[2] = {(A[1][1] * G[0] - A[0][1] * G[1]) * inv_det, (A[0][0] * G[1] - A[1][0] * G[0]) * inv_det};
+        x[q][0] -= st[0];
+        x[q][1] -= st[1];
+        if (step) step[q] = sqrt(st[0] * st[0] + st[1] * st[1]);
+    }
 }
 
 /* The step at x, θ = θ(|x|) found first (from the table, or warm from *t). */
@@ -323,7 +369,9 @@ static double newton_step(const double *p, double theta_max, double rmax, double
                           const theta_table *T) {
     double r = sqrt(x[0] * x[0] + x[1] * x[1]);
     *t = T ? theta_of_r_with(T, p + K1, theta_max, rmax, r) : theta_of_r_from(p + K1, theta_max, rmax, r, *t);
-    return newton_step_at(p, x, xd, r, *t);
+    double step;
+    newton_block(p, 1, (double (*)[2])x, (const double (*)[2])xd, &r, t, &step);
+    return step;
 }
 
 /* θ(r) for a block of radii (theta_of_r_with, stage by stage): the table's start and one Newton
@@ -371,10 +419,8 @@ static int backproject_blocks(const double *p, double theta_max, double rmax, co
         }
         if (asym) {                                                            /* D⁻¹ by Eq. (16) */
             theta_block(T, k, theta_max, rmax, r, nb, t);
-            for (long i = 0; i < nb; i++) {
-                newton_step_at(p, x[i], xd[i], r[i], t[i]);
-                r[i] = sqrt(x[i][0] * x[i][0] + x[i][1] * x[i][1]);
-            }
+            newton_block(p, nb, x, (const double (*)[2])xd, r, t, NULL);
+            for (long i = 0; i < nb; i++) r[i] = sqrt(x[i][0] * x[i][0] + x[i][1] * x[i][1]);
         }
         for (long i = 0; i < nb; i++)
             if (!(r[i] <= limit)) {
