@@ -70,7 +70,14 @@ def test_docs_figures_come_only_from_this_run(tmp_path):
 def test_a_background_part_writes_what_it_writes_in_the_foreground(tmp_path, monkeypatch, capsys):
     # make tables runs the Section 5.3 part beside the others (compare.tables.BACKGROUND): the same
     # files as when it runs in turn, its timing in the report, and its error is make tables' error
-    from compare import tables
+    import os
+    blas = {v: os.environ.get(v) for v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    from compare import tables                  # sets one BLAS thread for the processes it starts:
+    for v, old in blas.items():                 # not for the other tests' subprocesses
+        if old is None:
+            os.environ.pop(v, None)
+        else:
+            os.environ[v] = old
     from reference.errors import DegenerateError
     fg, bg = tmp_path / "fg", tmp_path / "bg"
     assert tables.main(["--quick", "1", "--only", "table1", "toolbox", "--results", str(fg)]) == 0

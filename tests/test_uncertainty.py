@@ -151,5 +151,7 @@ def test_uncertainty_maps_of_a_real_camera_beside_mrcal(tmp_path):
     from reference.uncertainty import projection_uncertainty
     from reference import backward
     X = backward.ray(*backward.backproject(got[:, :2], cal.camera, cal.theta_max, exact=True))
+    # 1e-6: the σ carry the covariance's conditioning; a process with one BLAS thread against one
+    # with two (OPENBLAS_NUM_THREADS, which make tables sets) differs by 4e-8 relative (measured)
     np.testing.assert_allclose(got[:, 2], projection_uncertainty(cal, fitted_views(cal, train), X),
-                               rtol=1e-9)
+                               rtol=1e-6)
