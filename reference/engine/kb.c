@@ -348,7 +348,7 @@ static void newton_block(const double *p, long nb, double (*x)[2], const double 
     shift_block(p, nb, t, c, s, S, dS_dt, dS_dp_t);
     for (long q = 0; q < nb; q++) {
         inv_d1[q] = 1 / dr_dtheta(p + K1, t[q]);
-        inv_rt[q] = 1 / r_over_theta(p + K1, t[q]);
+        inv_rt[q] = 1 / r_over_theta(p + K1, t[q]);         /* θ/r(θ): finite on the axis, unlike θ/|x| */
     }
     for (long q = 0; q < nb; q++) {
         double G[2] = {x[q][0] + S[q][0] - xd[q][0], x[q][1] + S[q][1] - xd[q][1]};
@@ -379,22 +379,27 @@ static double newton_step(const double *p, double theta_max, double rmax, double
  * step was not provably final iterate on one by one. */
 static void theta_block(const theta_table *T, const double *k, double theta_max, double rmax, const double *r,
                         long nb, double *theta) {
+    double rc[BLOCK], t[BLOCK], step[BLOCK];
     long retry[BLOCK], nr = 0;
-    for (long i = 0; i < nb; i++) {
-        double rc = r[i] > 0 ? (r[i] < rmax ? r[i] : rmax) : 0;
-        double x = rc * T->inv_h;
+    for (long i = 0; i < nb; i++) {                                /* the table's start (a gather) */
+        rc[i] = r[i] > 0 ? (r[i] < rmax ? r[i] : rmax) : 0;
+        double x = rc[i] * T->inv_h;
         int j = (int)x;
         j = j < TABLE_N - 1 ? j : TABLE_N - 1;
         double s = x - j, s1 = 1 - s;
-        double t = (1 + 2 * s) * s1 * s1 * T->theta[j] + s * s1 * s1 * T->slope[j]
-                 + s * s * (3 - 2 * s) * T->theta[j + 1] - s * s * s1 * T->slope[j + 1];
-        double t2 = t * t;
-        double f = t * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * (k[3] + t2 * k[4])))) - rc;
+        t[i] = (1 + 2 * s) * s1 * s1 * T->theta[j] + s * s1 * s1 * T->slope[j]
+             + s * s * (3 - 2 * s) * T->theta[j + 1] - s * s * s1 * T->slope[j + 1];
+    }
+    for (long i = 0; i < nb; i++) {                                /* one Newton step (vectorised) */
+        double t2 = t[i] * t[i];
+        double f = t[i] * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * (k[3] + t2 * k[4])))) - rc[i];
         double d = k[0] + t2 * (3 * k[1] + t2 * (5 * k[2] + t2 * (7 * k[3] + t2 * 9 * k[4])));
-        double step = f / d, tn = t - step;
-        theta[i] = tn;
+        step[i] = d > 0 ? f / d : NAN;
+        theta[i] = t[i] - step[i];
+    }
+    for (long i = 0; i < nb; i++) {                                /* was that step final? */
         retry[nr] = i;
-        nr += !(d > 0 && tn >= 0 && tn <= theta_max && T->C * step * step <= THETA_ACCEPT);
+        nr += !(theta[i] >= 0 && theta[i] <= theta_max && T->C * step[i] * step[i] <= THETA_ACCEPT);
     }
     for (long a = 0; a < nr; a++) {
         long i = retry[a];
