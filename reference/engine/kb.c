@@ -281,30 +281,43 @@ static double theta_of_r_from(const double *k, double theta_max, double rmax, do
  * on from there, as without a table. */
 #define TABLE_N 128
 #define THETA_ACCEPT 1e-17
-typedef struct { double inv_h, C, theta[TABLE_N + 1], slope[TABLE_N + 1]; } theta_table;
+typedef struct { double inv_h, C, cubic[TABLE_N][4]; } theta_table;   /* per interval: c0 + c1 s + c2 s² + c3 s³ */
 
 static void table_build(const double *k, double theta_max, double rmax, theta_table *T) {
-    double h = rmax / TABLE_N, t = 0, d1_min = INFINITY, d2_max = 0;
+    double h = rmax / TABLE_N, t = 0, d1_min = INFINITY, d2_max = 0, theta[TABLE_N + 1], slope[TABLE_N + 1];
     T->inv_h = 1 / h;
     for (int i = 0; i <= TABLE_N; i++) {
         t = theta_of_r_from(k, theta_max, rmax, i * h, t);
         double d = dr_dtheta(k, t), t2 = t * t;
         double d2 = t * (6 * k[1] + t2 * (20 * k[2] + t2 * (42 * k[3] + t2 * 72 * k[4])));
-        T->theta[i] = t;
-        T->slope[i] = d > 0 ? h / d : NAN;          /* dθ/dr in units of the node spacing */
+        theta[i] = t;
+        slope[i] = d > 0 ? h / d : NAN;             /* dθ/dr in units of the node spacing */
         d1_min = fmin(d1_min, d);
         d2_max = fmax(d2_max, fabs(d2));
+    }
+    for (int i = 0; i < TABLE_N; i++) {              /* the Hermite cubic of each interval, in s ∈ [0, 1] */
+        double *c = T->cubic[i], dt = theta[i + 1] - theta[i];
+        c[0] = theta[i];
+        c[1] = slope[i];
+        c[2] = 3 * dt - 2 * slope[i] - slope[i + 1];
+        c[3] = -2 * dt + slope[i] + slope[i + 1];
     }
     T->C = d1_min > 0 ? 2 * d2_max / (2 * d1_min) : INFINITY;
 }
 
+/* The table's θ at a radius rc in [0, r(θmax)] (NaN where r' → 0 made a slope infinite). */
+static double table_eval(const theta_table *T, double rc) {
+    double x = rc * T->inv_h;
+    int i = (int)x;
+    i = i < 0 ? 0 : (i > TABLE_N - 1 ? TABLE_N - 1 : i);
+    double s = x - i;
+    const double *c = T->cubic[i];
+    return c[0] + s * (c[1] + s * (c[2] + s * c[3]));
+}
+
 static double table_start(const theta_table *T, const double *k, double r) {
     if (!T) return r / k[0];
-    double x = r * T->inv_h;
-    int i = x < 0 ? 0 : (x >= TABLE_N ? TABLE_N - 1 : (int)x);
-    double s = x - i, s1 = 1 - s;
-    double t = (1 + 2 * s) * s1 * s1 * T->theta[i] + s * s1 * s1 * T->slope[i]
-             + s * s * (3 - 2 * s) * T->theta[i + 1] - s * s * s1 * T->slope[i + 1];
+    double t = table_eval(T, r < 0 ? 0 : r);
     return isfinite(t) ? t : r / k[0];
 }
 
@@ -383,12 +396,7 @@ static void theta_block(const theta_table *T, const double *k, double theta_max,
     long retry[BLOCK], nr = 0;
     for (long i = 0; i < nb; i++) {                                /* the table's start (a gather) */
         rc[i] = r[i] > 0 ? (r[i] < rmax ? r[i] : rmax) : 0;
-        double x = rc[i] * T->inv_h;
-        int j = (int)x;
-        j = j < TABLE_N - 1 ? j : TABLE_N - 1;
-        double s = x - j, s1 = 1 - s;
-        t[i] = (1 + 2 * s) * s1 * s1 * T->theta[j] + s * s1 * s1 * T->slope[j]
-             + s * s * (3 - 2 * s) * T->theta[j + 1] - s * s * s1 * T->slope[j + 1];
+        t[i] = table_eval(T, rc[i]);
     }
     for (long i = 0; i < nb; i++) {                                /* one Newton step (vectorised) */
         double t2 = t[i] * t[i];
