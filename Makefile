@@ -56,7 +56,7 @@ $(HARNESS): compare/peers/cpp/fisheye_harness.cpp $(STAMP)
 $(ENGINE): reference/engine/kb.c reference/engine/kb.h
 	@echo "== kbref setup: the compiled engine (gcc, C99)"
 	@mkdir -p build
-	@gcc -O3 -std=c99 -Wall -Wextra -fPIC -shared -o $@ reference/engine/kb.c -lm
+	@gcc -O3 -fno-trapping-math -std=c99 -Wall -Wextra -fPIC -shared -o $@ reference/engine/kb.c -lm
 
 test: setup
 	$(PY) -m pytest -q $(PYTEST_ARGS)

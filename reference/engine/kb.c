@@ -392,19 +392,24 @@ static double newton_step(const double *p, double theta_max, double rmax, double
  * step was not provably final iterate on one by one. */
 static void theta_block(const theta_table *T, const double *k, double theta_max, double rmax, const double *r,
                         long nb, double *theta) {
-    double rc[BLOCK], t[BLOCK], step[BLOCK];
+    double rc[BLOCK], t[BLOCK], step[BLOCK], tn[BLOCK];
     long retry[BLOCK], nr = 0;
     for (long i = 0; i < nb; i++) {                                /* the table's start (a gather) */
         rc[i] = r[i] > 0 ? (r[i] < rmax ? r[i] : rmax) : 0;
         t[i] = table_eval(T, rc[i]);
     }
-    for (long i = 0; i < nb; i++) {                                /* one Newton step (vectorised) */
-        double t2 = t[i] * t[i];
-        double f = t[i] * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * (k[3] + t2 * k[4])))) - rc[i];
-        double d = k[0] + t2 * (3 * k[1] + t2 * (5 * k[2] + t2 * (7 * k[3] + t2 * 9 * k[4])));
-        step[i] = d > 0 ? f / d : NAN;
-        theta[i] = t[i] - step[i];
+    /* one Newton step (local copies of k and an unconditional division: the compiler vectorises it) */
+    const double k0 = k[0], k1 = k[1], k2 = k[2], k3 = k[3], k4 = k[4];
+    const double d1 = 3 * k1, d2 = 5 * k2, d3 = 7 * k3, d4 = 9 * k4;
+    for (long i = 0; i < nb; i++) {
+        double ti = t[i], t2 = ti * ti;
+        double f = ti * (k0 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4)))) - rc[i];
+        double d = k0 + t2 * (d1 + t2 * (d2 + t2 * (d3 + t2 * d4)));
+        double st = f / d;
+        step[i] = d > 0 ? st : NAN;
+        tn[i] = ti - step[i];
     }
+    for (long i = 0; i < nb; i++) theta[i] = tn[i];
     for (long i = 0; i < nb; i++) {                                /* was that step final? */
         retry[nr] = i;
         nr += !(theta[i] >= 0 && theta[i] <= theta_max && T->C * step[i] * step[i] <= THETA_ACCEPT);
