@@ -272,8 +272,8 @@ static double theta_of_r_from(const double *k, double theta_max, double rmax, do
 
 /* θ(r) for many radii with one r(θ) (NOT IN PAPER; speed only). A table holds θ at TABLE_N + 1
  * equally spaced radii on [0, r(θmax)] and dθ/dr = 1/r'(θ) there; cubic Hermite interpolation
- * between them starts each radius within about 1e-10 rad of its root (the lenses of the
- * conformance files), and one Newton step from there leaves an error of at most C δ², δ the
+ * between them starts each radius within 1.2e-11 to 7.2e-10 rad of its root (the six lenses of the
+ * conformance files, measured), and one Newton step from there leaves an error of at most C δ², δ the
  * step and C ≥ |r''| / 2r' on the table (Newton's error bound, with a factor 2 for the gaps
  * between the nodes). When C δ² is below THETA_ACCEPT the step's result is the root to the
  * last bit the reference's stopping rule gives (tests/test_engine.py: 1e-14 rad); otherwise —
@@ -346,10 +346,10 @@ void kb_theta_of_r(const double *k, double theta_max, const double *r, long n, d
     for (long q = 0; q < n; q++) theta[q] = theta_of_r_with(T, k, theta_max, rmax, r[q]);
 }
 
-/* One Newton step for G(x) = x + S(F⁻¹(x)) − x_d (backward._newton_step): the matrix
- * I + (∂S/∂Φ)(∂F/∂Φ)⁻¹ of Eq. (15), in the quotient form finite on the axis. */
-/* Newton steps for nb ≤ BLOCK points at once, stage by stage as shift_block: x ← x − A⁻¹ G at
- * each x (radius r, θ = θ(r) given); the size of each step goes to step (if not NULL). */
+/* Newton steps for G(x) = x + S(F⁻¹(x)) − x_d (backward._newton_step) for nb ≤ BLOCK points at
+ * once, stage by stage as shift_block: x ← x − A⁻¹ G with A = I + (∂S/∂Φ)(∂F/∂Φ)⁻¹ of Eq. (15), in
+ * the quotient form finite on the axis, at each x (radius r, θ = θ(r) given); the size of each
+ * step goes to step (if not NULL). */
 static void newton_block(const double *p, long nb, double (*x)[2], const double (*xd)[2], const double *r,
                          const double *t, double *step) {
     double c[BLOCK], s[BLOCK], S[BLOCK][2], dS_dt[BLOCK][2], dS_dp_t[BLOCK][2], inv_d1[BLOCK], inv_rt[BLOCK];
