@@ -321,20 +321,46 @@ static double table_start(const theta_table *T, const double *k, double r) {
     return isfinite(t) ? t : r / k[0];
 }
 
-/* θ(r): with a table, its start and one Newton step when that step is provably final (above);
- * else theta_of_r_from from the best start there is. */
-static double theta_of_r_with(const theta_table *T, const double *k, double theta_max, double rmax, double r) {
-    if (!T) return theta_of_r_from(k, theta_max, rmax, r, r / k[0]);
-    double rc = r < 0 ? 0 : (r > rmax ? rmax : r);
-    double t = table_start(T, k, rc), t2 = t * t;
-    double f = t * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * (k[3] + t2 * k[4])))) - rc;
-    double d = k[0] + t2 * (3 * k[1] + t2 * (5 * k[2] + t2 * (7 * k[3] + t2 * 9 * k[4])));
-    double step = f / d, tn = t - step;
-    if (d > 0 && tn >= 0 && tn <= theta_max && T->C * step * step <= THETA_ACCEPT) return tn;
-    return theta_of_r_from(k, theta_max, rmax, r, t);
+/* θ(r) for a block of nb ≤ BLOCK radii with a table, stage by stage: the table's start and one Newton
+ * step for all, without branches, so that the processor overlaps the points; then the points whose
+ * step was not provably final iterate on one by one. */
+static void theta_block(const theta_table *T, const double *k, double theta_max, double rmax, const double *r,
+                        long nb, double *theta) {
+    double rc[BLOCK], t[BLOCK], step[BLOCK], tn[BLOCK];
+    long retry[BLOCK], nr = 0;
+    for (long i = 0; i < nb; i++) {                                /* the table's start (a gather) */
+        rc[i] = r[i] > 0 ? (r[i] < rmax ? r[i] : rmax) : 0;
+        t[i] = table_eval(T, rc[i]);
+    }
+    /* one Newton step (local copies of k and an unconditional division: the compiler vectorises it) */
+    const double k0 = k[0], k1 = k[1], k2 = k[2], k3 = k[3], k4 = k[4];
+    const double d1 = 3 * k1, d2 = 5 * k2, d3 = 7 * k3, d4 = 9 * k4;
+    for (long i = 0; i < nb; i++) {
+        double ti = t[i], t2 = ti * ti;
+        double f = ti * (k0 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4)))) - rc[i];
+        double d = k0 + t2 * (d1 + t2 * (d2 + t2 * (d3 + t2 * d4)));
+        double st = f / d;
+        step[i] = d > 0 ? st : NAN;
+        tn[i] = ti - step[i];
+    }
+    for (long i = 0; i < nb; i++) theta[i] = tn[i];
+    for (long i = 0; i < nb; i++) {                                /* was that step final? */
+        retry[nr] = i;
+        nr += !(theta[i] >= 0 && theta[i] <= theta_max && T->C * step[i] * step[i] <= THETA_ACCEPT);
+    }
+    for (long a = 0; a < nr; a++) {
+        long i = retry[a];
+        theta[i] = theta_of_r_from(k, theta_max, rmax, r[i], table_start(T, k, r[i]));
+    }
 }
 
-
+/* θ(r) of one radius: theta_block for one, or theta_of_r_from from r/k1 without a table. */
+static double theta_of_r_with(const theta_table *T, const double *k, double theta_max, double rmax, double r) {
+    if (!T) return theta_of_r_from(k, theta_max, rmax, r, r / k[0]);
+    double t;
+    theta_block(T, k, theta_max, rmax, &r, 1, &t);
+    return t;
+}
 
 void kb_theta_of_r(const double *k, double theta_max, const double *r, long n, double *theta) {
     double rmax = r_of_theta(k, theta_max);
@@ -343,7 +369,11 @@ void kb_theta_of_r(const double *k, double theta_max, const double *r, long n, d
         table_build(k, theta_max, rmax, &table);
         T = &table;
     }
-    for (long q = 0; q < n; q++) theta[q] = theta_of_r_with(T, k, theta_max, rmax, r[q]);
+    if (!T) {
+        for (long q = 0; q < n; q++) theta[q] = theta_of_r_with(NULL, k, theta_max, rmax, r[q]);
+        return;
+    }
+    for (long q0 = 0; q0 < n; q0 += BLOCK) theta_block(T, k, theta_max, rmax, r + q0, n - q0 < BLOCK ? n - q0 : BLOCK, theta + q0);
 }
 
 /* Newton steps for G(x) = x + S(F⁻¹(x)) − x_d (backward._newton_step) for nb ≤ BLOCK points at
@@ -385,39 +415,6 @@ static double newton_step(const double *p, double theta_max, double rmax, double
     double step;
     newton_block(p, 1, (double (*)[2])x, (const double (*)[2])xd, &r, t, &step);
     return step;
-}
-
-/* θ(r) for a block of radii (theta_of_r_with, stage by stage): the table's start and one Newton
- * step for all, without branches, so that the processor overlaps the points; then the points whose
- * step was not provably final iterate on one by one. */
-static void theta_block(const theta_table *T, const double *k, double theta_max, double rmax, const double *r,
-                        long nb, double *theta) {
-    double rc[BLOCK], t[BLOCK], step[BLOCK], tn[BLOCK];
-    long retry[BLOCK], nr = 0;
-    for (long i = 0; i < nb; i++) {                                /* the table's start (a gather) */
-        rc[i] = r[i] > 0 ? (r[i] < rmax ? r[i] : rmax) : 0;
-        t[i] = table_eval(T, rc[i]);
-    }
-    /* one Newton step (local copies of k and an unconditional division: the compiler vectorises it) */
-    const double k0 = k[0], k1 = k[1], k2 = k[2], k3 = k[3], k4 = k[4];
-    const double d1 = 3 * k1, d2 = 5 * k2, d3 = 7 * k3, d4 = 9 * k4;
-    for (long i = 0; i < nb; i++) {
-        double ti = t[i], t2 = ti * ti;
-        double f = ti * (k0 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4)))) - rc[i];
-        double d = k0 + t2 * (d1 + t2 * (d2 + t2 * (d3 + t2 * d4)));
-        double st = f / d;
-        step[i] = d > 0 ? st : NAN;
-        tn[i] = ti - step[i];
-    }
-    for (long i = 0; i < nb; i++) theta[i] = tn[i];
-    for (long i = 0; i < nb; i++) {                                /* was that step final? */
-        retry[nr] = i;
-        nr += !(theta[i] >= 0 && theta[i] <= theta_max && T->C * step[i] * step[i] <= THETA_ACCEPT);
-    }
-    for (long a = 0; a < nr; a++) {
-        long i = retry[a];
-        theta[i] = theta_of_r_from(k, theta_max, rmax, r[i], table_start(T, k, r[i]));
-    }
 }
 
 /* kb_backproject for many pixels and the paper's inverse (Eq. 16, or none for p6/p9): the same
