@@ -18,7 +18,6 @@ Command line: ``kbref export CALIBRATION.json --to FORMAT OUT`` and
 """
 from __future__ import annotations
 
-import argparse
 import re
 import sys
 from pathlib import Path

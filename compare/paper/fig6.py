@@ -29,8 +29,6 @@ What kbref's set-up is (the paper gives only the numbers above; docs/section5.md
 """
 from __future__ import annotations
 
-import csv
-import json
 import os
 import sys
 import time

@@ -1,4 +1,4 @@
-"""The compiled engine: kb.c (C99, <math.h> only) behind the numpy reference's own signatures.
+"""The compiled engine: kb.c (C99: libm, and malloc for scratch) behind the numpy reference's own signatures.
 
 NOT IN PAPER (an implementation detail). ``make setup`` builds ``build/libkbref_engine.so`` with
 the system's gcc, as it builds the OpenCV harness; ``available()`` says whether it is there.
@@ -8,10 +8,11 @@ Python, before the C loop); tests/test_engine.py holds the two engines to 1e-12 
 on every conformance file and to 1e-12 (relative) on every Jacobian entry.
 
 Which engine the rest of kbref uses is ``choose(engine)``: the compiled one whenever it is built,
-the numpy reference when it is not, or when asked for by ``engine="numpy"`` (every public function
-that projects takes that argument), ``--engine numpy`` on the command line, or the environment
-variable ``KBREF_ENGINE=numpy``. ``predict`` is Step 4's predictions with their Jacobian blocks
-(``reference.prediction.predict``: Eqs. 17–19, the centroid correction included).
+the numpy reference when it is not, or when asked for by ``engine="numpy"`` (``forward.project``,
+``backward.backproject``, ``prediction.predict``), ``--engine numpy`` on the command line, or the
+environment variable ``KBREF_ENGINE=numpy``. ``predict`` is Step 4's predictions with their Jacobian
+blocks (``reference.prediction.predict``: Eqs. 17–19, the centroid correction included) and
+``normal`` the blocks of its normal equations (``reference.solver.normal_equations``).
 """
 from __future__ import annotations
 
