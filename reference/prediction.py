@@ -63,6 +63,11 @@ class Problem:
     def n_points(self) -> int:
         return sum(len(m) for m in self.m)
 
+    @property
+    def row_offsets(self) -> np.ndarray:
+        """Where each view's rows of the flattened residuals start, and their end (2 rows a point)."""
+        return np.cumsum([0] + [2 * len(m) for m in self.m])
+
 
 def problem_from(obs: Observations, centroid_correction: bool,
                  boundary_samples: int = BOUNDARY_SAMPLES) -> Problem:
@@ -153,6 +158,14 @@ def jacobian_blocks(model, v, poses, prob: Problem, free):
         A = dp[..., free].reshape(-1, len(free)) if len(free) else np.zeros((2 * len(dp), 0))
         out.append((m, A, dpose.reshape(-1, 6)))
     return out
+
+
+def stacked_blocks(model, v, poses, prob: Problem, free):
+    """``jacobian_blocks`` with every view's rows stacked: (r (2N,) = m − m̂ flattened, A (2N,
+    len(free)), B (2N, 6), each row's own view's pose columns). NOT IN PAPER (interface)."""
+    bl = jacobian_blocks(model, v, poses, prob, free)
+    r = np.concatenate([(meas - pred).ravel() for (pred, _, _), meas in zip(bl, prob.m)])
+    return r, np.concatenate([a for _, a, _ in bl]), np.concatenate([b for _, _, b in bl])
 
 
 def view_rms(pred, prob: Problem) -> list[float]:

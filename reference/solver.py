@@ -25,7 +25,7 @@ from scipy.optimize import least_squares
 
 from .errors import DegenerateError, KbrefError
 from .models import Model
-from .prediction import Problem, engine_inputs, jacobian_blocks, predict, rms
+from .prediction import Problem, engine_inputs, predict, rms, stacked_blocks
 
 #: Stopping rules of the Schur LM (``lm_schur``): relative cost change, step and gradient.
 FTOL, XTOL, GTOL = 1e-13, 1e-15, 1e-15
@@ -75,10 +75,15 @@ class StateLayout:
     def pack(self, v, poses) -> np.ndarray:
         return np.concatenate([np.asarray(v, float)[self.free]] + [np.concatenate([w, t]) for w, t in poses])
 
-    def unpack(self, x, v_base):
-        """(v, poses) with v = v_base except for the free entries."""
+    def intrinsics(self, x, v_base) -> np.ndarray:
+        """v = v_base except for the free entries, which x holds first."""
         v = v_base.copy()
         v[self.free] = x[:self.n_intrinsics]
+        return v
+
+    def unpack(self, x, v_base):
+        """(v, poses) with v = v_base except for the free entries."""
+        v = self.intrinsics(x, v_base)
         poses = []
         for j in range(self.n_views):
             s = self.pose(j)
@@ -113,7 +118,7 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
     if n_res < layout.size:
         raise DegenerateError(f"{n_res // 2} points give {n_res} equations, fewer than the "
                               f"{layout.size} unknowns of model {spec.name} with {nviews} view(s)")
-    offsets = np.cumsum([0] + [2 * len(m) for m in prob.m])
+    offsets = prob.row_offsets
     v_base = np.array(v0, float)
     max_nfev = max_nfev or EVALUATIONS_PER_UNKNOWN * (layout.size + 1)
 
@@ -131,9 +136,7 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
 
     def resid(x):
         if compiled:                      # the poses straight from the state vector: (w, t) per view
-            v = v_base.copy()
-            v[layout.free] = x[:nv]
-            return finite((E.predict(v, x[nv:], *inputs) - m_all).ravel())
+            return finite((E.predict(layout.intrinsics(x, v_base), x[nv:], *inputs) - m_all).ravel())
         v, poses = layout.unpack(x, v_base)
         pred = predict(spec.model, v, poses, prob)
         return finite(np.concatenate([(p - m).ravel() for p, m in zip(pred, prob.m)]))
@@ -141,16 +144,13 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
     def blocks(x):
         """Every view's rows stacked: A (2N, nv) intrinsic columns, B (2N, 6) its own pose's columns."""
         v, poses = layout.unpack(x, v_base)
-        bl = jacobian_blocks(spec.model, v, poses, prob, layout.free)
-        return np.concatenate([A for _, A, _ in bl]), np.concatenate([B for _, _, B in bl])
+        return stacked_blocks(spec.model, v, poses, prob, layout.free)[1:]
 
     def normal(x, r):
         """The blocks of the normal equations at x (r: the residuals there)."""
         if compiled:
-            v = v_base.copy()
-            v[layout.free] = x[:nv]
             Xt, first, K, D = inputs
-            return E.normal(v, x[nv:], Xt, first, m_all, layout.free, K, D)[1:]
+            return E.normal(layout.intrinsics(x, v_base), x[nv:], Xt, first, m_all, layout.free, K, D)[1:]
         return normal_equations(*blocks(x), r, offsets)
 
     x0 = layout.pack(v_base, poses0)

@@ -18,7 +18,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import geometry, models
-from .prediction import jacobian_blocks, problem_from
+from .prediction import problem_from, stacked_blocks
+from .solver import normal_equations
 
 
 def covariance(spec, v, poses, prob, theta_max: float, fixed=None) -> dict:
@@ -26,36 +27,29 @@ def covariance(spec, v, poses, prob, theta_max: float, fixed=None) -> dict:
     (gauges fixed as ``models`` says) and the six pose parameters (w, t) of every view.
 
     Returns {"cov" (n, n) with n = n_free + 6·views, intrinsics first then view by view,
-    "free" (indices into v), "sigma" σ̂ (px per image coordinate), "dof", "schur" the intrinsics'
-    normal matrix with the poses eliminated}. ``fixed``: the gauge (the names held fixed), by
-    default the one ``models`` chooses at v. NOT IN PAPER (module docstring).
+    "free" (indices into v), "sigma" σ̂ (px per image coordinate), "dof"}. ``fixed``: the gauge (the
+    names held fixed), by default the one ``models`` chooses at v. NOT IN PAPER (module docstring).
     """
     if fixed is None:
         _, fixed = spec.gauge(v, theta_max)
     free = np.flatnonzero(spec.free(fixed))
     nv, nviews = len(free), len(poses)
     n = nv + 6 * nviews
+    r, A, B = stacked_blocks(spec, v, poses, prob, free)
+    U, _, V, W, _ = normal_equations(A, B, r, prob.row_offsets)
     N = np.zeros((n, n))                                      # JᵀJ, block-sparse (Eq. 18's structure)
-    schur = np.zeros((nv, nv))
-    ssr, m = 0.0, 0
-    for j, ((pred, A, B), meas) in enumerate(zip(jacobian_blocks(spec, v, poses, prob, free), prob.m)):
-        r = (meas - pred).ravel()
-        ssr += float(r @ r)
-        m += len(r)
+    N[:nv, :nv] = U
+    for j in range(nviews):
         sl = slice(nv + 6 * j, nv + 6 * j + 6)
-        W = A.T @ B
-        N[:nv, :nv] += A.T @ A
-        N[:nv, sl] = W
-        N[sl, :nv] = W.T
-        N[sl, sl] = B.T @ B
-        schur += A.T @ A - W @ np.linalg.pinv(B.T @ B) @ W.T  # this view's pose eliminated
+        N[:nv, sl], N[sl, :nv], N[sl, sl] = W[j], W[j].T, V[j]
+    ssr, m = float(r @ r), len(r)
     dof = m - n
     sigma = float(np.sqrt(ssr / dof)) if dof > 0 else float("nan")
     try:
         cov = sigma ** 2 * np.linalg.pinv(N)
     except np.linalg.LinAlgError:                              # SVD did not converge: no uncertainty to report
         cov = np.full((n, n), np.nan)
-    return {"cov": cov, "free": free, "sigma": sigma, "dof": int(dof), "schur": schur}
+    return {"cov": cov, "free": free, "sigma": sigma, "dof": int(dof)}
 
 
 def parameter_uncertainty(obs, model: str, v, poses, theta_max: float, centroid: bool) -> dict:
