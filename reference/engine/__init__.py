@@ -32,11 +32,15 @@ _D = ctypes.POINTER(ctypes.c_double)
 _L = ctypes.POINTER(ctypes.c_long)
 
 
+def _not_built(what: str) -> InputError:
+    return InputError(f"{what}: the compiled engine is not built ({LIBRARY}); `make setup` builds it")
+
+
 def _load():
     global _lib
     if _lib is None:
         if not LIBRARY.exists():
-            raise InputError(f"the compiled engine is not built ({LIBRARY}); `make setup` builds it")
+            raise _not_built("engine")
         lib = ctypes.CDLL(str(LIBRARY))
         lib.kb_project.argtypes = [_D, _D, ctypes.c_long, _D, _D, _D, _L]
         lib.kb_project.restype = ctypes.c_int
@@ -66,7 +70,7 @@ def default() -> str:
     if env not in ("",) + ENGINES:
         raise InputError(f"KBREF_ENGINE={env!r}: expected one of {', '.join(ENGINES)}")
     if env == "c" and not available():
-        raise InputError(f"KBREF_ENGINE=c: the compiled engine is not built ({LIBRARY}); `make setup` builds it")
+        raise _not_built("KBREF_ENGINE=c")
     return "numpy" if env == "numpy" or not available() else "c"
 
 
@@ -77,7 +81,7 @@ def choose(engine: str | None = None) -> str:
     if engine not in ENGINES:
         raise InputError(f"engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
     if engine == "c" and not available():
-        raise InputError(f"engine 'c': the compiled engine is not built ({LIBRARY}); `make setup` builds it")
+        raise _not_built("engine 'c'")
     return engine
 
 

@@ -29,6 +29,10 @@ static double dr_dtheta(const double *k, double t) {
     double t2 = t * t;
     return k[0] + t2 * (3 * k[1] + t2 * (5 * k[2] + t2 * (7 * k[3] + t2 * 9 * k[4])));
 }
+static double d2r_dtheta2(const double *k, double t) {
+    double t2 = t * t;
+    return t * (6 * k[1] + t2 * (20 * k[2] + t2 * (42 * k[3] + t2 * 72 * k[4])));
+}
 
 /* The θ-polynomial c1θ + c2θ³ + c3θ⁵ of Eqs. (8)–(9), over θ, and its derivative. */
 static double poly(const double *c, double t) { double t2 = t * t; return t * (c[0] + t2 * (c[1] + t2 * c[2])); }
@@ -50,8 +54,9 @@ static int has_asymmetric(const double *p) {
  * the rest of a p9 back-projection). z = min(|x|, |y|)/max(|x|, |y|) ∈ [0, 1] goes to its nearest
  * node z_i = i/16, atan z = atan z_i + atan u with u = (z − z_i)/(1 + z z_i), |u| ≤ 1/31, and atan u
  * by its series to u¹¹ (the first term left out, u¹³/13, is below 1e-20); atan z_i from libm,
- * π/2 and π in two parts. Within 2 ulps of libm's (tests/test_engine.py); zeros, infinities and
- * NaNs go to libm. */
+ * π/2 and π in two parts. At most 4.4e-16 rad (1 ulp of π) from libm's over 10⁶ random pairs
+ * (measured); tests/test_engine.py holds the results to 1e-14 rad. Zeros, infinities and NaNs go
+ * to libm. */
 #define TABLE_MIN_POINTS 1024        /* fewer points: a table (this one, θ(r)'s) costs more than it saves */
 typedef struct { double atan_node[17]; } atan_table;
 static const double PIO2_HI = 1.5707963267948966, PIO2_LO = 6.123233995736766e-17;
@@ -254,10 +259,7 @@ static double theta_of_r_from(const double *k, double theta_max, double rmax, do
     if (!(t >= 0)) t = 0;
     if (t > theta_max) t = theta_max;
     for (int it = 0; it < 100; it++) {
-        double t2 = t * t;
-        double f = t * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * (k[3] + t2 * k[4])))) - r;
-        double d = k[0] + t2 * (3 * k[1] + t2 * (5 * k[2] + t2 * (7 * k[3] + t2 * 9 * k[4])));
-        double d2 = t * (6 * k[1] + t2 * (20 * k[2] + t2 * (42 * k[3] + t2 * 72 * k[4])));
+        double f = r_of_theta(k, t) - r, d = dr_dtheta(k, t), d2 = d2r_dtheta2(k, t);
         if (f < 0) lo = t;
         if (f > 0) hi = t;
         double tn = t - 2 * f * d / (2 * d * d - f * d2);
@@ -288,8 +290,7 @@ static void table_build(const double *k, double theta_max, double rmax, theta_ta
     T->inv_h = 1 / h;
     for (int i = 0; i <= TABLE_N; i++) {
         t = theta_of_r_from(k, theta_max, rmax, i * h, t);
-        double d = dr_dtheta(k, t), t2 = t * t;
-        double d2 = t * (6 * k[1] + t2 * (20 * k[2] + t2 * (42 * k[3] + t2 * 72 * k[4])));
+        double d = dr_dtheta(k, t), d2 = d2r_dtheta2(k, t);
         theta[i] = t;
         slope[i] = d > 0 ? h / d : NAN;             /* dθ/dr in units of the node spacing */
         d1_min = fmin(d1_min, d);
@@ -332,13 +333,10 @@ static void theta_block(const theta_table *T, const double *k, double theta_max,
         rc[i] = r[i] > 0 ? (r[i] < rmax ? r[i] : rmax) : 0;
         t[i] = table_eval(T, rc[i]);
     }
-    /* one Newton step (local copies of k and an unconditional division: the compiler vectorises it) */
-    const double k0 = k[0], k1 = k[1], k2 = k[2], k3 = k[3], k4 = k[4];
-    const double d1 = 3 * k1, d2 = 5 * k2, d3 = 7 * k3, d4 = 9 * k4;
+    /* one Newton step (a local copy of k and an unconditional division: the compiler vectorises it) */
+    const double kk[5] = {k[0], k[1], k[2], k[3], k[4]};
     for (long i = 0; i < nb; i++) {
-        double ti = t[i], t2 = ti * ti;
-        double f = ti * (k0 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4)))) - rc[i];
-        double d = k0 + t2 * (d1 + t2 * (d2 + t2 * (d3 + t2 * d4)));
+        double ti = t[i], f = r_of_theta(kk, ti) - rc[i], d = dr_dtheta(kk, ti);
         double st = f / d;
         step[i] = d > 0 ? st : NAN;
         tn[i] = ti - step[i];
