@@ -285,3 +285,30 @@ def test_paper_step3_sign_rule_fails_when_the_target_origin_is_behind_the_camera
     Rk, tk = geometry.pose_from_homography(H, xy, xs)
     np.testing.assert_allclose(Rk, R, atol=1e-9)
     np.testing.assert_allclose(tk, t, atol=1e-9)
+
+
+def test_conditioning_from_the_views_qr_factors_is_the_jacobians():
+    # result.conditioning takes the SVD of the stacked per-view QR factors (an orthogonal
+    # transformation of the rows: mathematics); the expected values are the SVD of the dense,
+    # column-scaled Jacobian of Eq. (18) built here from the same blocks
+    from compare.common.experiments import load_fixture
+    from reference import result
+    from reference.prediction import jacobian_blocks
+    obs = load_fixture("opencv-jy-left")
+    p6, tm, poses = cal.initial_parameters(obs)
+    spec = models.get("p9")
+    v, fixed = spec.gauge(p6.vector, tm)
+    free = np.flatnonzero(spec.free(fixed))
+    bl = [(A, B) for _, A, B in jacobian_blocks(spec, v, poses, problem_from(obs, False), free)]
+    J = np.zeros((sum(len(A) for A, _ in bl), len(free) + 6 * len(bl)))
+    row = 0
+    for j, (A, B) in enumerate(bl):
+        J[row:row + len(A), :len(free)] = A
+        J[row:row + len(A), len(free) + 6 * j:len(free) + 6 * j + 6] = B
+        row += len(A)
+    J /= np.linalg.norm(J, axis=0)
+    s_dense = np.linalg.svd(J, compute_uv=False)
+    s_qr = np.linalg.svd(result._scaled_r_factor(bl), compute_uv=False)
+    assert np.abs(s_qr - s_dense).max() <= 1e-12 * s_dense[0]
+    cond, _ = result.conditioning(obs, "p9", p6.vector, poses, tm)
+    assert abs(cond / (s_dense[0] / s_dense[-1]) - 1) < 1e-9

@@ -144,3 +144,28 @@ def test_many_points_take_the_tables_and_still_agree(lens):
             assert np.abs(np.angle(np.exp(1j * (f1 - f2)))[t2 > 1e-6]).max() <= 1e-14
     r = np.linspace(0, float(radial.r_of_theta(tm, p.k)), 5000)
     assert np.abs(engine.theta_of_r(r, p.k, tm) - radial.theta_of_r(r, p.k, tm)).max() <= 1e-14
+
+
+@pytest.mark.parametrize("fixture, circles", [("opencv-jy-left", False), ("heikkila-cosmicar", True)])
+def test_the_engines_normal_equations_are_the_references(fixture, circles):
+    # kb_normal's blocks against solver.normal_equations from the numpy reference's Jacobian rows
+    # (the same sums: mathematics), p23 with asymmetric terms over the free parameters of its gauge
+    from compare.common.experiments import load_fixture
+    from reference import calibration, models, params as P, prediction, solver
+    obs = load_fixture(fixture)
+    p6, _, poses = calibration.initial_parameters(obs)
+    v = p6.vector.copy()
+    v[P.L], v[P.I], v[P.M], v[P.J] = [1e-3, -2e-4, 3e-5], [0.3, -0.2, 0.1, 0.05], [-1e-3, 1e-4, 2e-5], [0.2, 0.1, -0.3, 0.05]
+    spec = models.get("p23")
+    free = np.flatnonzero(spec.free(("k1",)))
+    prob = prediction.problem_from(obs, circles)
+    Xt, first, K, D = prediction.engine_inputs(prob)
+    r, *blocks = engine.normal(v, poses, Xt, first, np.concatenate(prob.m), free, K, D)
+    with_numpy = pytest.MonkeyPatch.context()
+    with with_numpy as mp:
+        mp.setenv("KBREF_ENGINE", "numpy")
+        rn, A, B = prediction.stacked_blocks(spec, v, poses, prob, free)        # rn = m − m̂ (numpy)
+    ref = solver.normal_equations(A, B, -rn, prob.row_offsets)
+    assert np.abs(r.ravel() + rn).max() <= 1e-11
+    for got, want in zip(blocks, ref):
+        assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max()
