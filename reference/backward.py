@@ -194,6 +194,23 @@ def pixel_grid(image_size):
     return np.stack([u.ravel(), v.ravel()], -1)
 
 
+def image_grid(image_size, nx: int, ny: int | None = None):
+    """An nx × ny grid (ny = nx unless given) of pixel centres from corner to corner of a W×H
+    image, row by row: (ny·nx, 2). NOT IN PAPER (the pixel convention is kbref's)."""
+    W, H = image_size
+    u, v = np.meshgrid(np.linspace(0, W - 1, nx), np.linspace(0, H - 1, nx if ny is None else ny))
+    return np.column_stack([u.ravel(), v.ravel()])
+
+
+def grid_rays(image_size, p, theta_max: float, nx: int, ny: int | None = None):
+    """The pixels of ``image_grid`` inside the field up to θmax (``pixels_in_field``) and their
+    rays by the exact inverse: (uv (M, 2), X (M, 3) unit rays). NOT IN PAPER."""
+    p = as_params(p)
+    uv = image_grid(image_size, nx, ny)
+    uv = uv[pixels_in_field(uv, p, theta_max)]
+    return uv, ray(*backproject(uv, p, theta_max, exact=True))
+
+
 def backward_model_error(p, theta_max: float, image_size, exact: bool = False, chunk: int = 200_000):
     """Reprojection error of the backward model over every pixel of an image.
 

@@ -225,12 +225,7 @@ def cmd_uncertainty(a) -> int:
         uv = forward.project(X, cal.camera)
         text = format_csv(("X", "Y", "Z", "u", "v", "std_px"), np.column_stack([X, uv, std]))
     else:
-        W, H = obs.image_size
-        u, v = np.meshgrid(np.linspace(0, W - 1, a.grid), np.linspace(0, H - 1, a.grid))
-        uv = np.column_stack([u.ravel(), v.ravel()])
-        tm = cal.theta_max
-        uv = uv[backward.pixels_in_field(uv, cal.camera, tm)]
-        X = backward.ray(*backward.backproject(uv, cal.camera, tm, exact=True))
+        uv, X = backward.grid_rays(obs.image_size, cal.camera, cal.theta_max, a.grid)
         std = projection_uncertainty(cal, fitted, X, a.frame, at_infinity=True)        # the pixels' directions
         text = format_csv(("u", "v", "std_px"), np.column_stack([uv, std]))
     write_output(a.out, text)

@@ -82,12 +82,8 @@ def field_error(project_est, p_true: P.Params, theta_limit: float, image_size, n
     θ_limit (``backward.pixels_in_field``), between a pixel and where the fitted camera
     ``project_est`` (camera-frame points → pixels) projects the ray the true camera ``p_true``
     back-projects from it (exact inverse), after the best rotation between the frames."""
-    W, H = image_size
-    u, v = np.meshgrid(np.linspace(0, W - 1, n), np.linspace(0, H - 1, n))
-    uv = np.column_stack([u.ravel(), v.ravel()])
-    uv = uv[backward.pixels_in_field(uv, p_true, theta_limit)]
-    th, ph = backward.backproject(uv, p_true, theta_limit, exact=True)
-    return float(np.max(_rotation_fitted_errors(project_est, uv, backward.ray(th, ph))))
+    uv, rays = backward.grid_rays(image_size, p_true, theta_limit, n)
+    return float(np.max(_rotation_fitted_errors(project_est, uv, rays)))
 
 
 def projection_difference(p23: P.Params, theta_max, project_peer, image_size, front_only: bool, step=16):

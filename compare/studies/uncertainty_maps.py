@@ -43,16 +43,9 @@ def _calibration(results, fixture, model, train):
     return calibration.calibrate(train, model)
 
 
-def grid_pixels(size):
-    """A GRID-wide regular grid of pixel centres over the image: (ny, nx, 2)."""
-    W, H = size
-    u, v = np.meshgrid(np.linspace(0, W - 1, GRID), np.linspace(0, H - 1, int(round(GRID * H / W))))
-    return np.stack([u, v], -1)
-
-
-def _grid(obs, cal):
-    uv = grid_pixels(obs.image_size).reshape(-1, 2)
-    return uv[backward.pixels_in_field(uv, cal.camera, cal.theta_max)]
+def _grid_shape(size):
+    """(ny, nx) of the maps' grid: GRID pixels across, square cells."""
+    return int(round(GRID * size[1] / size[0])), GRID
 
 
 def _board(train):
@@ -98,9 +91,8 @@ def write(results, log=print, quick=False) -> dict:
         for model in MODELS:
             try:
                 cal = _calibration(results, fixture, model, train)
-                uv = _grid(obs, cal)
-                std = projection_uncertainty(cal, fitted_views(cal, train), backward.ray(
-                    *backward.backproject(uv, cal.camera, cal.theta_max, exact=True)))
+                uv, X = backward.grid_rays(obs.image_size, cal.camera, cal.theta_max, GRID, _grid_shape(obs.image_size)[0])
+                std = projection_uncertainty(cal, fitted_views(cal, train), X)
             except KbrefError as e:
                 log(f"  {label} {model}: no map ({e})")
                 continue
@@ -154,7 +146,8 @@ def figure(results, fixture, label, size, maps):
     if not maps:
         return
     W, H = size
-    g = grid_pixels(size)
+    ny, nx = _grid_shape(size)
+    g = backward.image_grid(size, nx, ny).reshape(ny, nx, 2)  # the grid's cells' pixels
     allv = np.concatenate([s[np.isfinite(s)] for _, s, _ in maps.values()])
     norm = LogNorm(vmin=max(allv.min(), 1e-3), vmax=max(allv.max(), 2e-3))
     fig, axes = plt.subplots(1, len(maps), figsize=(4.8 * len(maps), 3.6 * H / W + 1.2), squeeze=False)

@@ -78,12 +78,7 @@ def run_case(p, tm, poses, X, size, model: str, n: int, seed: int = 0):
     # the prediction from the first draw (what one calibration tells its user)
     v0, poses0, o0 = draws[0]
     cov = uncertainty.covariance(spec, v0, poses0, problem_from(o0, False), tm, fixed)   # the fits' gauge
-    W, H = size
-    u, vv = np.meshgrid(np.linspace(0, W - 1, GRID), np.linspace(0, H - 1, GRID))
-    uv = np.column_stack([u.ravel(), vv.ravel()])
-    p_true = P.Params(v_true)
-    uv = uv[backward.pixels_in_field(uv, p_true, tm)]
-    Xd = backward.ray(*backward.backproject(uv, p_true, tm, exact=True))
+    uv, Xd = backward.grid_rays(size, P.Params(v_true), tm, GRID)
     out = {"uv": uv, "sigma_hat": cov["sigma"]}
     for frame in uncertainty.FRAMES:
         pred = uncertainty.projection_std(spec, v0, poses0, cov, Xd, frame)
