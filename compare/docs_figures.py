@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from compare.common.plotting import save_figure
-from reference import centroid, forward, geometry, params as P
+from reference import backward, centroid, forward, geometry, params as P
 
 DOCS_FIGURES = Path(__file__).resolve().parents[1] / "docs" / "figures"
 #: The fisheye of the figures: equidistance-like, f = 280 px, 640 × 480 (Section 5.3's nominal).
@@ -44,7 +44,7 @@ def fig1b(path):
     ax = fig.add_subplot(projection="3d")
     # the unit hemisphere in front of the camera (wireframe) and the image plane z = 1 (f = 1)
     a, b = np.meshgrid(np.linspace(0, np.pi / 2, 10), np.linspace(0, 2 * np.pi, 25))
-    ax.plot_wireframe(np.sin(a) * np.cos(b), np.sin(a) * np.sin(b), np.cos(a), color="0.8", lw=0.5)
+    ax.plot_wireframe(*np.moveaxis(backward.ray(a, b), -1, 0), color="0.8", lw=0.5)
     s = 2.3
     ax.plot_surface(np.array([[-s, s], [-s, s]]), np.array([[-s, -s], [s, s]]), np.ones((2, 2)), color="C0", alpha=0.08)
     ax.text(-s, -s, 1.02, "image plane (z = f = 1)", fontsize=7, color="C0")
@@ -53,7 +53,7 @@ def fig1b(path):
     ax.plot([0, 1.9], [0, 0], [1, 1], "k:", lw=0.8)
     ax.text(1.95, 0, 1, "x", fontsize=8)
     theta, phi = np.radians(62), np.radians(35)
-    d = np.array([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
+    d = backward.ray(theta, phi)                                    # Eq. (7)'s direction (errata E1)
     P_ = 3.0 * d
     ax.plot(*np.stack([np.zeros(3), P_]).T, "C3-", lw=1.5)
     ax.scatter(*P_, color="C3")
@@ -62,10 +62,9 @@ def fig1b(path):
     ax.text(*(d + [0.05, 0.05, -0.12]), "x̃ on the unit sphere", fontsize=7, color="C3")
     # θ: an arc from the axis to the ray
     t = np.linspace(0, theta, 20)
-    arc = 0.45 * np.stack([np.sin(t) * np.cos(phi), np.sin(t) * np.sin(phi), np.cos(t)], -1)
+    arc = 0.45 * backward.ray(t, np.full_like(t, phi))
     ax.plot(*arc.T, "k-", lw=0.8)
-    ax.text(*(0.5 * np.array([np.sin(theta / 2) * np.cos(phi), np.sin(theta / 2) * np.sin(phi), np.cos(theta / 2)])),
-            "θ", fontsize=11)
+    ax.text(*(0.5 * backward.ray(theta / 2, phi)), "θ", fontsize=11)
     # p (fish-eye, r = θ with f = 1) and p' (pinhole, r = tan θ) on the image plane, azimuth φ
     for r, name, c, dz in ((theta, "p (fish-eye: r = f·θ)", "C2", -0.35), (np.tan(theta), "p′ (pinhole: r = f·tan θ)", "C1", 0.15)):
         q = np.array([r * np.cos(phi), r * np.sin(phi), 1.0])
