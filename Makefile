@@ -11,7 +11,8 @@ VENV        := .venv
 PY          := $(VENV)/bin/python
 STAMP       := $(VENV)/.kbref-setup-done
 HARNESS     := build/kbref_ocv_harness
-ENGINE      := build/libkbref_engine.so
+ENGINE_SUFFIX = $(shell /usr/bin/python3 -c 'import importlib.machinery as m; print(m.EXTENSION_SUFFIXES[0])')
+ENGINE      = reference/engine/_kb$(ENGINE_SUFFIX)
 APT_PKGS    := python3-venv python3-mrcal python3-numpy python3-scipy python3-matplotlib python3-yaml \
                octave libopencv-dev g++ cmake pkg-config time mrgingham
 CONSTRAINTS := $(VENV)/constraints.txt
@@ -26,7 +27,7 @@ SURVEY_STAMP := $(SURVEY_VENV)/.kbref-survey-done
 
 setup: $(STAMP) $(HARNESS) $(ENGINE)
 
-$(STAMP): pyproject.toml Makefile
+$(STAMP): pyproject.toml setup.py Makefile
 	@echo "== kbref setup: Debian packages"
 	@missing=$$(for p in $(APT_PKGS); do dpkg-query -W -f='$${Status}\n' $$p 2>/dev/null | grep -q 'install ok installed' || echo $$p; done); \
 	if [ -n "$$missing" ]; then \
@@ -38,7 +39,8 @@ $(STAMP): pyproject.toml Makefile
 	else echo "   all present"; fi
 	@echo "== kbref setup: .venv from Debian's /usr/bin/python3 (system site packages)"
 	@[ -x $(PY) ] || /usr/bin/python3 -m venv --system-site-packages $(VENV)
-	@/usr/bin/python3 -c "import numpy, scipy; print('numpy==' + numpy.__version__); print('scipy==' + scipy.__version__)" > $(CONSTRAINTS)
+	@/usr/bin/python3 -c "import numpy, scipy, matplotlib; print('numpy==' + numpy.__version__); print('scipy==' + scipy.__version__); print('matplotlib==' + matplotlib.__version__)" > $(CONSTRAINTS)
+	@echo "opencv-contrib-python-headless==4.10.0.84" >> $(CONSTRAINTS)
 	@echo "   pip constraints (Debian's versions, never upgraded):" $$(cat $(CONSTRAINTS))
 	@PIP_CONSTRAINT=$(CONSTRAINTS) $(PY) -m pip install -q --disable-pip-version-check -e '.[test]'
 	@$(PY) -c "import numpy, scipy, cv2, mrcal, matplotlib; \
@@ -52,24 +54,24 @@ $(HARNESS): compare/peers/cpp/fisheye_harness.cpp $(STAMP)
 	@mkdir -p build
 	@g++ -O2 -std=c++17 -o $@ $< $$(pkg-config --cflags --libs opencv4)
 
-# kbref's compiled engine (reference/engine/kb.c, C99, libm only): a shared library for ctypes.
-$(ENGINE): reference/engine/kb.c reference/engine/kb.h
-	@echo "== kbref setup: the compiled engine (gcc, C99)"
-	@mkdir -p build
-	@gcc -O3 -fno-trapping-math -std=c99 -Wall -Wextra -fPIC -shared -o $@ reference/engine/kb.c -lm
+# kbref's compiled engine (reference/engine/kb.c, C99, libm only), a shared library for ctypes, built
+# by the build backend (setup.py: the flags a wheel is built with) into the source tree.
+$(ENGINE): reference/engine/kb.c reference/engine/kb.h setup.py $(STAMP)
+	@echo "== kbref setup: the compiled engine (gcc, C99, via setup.py build_ext)"
+	@$(PY) -W ignore setup.py -q build_ext --inplace >/dev/null
 
 test: setup
 	$(PY) -m pytest -q $(PYTEST_ARGS)
 
 tables: setup
-	$(PY) -m compare.tables --quick $(QUICK)
+	$(PY) -m kbref.compare.tables --quick $(QUICK)
 
 bench: setup
-	$(PY) -m compare.studies.bench
+	$(PY) -m kbref.compare.studies.bench
 
 # kbref project/backproject on 10^6 and 10^7 rows under /usr/bin/time -v (time, peak memory)
 bench-stream: setup
-	$(PY) -m compare.studies.stream_bench
+	$(PY) -m kbref.compare.studies.stream_bench
 
 # The conformance survey: GTSAM, pycolmap, PoseLib, Project Aria tools and SymForce need numpy >= 2,
 # which breaks Debian's mrcal, so they get their own venv (Debian's python, no system site packages,
@@ -83,26 +85,26 @@ $(SURVEY_STAMP): $(SURVEY_REQ)
 
 survey: setup $(SURVEY_STAMP)
 	@rm -rf build/survey && mkdir -p build/survey
-	$(SURVEY_PY) -m compare.survey.drivers --out build/survey
-	$(PY) -m compare.studies.survey build/survey --out results
+	$(SURVEY_PY) compare/survey/drivers.py --out build/survey
+	$(PY) -m kbref.compare.studies.survey build/survey --out results
 
 # The teaching figures of docs/ (docs/figures/fig1b.png, pipeline.png, asymmetric_gallery.png,
 # centroid_bias.png, tutorial_residuals.png; committed).
 docs: setup
-	$(PY) -m compare.docs_figures
+	$(PY) -m kbref.compare.docs_figures
 
 # Every script that writes fixtures has a target here (tests only check, never write).
 conformance: setup
-	$(PY) -m reference.vectors --write fixtures/conformance
+	$(PY) -m kbref.vectors --write fixtures/conformance
 
 fixtures: setup
-	$(PY) -m compare.common.fixture_import
-	$(PY) -m compare.paper.fig6 --make-truth
+	$(PY) -m kbref.compare.common.fixture_import
+	$(PY) -m kbref.compare.paper.fig6 --make-truth
 
 # Runs the authors' own toolbox functions on the conformance vectors (users who have it).
 parity: setup
 	@[ -n "$(TOOLBOX)" ] || { echo "usage: make parity TOOLBOX=/path/to/toolbox" >&2; exit 2; }
-	$(PY) -m compare.peers.octave_toolbox --toolbox "$(TOOLBOX)"
+	$(PY) -m kbref.compare.peers.octave_toolbox --toolbox "$(TOOLBOX)"
 
 clean:
 	rm -rf $(VENV) $(SURVEY_VENV) build results .pytest_cache .hypothesis

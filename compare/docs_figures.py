@@ -21,8 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.common.plotting import save_figure
-from reference import backward, centroid, forward, geometry, params as P
+from kbref import compute
+from kbref.compare.common.plotting import save_figure
+from kbref import backward, centroid, forward, geometry, params as P
 
 DOCS_FIGURES = Path(__file__).resolve().parents[1] / "docs" / "figures"
 #: The fisheye of the figures: equidistance-like, f = 280 px, 640 × 480 (Section 5.3's nominal).
@@ -186,7 +187,7 @@ def centroid_bias(path, tilt_deg: float = 45.0):
     Xb = centroid.boundary_points(X0, radius, 64) @ R.T + t
     keep = np.all(forward.directions(Xb)[0] < np.radians(85), axis=1)
     X0, Xc = X0[keep], Xc[keep]
-    project = lambda X: forward.project(X, p)                       # noqa: E731
+    project = lambda X: compute.project(X, p)                       # noqa: E731
     centres = project(Xc)
     cents = centroid.centroid_boundary(project, R, t, X0, radius, 64)
     inside = (centres[:, 0] > 0) & (centres[:, 1] > 0) & (centres[:, 0] < SIZE[0]) & (centres[:, 1] < SIZE[1])
@@ -194,7 +195,7 @@ def centroid_bias(path, tilt_deg: float = 45.0):
     centres, X0 = centres[inside], X0[inside]
     rms, mx = float(np.sqrt(np.mean(np.sum(bias ** 2, 1)))), float(np.hypot(*bias.T).max())
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.8), gridspec_kw={"width_ratios": [1.5, 1]})
-    from compare.common.plotting import vector_panel
+    from kbref.compare.common.plotting import vector_panel
     vector_panel(a1, centres, bias, 200, "px", f"centroid − image of the centre, ×200 (RMS {rms:.2f} px, max {mx:.2f} px)")
     for k in range(len(X0)):
         b = project(centroid.boundary_points(X0[k:k + 1], radius, 64)[0] @ R.T + t)
@@ -225,10 +226,10 @@ TUTORIAL_HELD_OUT = ("image_3", "image_9", "image_15", "image_21", "image_27", "
 
 def tutorial_residuals(path):
     """The residuals of the tutorial's p9 calibration (``kbref residuals``'s figure)."""
-    from compare.common.experiments import load_fixture
-    from reference.evaluation import fitted_views
-    from compare.common.plotting import residual_figure
-    from reference import calibration
+    from kbref.compare.common.experiments import load_fixture
+    from kbref.evaluation import fitted_views
+    from kbref.compare.common.plotting import residual_figure
+    from kbref import calibration
     obs = load_fixture("opencv-jy-left")
     train = obs.subset([v.id for v in obs.views if v.id not in TUTORIAL_HELD_OUT])
     cal = calibration.calibrate(train, "p9")
@@ -240,7 +241,7 @@ FIGURES = {"fig1b.png": fig1b, "pipeline.png": pipeline, "asymmetric_gallery.png
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m compare.docs_figures", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m kbref.compare.docs_figures", description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=DOCS_FIGURES, help="folder (default docs/figures)")
     a = ap.parse_args(argv)
     for name, fn in FIGURES.items():

@@ -18,19 +18,19 @@ import sys
 import time
 from pathlib import Path
 
-from reference.errors import KbrefError
+from kbref.errors import KbrefError
 
 def _realdata(results, quick, log):
     """Section 5.2: the comparison on every real camera, then Table 3 from its calibrations."""
-    from compare.paper import table3
-    from compare.studies import comparison
+    from kbref.compare.paper import table3
+    from kbref.compare.studies import comparison
     return table3.write(results, comparison.write(results, log, quick), log)
 
 
 def _uncertainty(results, quick, log):
     """Uncertainty: the Monte Carlo validation, then the maps of the real cameras (which reuse the
     comparison's calibrations when ``realdata`` ran before)."""
-    from compare.studies import uncertainty_maps, uncertainty_mc
+    from kbref.compare.studies import uncertainty_maps, uncertainty_mc
     out = uncertainty_mc.write(results, log, quick)
     uncertainty_maps.write(results, log, quick)
     return out
@@ -79,12 +79,12 @@ def run_part(maker, takes_quick, results, quick, log) -> dict:
     if callable(maker):
         return maker(results, quick, log)
     import importlib
-    mod = importlib.import_module(f"compare.{maker}")
+    mod = importlib.import_module(f"kbref.compare.{maker}")
     return mod.write(results, log, quick) if takes_quick else mod.write(results, log)
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m compare.tables")
+    ap = argparse.ArgumentParser(prog="python -m kbref.compare.tables")
     ap.add_argument("--quick", type=int, default=0, help="1: reduced sweeps")
     ap.add_argument("--results", default="results")
     ap.add_argument("--only", nargs="*", help="run only these parts: " + ", ".join(k for k, *_ in PARTS))
@@ -134,7 +134,7 @@ def main(argv=None) -> int:
         summaries[key], timings[key] = out, seconds
         print(f"  [{key}] done in {seconds:.1f} s (in the background)", flush=True)
     timings = {k: timings[k] for k, *_ in selected if k in timings}       # paper order in the report
-    from compare.common import report
+    from kbref.compare.common import report
     report.write(results, timings, summaries, time.perf_counter() - t_all, bool(a.quick))
     if not a.quick:
         copied = report.copy_doc_figures(results, Path(__file__).resolve().parents[1] / "docs" / "figures",

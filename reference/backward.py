@@ -151,7 +151,7 @@ def pixels_in_field(m, p, theta_max: float, exact: bool = False):
     return inside_field(undistort(m, p, theta_max, exact), p.k, theta_max)
 
 
-def backproject(m, p, theta_max: float, exact: bool = False, method: str = "newton", engine: str | None = None):
+def backproject(m, p, theta_max: float, exact: bool = False, method: str = "newton"):
     """Φ = P_c⁻¹(m): ray directions (θ, φ) of pixels.
 
     m : (..., 2) pixels → theta, phi : (...) radians.
@@ -163,12 +163,8 @@ def backproject(m, p, theta_max: float, exact: bool = False, method: str = "newt
     exceeds r(θmax) (outside the image of the field of view) raise DomainError, as does a
     model whose r(θ) is not monotonic on [0, θmax].
 
-    The compiled engine computes the same when it is built and ``method`` is "newton"
-    (``reference.engine``); ``engine="numpy"`` runs the code below, the reference.
+    This is the numpy reference; ``compute.backproject`` runs it or the compiled engine.
     """
-    from . import engine as E
-    if method == "newton" and E.choose(engine) == "c":
-        return E.backproject(m, p, theta_max, exact)
     p = as_params(p)
     radial.check_monotonic(p.k, theta_max)
     return F_inverse(undistort(m, p, theta_max, exact), p.k, theta_max, method=method)

@@ -32,10 +32,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
+from . import compute
 from . import forward, geometry, initialization, models, params as P, radial
 from .errors import DegenerateError, InputError, KbrefError
 from .observations import Observations, View
-from .prediction import BOUNDARY_SAMPLES, Problem, predict, problem_from
+from .prediction import BOUNDARY_SAMPLES, Problem, problem_from
+from .compute import predict
 from .result import (RAYLEIGH_MEDIAN, Calibration, check_camera, check_in_front, coverage_warnings, determined,
                      diagnose, pose_list, theta_range)
 from .solver import EVALUATIONS_PER_UNKNOWN, StageResult, fit_spec, optimise
@@ -325,7 +327,7 @@ def initial_asymmetric(v, poses, prob: Problem) -> np.ndarray:
         Xc = prob.X[j] @ geometry.rotation_matrix(w).T + t
         theta, phi = forward.directions(Xc)
         ur, uphi = forward.unit_vectors(phi)
-        base = forward.project(Xc, p)
+        base = compute.project(Xc, p)
         tf = (asym.poly_basis(theta)[:, :, None] * asym.fourier_basis(phi)[:, None, :]).reshape(len(theta), 12)
         scale = np.array([p.mu, p.mv])
         A = np.concatenate([(scale * ur)[:, :, None] * tf[:, None, :],
@@ -419,10 +421,10 @@ def fit_to_directions(theta, phi, m_target, p_init: P.Params, model: str, theta_
         return v
 
     def resid(x):
-        return (forward.project(X, P.Params(unpack(x))) - m_target).ravel()
+        return (compute.project(X, P.Params(unpack(x))) - m_target).ravel()
 
     def jac(x):
-        _, _, dp = forward.project(X, P.Params(unpack(x)), jacobians=True)
+        _, _, dp = compute.project(X, P.Params(unpack(x)), jacobians=True)
         return dp[..., free].reshape(-1, len(free))
     sol = least_squares(resid, v0[free], jac=jac, method="lm", x_scale="jac", xtol=1e-15, ftol=1e-15, gtol=1e-15)
     return P.Params(unpack(sol.x))

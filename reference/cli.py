@@ -6,8 +6,9 @@
   kbref check --batch VECTORS_DIR OUTPUTS_DIR
   kbref calibrate OBS.json --model p6|p9|p23|delta8 [--step4 staged|paper] --out RESULT.json
 
-The installed ``kbref`` is ``compare.cli``, which adds the commands that need the peers'
-libraries (``export``, ``import``) to this parser; ``python -m reference.cli`` runs the core.
+Also ``export``/``import`` (the peers' camera files, ``interchange``), ``observations`` (corner data,
+``importers``), ``compare`` and ``residuals`` (which run kbref.compare's study and plotting code), and
+``info`` (version, engine, peers found). ``kbref`` and ``python -m kbref`` are ``main`` here.
 
 Exit status (docs/exit-status.md): 0 success; 1 ``check`` found outputs beyond tolerance (or compared none); 2 bad
 input, bad usage, degenerate data or an output that cannot be written; 3 a calibration that did
@@ -22,14 +23,15 @@ stdout the rows before a failing one have been written already.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 
+from . import compute
 from . import models
-from .errors import KbrefError
+from .errors import InputError, KbrefError
 
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_INTERNAL = 0, 1, 2, 3, 70
 
@@ -58,7 +60,7 @@ def cmd_project(a) -> int:
             bad = np.flatnonzero(theta > tm * (1 + 1e-15))
             if bad.size:
                 _beyond_theta_max(a.points, tm, lines, theta, bad, chunks)
-            uv = forward.project(X, p, theta_max=tm)
+            uv = compute.project(X, p, theta_max=tm)
             _finite_rows(uv, lines, a.points, "pixel")
             out.write(format_csv(("u", "v"), uv, header=n == len(X)))
         if n == 0:
@@ -105,7 +107,7 @@ def cmd_backproject(a) -> int:
                                  f"field of view (θmax = {np.degrees(tm):g}°)"
                                  + (f"; {far.size} such rows in lines {lines[far[0]]}–{lines[far[-1]]}" if far.size > 1 else ""))
             try:
-                theta, phi = backward.backproject(uv, p, tm, exact=a.exact)
+                theta, phi = compute.backproject(uv, p, tm, exact=a.exact)
             except KbrefError as e:
                 raise KbrefError(f"{a.pixels}: lines {lines[0]}–{lines[-1]}: {e}") from None
             rays = backward.ray(theta, phi)
@@ -198,9 +200,9 @@ def cmd_evaluate(a) -> int:
 
 
 def cmd_uncertainty(a) -> int:
-    """The projection uncertainty of a calibration (reference.uncertainty.projection_uncertainty)
+    """The projection uncertainty of a calibration (kbref.uncertainty.projection_uncertainty)
     for camera-frame directions (POINTS.csv) or an N × N grid of pixels inside the field."""
-    from . import backward, forward, observations
+    from . import backward, observations
     from .io import check_output, format_csv, load_json, read_csv, write_output
     from .result import Calibration
     from .evaluation import fitted_views
@@ -222,7 +224,7 @@ def cmd_uncertainty(a) -> int:
         if len(X) == 0 or np.any(np.all(X == 0, axis=1)):
             raise KbrefError(f"{a.points}: expected rows of non-zero camera-frame points")
         std = projection_uncertainty(cal, fitted, X, a.frame, at_infinity=False)       # points at their range
-        uv = forward.project(X, cal.camera)
+        uv = compute.project(X, cal.camera)
         text = format_csv(("X", "Y", "Z", "u", "v", "std_px"), np.column_stack([X, uv, std]))
     else:
         uv, X = backward.grid_rays(obs.image_size, cal.camera, cal.theta_max, a.grid)
@@ -306,9 +308,11 @@ def output_path(text: str) -> str:
 
 def build_parser(more_commands=()) -> argparse.ArgumentParser:
     """The parser of the core commands; each of ``more_commands`` (a function of the subparsers
-    object) adds its own (``compare.cli``: export, import)."""
+    object) adds its own (``kbref.cli``: export, import)."""
     ap = OneLineParser(prog="kbref", description="Kannala–Brandt generic camera model (TPAMI 2006), reference "
                                                  "implementation. Exit status: docs/exit-status.md.")
+    from . import __version__
+    ap.add_argument("--version", action="version", version=f"kbref {__version__}")
     ap.add_argument("--engine", choices=("c", "numpy"), default=None,
                     help="c: the compiled engine (the default when `make setup` has built it); numpy: the "
                          "reference code (same results to 1e-12 px)")
@@ -397,7 +401,8 @@ def run(ap: argparse.ArgumentParser, argv=None) -> int:
         return 130
     cmd = f"{ap.prog} {a.cmd}"
     if a.engine is not None:
-        os.environ["KBREF_ENGINE"] = a.engine           # read by reference.engine.choose, for every call
+        from . import compute
+        compute.use(a.engine)                           # every computation of this command
 
     def fail(msg: str, status: int) -> int:
         try:
@@ -420,6 +425,9 @@ def run(ap: argparse.ArgumentParser, argv=None) -> int:
         return fail("interrupted", 130)
     except Interrupted as e:
         return fail(f"terminated by signal {e.signum}", 128 + e.signum)
+    except ModuleNotFoundError as e:             # an optional peer (mrcal, …) this command needs
+        return fail(f"error: this command needs the Python module {e.name!r}, which is not installed "
+                    "(kbref info lists what is found)", EXIT_INPUT)
     except MemoryError:
         return fail("error: out of memory", EXIT_INPUT)
     except RecursionError:
@@ -431,8 +439,256 @@ def run(ap: argparse.ArgumentParser, argv=None) -> int:
                     f"{type(e).__name__}: {str(e)[:200]}", EXIT_INTERNAL)
 
 
+# The commands on the peers' files and on the user's own camera (export, import, compare, observations,
+# residuals): compare and residuals run kbref.compare's study and plotting code.
+def image_size_part(text: str) -> int:
+    """One of W, H: a whole number of pixels, 1 … ``kbref.io.MAX_IMAGE_SIDE``."""
+    from .io import MAX_IMAGE_SIDE
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number of pixels") from None
+    if not 1 <= n <= MAX_IMAGE_SIDE:
+        raise argparse.ArgumentTypeError(f"{n} is not an image side in pixels (1 … {MAX_IMAGE_SIDE})")
+    return n
+
+
+def cmd_export(a) -> int:
+    from .interchange import export
+    print(export(a.calibration, a.to, a.out, a.image_size), file=sys.stderr)
+    return EXIT_OK
+
+
+def cmd_import(a) -> int:
+    from .interchange import import_model
+    print(import_model(a.file, a.fmt, a.out), file=sys.stderr)
+    return EXIT_OK
+
+
+def cmd_compare(a) -> int:
+    """Every kbref model and every peer on the user's observations (compare/studies/comparison.py,
+    the code make tables runs on the real fixtures)."""
+    from pathlib import Path
+    from . import observations
+    from .compare.studies.comparison import write_user_camera
+    out = Path(a.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: exists and is not a folder; --out names a folder to write the comparison into")
+    if not out.parent.exists():
+        raise InputError(f"{out}: the folder {out.parent} does not exist")
+    from .calibration import ensure_nominal
+    obs = observations.load(a.observations)
+    obs, _ = ensure_nominal(obs)                # the peers' seeds need a focal length too
+    wide = {"yes": True, "no": False}.get(a.wide, obs.nominal.theta_max_deg > 60)
+    log = (lambda s: print(s, file=sys.stderr)) if a.verbose else (lambda s: None)
+    rows = write_user_camera(obs, out, a.label or obs.name, wide, log)
+    ok = sum(r["status"] == "ok" for r in rows)
+    print(f"kbref compare: {len(rows)} models on {a.observations} ({ok} ok, {len(rows) - ok} with a status); "
+          f"wrote {out}/comparison.csv, comparison.md, per_view.csv, calibrations/, figures/", file=sys.stderr)
+    return EXIT_OK
+
+
+def cmd_residuals(a) -> int:
+    """A calibration's residuals on its own views: per-view RMS on stdout, the vector plot in
+    --out (compare/common/plotting.residual_figure)."""
+    from . import observations
+    from .io import check_output, load_json
+    from .result import Calibration
+    from .evaluation import fitted_views
+    from .compare.common.plotting import residual_figure
+    check_output(a.out)
+    try:
+        cal = Calibration.from_json(load_json(a.result, "calibration result"))
+        cal.vector
+    except KbrefError as e:
+        raise type(e)(f"{a.result}: {str(e).replace('calibration result: ', '')}") from None
+    obs = fitted_views(cal, observations.load(a.observations), a.observations)
+    residual_figure(obs, cal, a.out, f"{a.result}: {cal.model}", a.scale)
+    print("view,n_points,rms_px")
+    for v in cal.per_view or []:
+        if not v.get("held_out"):
+            print(f"{v['id']},{v['n_points']},{v['rms_px']:.4f}")
+    print(f"kbref residuals: {len(obs.views)} views, RMS {cal.rms_px:.4f} px; data reach θ = "
+          f"{np.degrees(cal.theta_data_max or 0):.1f}° of θmax = {np.degrees(cal.theta_max or np.pi):.1f}°; "
+          f"wrote {a.out}", file=sys.stderr)
+    return EXIT_OK
+
+
+def add_residuals(sub) -> None:
+    r = sub.add_parser("residuals", help="a calibration's residuals: per-view RMS and a vector plot (PNG)")
+    r.add_argument("result", help="RESULT.json of kbref calibrate")
+    r.add_argument("observations", help="the OBS.json it was fitted to (its views matched by id)")
+    r.add_argument("--out", required=True, type=output_path, help="the plot, PNG")
+    r.add_argument("--scale", type=positive_float, default=100.0, help="vectors drawn ×SCALE (default 100)")
+    r.set_defaults(func=cmd_residuals)
+
+
+def add_compare(sub) -> None:
+    c = sub.add_parser("compare", help="every kbref model and every peer (OpenCV, mrcal) on your observations")
+    c.add_argument("observations", help="OBS.json (kbref-observations-1); held_out_views are evaluated, not fitted")
+    c.add_argument("--out", required=True, type=output_path, help="a folder for comparison.csv, .md, per_view.csv, …")
+    c.add_argument("--label", help="the camera's name in the tables (default: the observations' name)")
+    c.add_argument("--wide", choices=("auto", "yes", "no"), default="auto",
+                   help="also OpenCV's fisheye model and mrcal's splined model (auto: nominal θmax above 60°)")
+    c.add_argument("--verbose", action="store_true", help="one line per model on stderr")
+    c.set_defaults(func=cmd_compare)
+
+
+def _board(text: str):
+    try:
+        nx, ny = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not NXxNY inner corners (e.g. 10x10)") from None
+    if nx < 2 or ny < 2:
+        raise argparse.ArgumentTypeError(f"{text!r}: a board needs at least 2x2 inner corners")
+    return nx, ny
+
+
+def cmd_observations(a) -> int:
+    """Corner data → kbref-observations-1 (``importers``)."""
+    import json
+    from .io import check_output, write_output
+    from . import importers as imp
+    check_output(a.out)
+    nominal = imp.parse_nominal(a.nominal)
+    if a.format in ("mrgingham", "images") and (a.board is None or a.spacing is None):
+        raise InputError(f"{a.format}: give --board NXxNY and --spacing S")
+    if a.format in ("mrgingham", "babelcalib", "opencv-xml") and not a.image_size:
+        raise InputError(f"{a.format}: give --image-size W H (the format does not hold it)")
+    if a.format == "mrgingham":
+        if len(a.inputs) != 1:
+            raise InputError("mrgingham: give one corners.vnl")
+        d = imp.from_mrgingham(a.inputs[0], a.board, a.spacing, a.image_size, nominal, a.name)
+    elif a.format == "babelcalib":
+        if len(a.inputs) != 1:
+            raise InputError("babelcalib: give the dataset's folder (with its .dsc and corners/)")
+        d = imp.from_babelcalib(a.inputs[0], a.image_size, nominal, a.name or "babelcalib")
+    elif a.format == "opencv-xml":
+        if len(a.inputs) != 2:
+            raise InputError("opencv-xml: give OBJECT_POINTS.xml IMAGE_POINTS.xml")
+        d = imp.from_opencv_xml(a.inputs[0], a.inputs[1], a.image_size, nominal, a.name or "opencv-xml")
+    elif a.format == "bouguet":
+        if len(a.inputs) != 1:
+            raise InputError("bouguet: give one calib_data.mat")
+        d = imp.from_bouguet(a.inputs[0], nominal, a.name)
+    else:
+        d = imp.from_images(a.inputs, a.board, a.spacing, nominal, a.name or "images",
+                            log=lambda s: print(f"kbref observations: {s}", file=sys.stderr))
+    write_output(a.out, json.dumps(d) + "\n")
+    print(f"kbref observations: {len(d['views'])} view(s), {sum(len(v['image_points']) for v in d['views'])} points "
+          f"→ {a.out}", file=sys.stderr)
+    return EXIT_OK
+
+
+def add_observations(sub) -> None:
+    o = sub.add_parser("observations", help="corner data → OBS.json: mrgingham's corners.vnl, chessboard images, a "
+                                            "BabelCalib dataset, OpenCV FileStorage point lists, Bouguet's MATLAB "
+                                            "calib_data.mat")
+    o.add_argument("format", choices=("mrgingham", "images", "babelcalib", "opencv-xml", "bouguet"))
+    o.add_argument("inputs", nargs="+", help="corners.vnl (mrgingham); the image files (images); the dataset folder "
+                                             "(babelcalib); OBJECT_POINTS.xml IMAGE_POINTS.xml (opencv-xml); "
+                                             "calib_data.mat of Bouguet's MATLAB toolbox (bouguet)")
+    o.add_argument("--board", type=_board, help="inner corners NXxNY (mrgingham, images; mrgingham: its --gridn N, NxN)")
+    o.add_argument("--spacing", type=positive_float, help="square size, in the unit of the result (mrgingham, images)")
+    o.add_argument("--nominal", default=None,
+                   help="PROJECTION:F_PX:THETA_MAX_DEG, e.g. equidistance:350:80; without it kbref calibrate "
+                        "estimates the lens (several focal starts; images of a circular fisheye: its image circle)")
+    o.add_argument("--image-size", nargs=2, type=image_size_part, metavar=("W", "H"), help="mrgingham: the images' size")
+    o.add_argument("--name", help="the observations' name (default: from the input)")
+    o.add_argument("--out", required=True, type=output_path, help="OBS.json to write")
+    o.set_defaults(func=cmd_observations)
+
+
+def add_interchange(sub) -> None:
+    from .interchange import FORMATS
+    e = sub.add_parser("export", help="write a kbref calibration or model in a peer's camera format")
+    e.add_argument("calibration", help="RESULT.json of kbref calibrate, or a MODEL.json")
+    e.add_argument("--to", required=True, choices=FORMATS)
+    e.add_argument("--image-size", nargs=2, type=image_size_part, metavar=("W", "H"))
+    e.add_argument("out", type=output_path, help="the camera file to write (atomically)")
+    e.set_defaults(func=cmd_export)
+    i = sub.add_parser("import", help="read a peer's fisheye camera file into a kbref p9 MODEL.json")
+    i.add_argument("file")
+    i.add_argument("--from", dest="fmt", required=True, choices=("opencv", "kalibr"))
+    i.add_argument("out", type=output_path, help="MODEL.json to write (atomically)")
+    i.set_defaults(func=cmd_import)
+
+
+def cmd_info(a) -> int:
+    """What this kbref is: its version, the engine it computes on, the optional peers it found."""
+    import importlib
+    import shutil
+    from . import __version__, compute, engine
+    print(f"kbref {__version__} ({Path(__file__).resolve().parent})")
+    print(f"engine: {compute.selected()} (compiled engine {'built: ' + engine.LIBRARY.name if engine.available() else 'not built'}; "
+          f"threads for large calls: {engine.threads()})")
+    for mod in ("numpy", "scipy", "matplotlib", "cv2", "mrcal"):
+        try:
+            m = importlib.import_module(mod)
+            print(f"{mod}: {getattr(m, '__version__', 'found')}")
+        except ImportError:
+            print(f"{mod}: not found" + (" (kbref compare and export --to mrcal need it)" if mod == "mrcal" else ""))
+    octave = shutil.which("octave-cli") or shutil.which("octave")
+    print(f"octave: {octave or 'not found (the toolbox parity of make tables needs it)'}")
+    from .oracle import vector_dir
+    try:
+        print(f"conformance vectors: {len(list(vector_dir().glob('*.json')))} files in {vector_dir()}")
+    except KbrefError as e:
+        print(f"conformance vectors: {e}")
+    return EXIT_OK
+
+
+def cmd_vectors(a) -> int:
+    """The shipped conformance files: list them, or copy them into a folder (kbref check's input)."""
+    import shutil
+    from .oracle import vector_files
+    if a.action == "export" and not a.out:
+        raise InputError("export: give the folder to copy the files into")
+    if a.action == "list" and a.out:
+        raise InputError(f"list takes no folder (got {a.out!r}); export copies the files into one")
+    files = vector_files(a.convention, a.model)
+    if a.action == "list":
+        from .check import load_vectors
+        print("file,model,convention,points,query_pixels")
+        for f in files:
+            d = load_vectors(f)
+            print(f"{f.name},{d['model']},{d.get('convention', 'paper')},{len(d['points'])},{len(d['query_pixels'])}")
+        return EXIT_OK
+    out = Path(a.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: exists and is not a folder")
+    clash = [f.name for f in files if (out / f.name).exists()]
+    if clash:
+        raise InputError(f"{out}: {clash[0]} exists already ({len(clash)} of the files); choose an empty folder")
+    staging = out.with_name(f".{out.name}.kbref-tmp")
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    for f in files:
+        shutil.copyfile(f, staging / f.name)
+    out.mkdir(exist_ok=True)
+    for f in files:
+        (staging / f.name).replace(out / f.name)
+    staging.rmdir()
+    print(f"kbref vectors: {len(files)} conformance files → {out}", file=sys.stderr)
+    return EXIT_OK
+
+
+def add_info(sub) -> None:
+    i = sub.add_parser("info", help="version, active engine, optional peers found")
+    i.set_defaults(func=cmd_info)
+    v = sub.add_parser("vectors", help="the shipped conformance files: list, or export into a folder")
+    v.add_argument("action", choices=("list", "export"))
+    v.add_argument("out", nargs="?", help="export: the folder to copy them into")
+    v.add_argument("--convention", choices=("paper", "kb4"), help="only the files of this convention")
+    v.add_argument("--model", choices=("p6", "p9", "p23"), help="only the files of this model")
+    v.set_defaults(func=cmd_vectors)
+
+
+PRODUCT_COMMANDS = (add_interchange, add_compare, add_observations, add_residuals, add_info)
+
+
 def main(argv=None) -> int:
-    return run(build_parser(), argv)
+    return run(build_parser(PRODUCT_COMMANDS), argv)
 
 
 if __name__ == "__main__":

@@ -17,7 +17,8 @@ import numpy as np
 from . import calibration, initialization, models, radial
 from .errors import InputError, KbrefError
 from .observations import Observations
-from .prediction import predict, problem_from, view_rms as rms_of_each_view
+from .prediction import problem_from, view_rms as rms_of_each_view
+from .compute import predict
 from .result import Calibration
 from .solver import FitSpec, optimise
 

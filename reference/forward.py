@@ -189,7 +189,7 @@ def check_in_model(theta, k, theta_max: float | None) -> None:
                           f"θmax = {np.degrees(theta_max):.6g}°")
 
 
-def project(X, p, theta_max: float | None = None, jacobians: bool = False, engine: str | None = None):
+def project(X, p, theta_max: float | None = None, jacobians: bool = False):
     """Project camera-frame points to pixels, optionally with ∂m/∂X and ∂m/∂p.
 
     X : (..., 3) → m : (..., 2); with ``jacobians=True`` also
@@ -212,12 +212,9 @@ def project(X, p, theta_max: float | None = None, jacobians: bool = False, engin
     with the convention φ = 0. At θ = π exactly (the backward axis) ∂m/∂X is NaN: no
     direction is defined there.
 
-    The compiled engine computes the same when it is built (``reference.engine``, checked against
-    this code); ``engine="numpy"`` runs the code below, the reference.
+    This is the numpy reference; ``compute.project`` runs it or the compiled engine (checked
+    against it).
     """
-    from . import engine as E
-    if E.choose(engine) == "c":
-        return E.project(X, p, theta_max, jacobians)
     p = as_params(p)
     X = np.asarray(X, dtype=float)
     theta, phi = directions(X)

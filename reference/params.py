@@ -16,7 +16,7 @@ Gauges (Section 2.2 notes p9 has 9 parameters but 8 degrees of freedom):
 2. Δr = (l1θ + l2θ³ + l3θ⁵)(i1 cos φ + …): (l, i) → (s·l, i/s) leaves Δr unchanged.
 3. The same for Δt with (m, j).
 
-How kbref fixes them is declared once, with the models, in ``reference.models`` (``gauge_kb``):
+How kbref fixes them is declared once, with the models, in ``kbref.models`` (``gauge_kb``):
 k1 is held at its Step-1 value, and in p23 the dominant term of each θ-polynomial is held at 1
 (re-chosen during Step 4; docs/errata.md E2). NOT IN PAPER: the paper does not say how the
 gauges are fixed. ``tests/test_models.py`` proves the choice by the rank of ∂m/∂p.
@@ -90,7 +90,7 @@ def _mask(names) -> np.ndarray:
 
 
 #: The reduced models as masks over the 23-vector (Section 2.2). The model registry
-#: (``reference.models``) is the one list of model names; these are its p6/p9/p23 layouts.
+#: (``kbref.models``) is the one list of model names; these are its p6/p9/p23 layouts.
 MASKS: dict[str, np.ndarray] = {
     "p6": _mask(_P6),
     "p9": _mask(_P9),

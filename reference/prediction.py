@@ -77,7 +77,7 @@ def problem_from(obs: Observations, centroid_correction: bool,
                    [v.normals for v in obs.views], K=boundary_samples)
 
 
-def predict(model, v, poses, prob: Problem, jacobians: bool = False, engine: str | None = None):
+def predict(model, v, poses, prob: Problem, jacobians: bool = False):
     """m̂_j^i for every view: projected points or projected-circle centroids.
 
     model : a ``models.Model`` (its ``project``), v its parameter vector, poses [(w, t)] per view
@@ -86,15 +86,9 @@ def predict(model, v, poses, prob: Problem, jacobians: bool = False, engine: str
 
     Paper: Eqs. (17), (18), (19). Deviations from the paper: the centroid uses the boundary
     (Green) form of Eq. (19) with K samples (``centroid.green_centroid``) — NOT IN PAPER.
-    For the Kannala–Brandt models the compiled engine computes the same (``engine.predict``)
-    unless ``engine="numpy"`` (``engine.choose``); the code below is the reference.
+    This is the numpy reference; ``compute.predict`` runs it or, for the Kannala–Brandt models,
+    the compiled engine (``engine.predict``).
     """
-    from . import engine as E
-    if model.generic and E.choose(engine) == "c":
-        out = E.predict(v, poses, *engine_inputs(prob), jacobians=jacobians)
-        if not jacobians:
-            return np.split(out, prob._split)
-        return list(zip(*(np.split(a, prob._split) for a in out)))
     # all views at once: each point (or boundary sample) carries its view's pose
     Rs = np.array([geometry.rotation_matrix(w) for w, _ in poses])
     ts = np.array([t for _, t in poses])

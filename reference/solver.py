@@ -25,7 +25,8 @@ from scipy.optimize import least_squares
 
 from .errors import DegenerateError, KbrefError
 from .models import Model
-from .prediction import Problem, engine_inputs, predict, rms, stacked_blocks
+from .prediction import Problem, engine_inputs, rms, stacked_blocks
+from .compute import predict
 
 #: Stopping rules of the Schur LM (``lm_schur``): relative cost change, step and gradient.
 FTOL, XTOL, GTOL = 1e-13, 1e-15, 1e-15
@@ -122,8 +123,8 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
     v_base = np.array(v0, float)
     max_nfev = max_nfev or EVALUATIONS_PER_UNKNOWN * (layout.size + 1)
 
-    from . import engine as E
-    compiled = spec.model.generic and E.choose() == "c"
+    from . import compute, engine as E
+    compiled = compute.compiled(spec.model)
     if compiled:
         inputs = engine_inputs(prob)
         m_all = np.concatenate(prob.m)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import compute
 from . import centroid as C
 from . import forward, geometry
 from .observations import Nominal, Observations, View
@@ -389,7 +390,7 @@ def identify_circles(det, X, marks, clicks, p_nominal, theta_max: float, passes:
     for _ in range(passes):
         w, t = initialization.initial_pose(View("identify", X[gi], det[di]), p_nominal, theta_max, refine=False)
         Xc = X @ geometry.rotation_matrix(w).T + t
-        pred = forward.project(Xc, p_nominal)
+        pred = compute.project(Xc, p_nominal)
         pred[forward.directions(Xc)[0] >= theta_max] = np.nan
         di2, gi2 = match_to_grid(det, pred, gate)
         if len(di2) < 4:

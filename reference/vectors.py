@@ -1,7 +1,7 @@
 """Conformance vectors: language-neutral inputs and expected outputs of the model.
 
 NOT IN PAPER — the oracle kbref offers other implementations. ``make conformance`` runs
-``python -m reference.vectors --write fixtures/conformance``; ``--check`` (used by the
+``python -m kbref.vectors --write fixtures/conformance``; ``--check`` (used by the
 tests) recomputes every file and fails on any difference beyond the file's tolerance.
 The lenses below are made-up but realistic; docs/conformance.md describes the format.
 
@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import compute
 from . import backward, forward, models, params as P, radial
 from .io import atomic_write_json, load_json
 
@@ -141,10 +142,10 @@ def sample_query_pixels(p: P.Params, theta_max: float, X, pixels, seed: int):
 
 def outputs(p: P.Params, theta_max: float, points, query_pixels) -> dict:
     """The expected outputs for given inputs: forward pixels, Taylor and exact backward."""
-    m = forward.project(np.asarray(points, float), p, theta_max=theta_max)
+    m = compute.project(np.asarray(points, float), p, theta_max=theta_max)
     q = np.asarray(query_pixels, float)
-    tt, pt = backward.backproject(q, p, theta_max, exact=False)
-    te, pe = backward.backproject(q, p, theta_max, exact=True)
+    tt, pt = compute.backproject(q, p, theta_max, exact=False)
+    te, pe = compute.backproject(q, p, theta_max, exact=True)
     return {"pixels": m, "backward_taylor": np.stack([tt, pt], -1),
             "backward_exact": np.stack([te, pe], -1)}
 
@@ -157,7 +158,7 @@ def make_case(lens: str, model: str, convention: str = "paper") -> dict:
     p, tm = lens_params(lens, model)
     seed = SEEDS[lens] * 10 + MODEL_NAMES.index(model)
     X = sample_points(tm, seed)
-    m = forward.project(X, p)
+    m = compute.project(X, p)
     q = sample_query_pixels(p, tm, X, m, seed)
     if convention == "kb4":
         written = P.to_kb4(p)
@@ -235,7 +236,7 @@ def compare_outputs(expected: dict, got: dict, what=("pixels", "backward_taylor"
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m reference.vectors", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m kbref.vectors", description=__doc__.split("\n")[0])
     ap.add_argument("--write", metavar="DIR", help="(re)generate the conformance files into DIR")
     ap.add_argument("--check", metavar="DIR", help="recompute and compare with the files in DIR")
     a = ap.parse_args(argv)

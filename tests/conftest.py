@@ -18,19 +18,19 @@ def load_golden(name: str):
 
 
 def lens_cases():
-    from reference import vectors
+    from kbref import vectors
     return [(lens, model) for lens in vectors.LENSES for model in vectors.MODEL_NAMES]
 
 
 @pytest.fixture(params=lens_cases(), ids=lambda c: f"{c[0]}-{c[1]}")
 def lens(request):
     """(Params, θmax) for every conformance lens × {p6, p9, p23}."""
-    from reference import vectors
+    from kbref import vectors
     return vectors.lens_params(*request.param)
 
 
 #: The two implementations of the model (issue #19): the numpy reference and the compiled engine,
-#: when built. kbref uses the compiled one whenever it is built (``reference.engine.choose``), so
+#: when built. kbref uses the compiled one whenever it is built (``kbref.compute.selected``), so
 #: most tests run on it; the oracle's Jacobian and property tests (the ``project`` fixture) and
 #: every test of the reference's own modules (BOTH_ENGINES, through ``kb_engine``) run on both.
 ENGINES = ("numpy", "c")
@@ -38,7 +38,7 @@ BOTH_ENGINES = ("test_forward", "test_backward", "test_radial", "test_centroid",
 
 
 def _engine_or_skip(name):
-    from reference import engine
+    from kbref import engine
     if name == "c" and not engine.available():
         pytest.skip("make setup builds build/libkbref_engine.so")
     return name
@@ -49,8 +49,8 @@ def project(request):
     """``forward.project`` on one engine or the other (the compiled one skips when ``make setup``
     has not built it)."""
     import functools
-    from reference import forward
-    return functools.partial(forward.project, engine=_engine_or_skip(request.param))
+    from kbref import compute
+    return functools.partial(compute.project, engine=_engine_or_skip(request.param))
 
 
 def pytest_generate_tests(metafunc):
@@ -59,10 +59,13 @@ def pytest_generate_tests(metafunc):
 
 
 @pytest.fixture(autouse=True)
-def kb_engine(request, monkeypatch):
+def kb_engine(request):
     """The engine of the modules in BOTH_ENGINES (each of their tests runs once per engine, through
-    KBREF_ENGINE); None elsewhere (the default engine)."""
+    ``compute.using``); None elsewhere (the default engine)."""
+    from kbref import compute
     name = getattr(request, "param", None)
-    if name is not None:
-        monkeypatch.setenv("KBREF_ENGINE", _engine_or_skip(name))
-    return name
+    if name is None:
+        yield None
+        return
+    with compute.using(_engine_or_skip(name)):
+        yield name

@@ -2,7 +2,7 @@
 
 A transcript is a fenced block opened with ```console. Each line starting with ``$ `` is a
 command; the lines after it, up to the next command, are what it prints. The test runs every
-command (``kbref`` is this checkout's ``python -m compare.cli``, ``python`` this interpreter)
+command (``kbref`` is this checkout's ``python -m kbref.cli``, ``python`` this interpreter)
 in a scratch folder where ``fixtures/`` and ``docs/`` point at the repository, and requires
 every printed line of the page to be a line of the command's output, in order, except lines
 holding an ellipsis (``…`` or ``...``), which stand for lines left out. A command that the
@@ -46,7 +46,7 @@ def scratch(tmp_path: Path) -> Path:
 def run(cmd: str, cwd: Path) -> subprocess.CompletedProcess:
     words = shlex.split(cmd)
     if words[0] == "kbref":
-        words = [sys.executable, "-m", "compare.cli", *words[1:]]
+        words = [sys.executable, "-m", "kbref", *words[1:]]
     elif words[0] == "python":
         words = [sys.executable, *words[1:]]
     env = dict(os.environ, PYTHONPATH=str(ROOT), COLUMNS="200")

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import check, params as P
+from kbref import check, params as P
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFORMANCE = ROOT / "fixtures" / "conformance"

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from compare.studies import atlas
-from compare.peers import opencv_fisheye as ocv
-from reference import forward, vectors
+from kbref.compare.studies import atlas
+from kbref.compare.peers import opencv_fisheye as ocv
+from kbref import forward, vectors
 
 
 @pytest.fixture(scope="module")

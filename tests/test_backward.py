@@ -2,8 +2,9 @@
 import numpy as np
 import pytest
 
-from reference import backward, forward, radial, vectors
-from reference.errors import DomainError, NonMonotonicError
+from kbref import compute
+from kbref import backward, forward, radial, vectors
+from kbref.errors import DomainError, NonMonotonicError
 
 
 def _rays(tm, n=500, seed=4):
@@ -15,7 +16,7 @@ def test_exact_inverse_reprojects_within_1e_10_px(lens):
     p, tm = lens
     th, ph = _rays(tm)
     m = forward.project_directions(th, ph, p)
-    te, pe = backward.backproject(m, p, tm, exact=True)
+    te, pe = compute.backproject(m, p, tm, exact=True)
     assert np.abs(forward.project_directions(te, pe, p) - m).max() <= 1e-10
     # and returns the ray we started from (angle between rays)
     assert vectors.ray_angle(np.stack([th, ph], -1), np.stack([te, pe], -1)).max() <= 1e-12
@@ -25,7 +26,7 @@ def test_taylor_is_one_newton_step_and_small(lens):
     p, tm = lens
     th, ph = _rays(tm)
     m = forward.project_directions(th, ph, p)
-    tt, pt = backward.backproject(m, p, tm)
+    tt, pt = compute.backproject(m, p, tm)
     err = np.hypot(*(forward.project_directions(tt, pt, p) - m).T)
     if not p.has_asymmetric:
         # no asymmetric part: Eq. (16) is exact (s = 0)
@@ -61,7 +62,7 @@ def test_taylor_equals_eq16_written_out():
 def test_principal_point_backprojects_to_the_axis(lens):
     p, tm = lens
     for exact in (False, True):
-        th, ph = backward.backproject(np.array([[p.u0, p.v0]]), p, tm, exact=exact)
+        th, ph = compute.backproject(np.array([[p.u0, p.v0]]), p, tm, exact=exact)
         assert th[0] == 0.0 and np.isfinite(ph[0])
 
 
@@ -71,13 +72,13 @@ def test_paper_step2_sphere_point_would_mirror_rays():
     # the paper's literal form gives Y/X = cot 30° (a mirror about x = y).
     p, tm = vectors.lens_params("fisheye180", "p9")
     m = forward.project_directions(np.array([0.7]), np.array([np.radians(30)]), p)
-    th, ph = backward.backproject(m, p, tm)
+    th, ph = compute.backproject(m, p, tm)
     ours = backward.ray(th, ph)[0]
     assert ours[1] / ours[0] == pytest.approx(np.tan(np.radians(30)), rel=1e-12)
     literal = np.array([np.sin(ph[0]) * np.sin(th[0]), np.cos(ph[0]) * np.sin(th[0]), np.cos(th[0])])
     assert literal[1] / literal[0] == pytest.approx(1 / np.tan(np.radians(30)), rel=1e-12)
-    np.testing.assert_allclose(forward.project(ours[None], p), m, atol=1e-9)
-    assert np.abs(forward.project(literal[None], p) - m).max() > 10
+    np.testing.assert_allclose(compute.project(ours[None], p), m, atol=1e-9)
+    assert np.abs(compute.project(literal[None], p) - m).max() > 10
 
 
 def test_outside_field_of_view_is_an_error():
@@ -85,14 +86,14 @@ def test_outside_field_of_view_is_an_error():
     rmax = radial.r_of_theta(tm, p.k)
     far = np.array([[p.u0 + 1.2 * rmax * p.mu, p.v0]])
     with pytest.raises(DomainError, match="outside r's range"):
-        backward.backproject(far, p, tm)
+        compute.backproject(far, p, tm)
 
 
 def test_non_monotonic_model_is_refused():
     p, _ = vectors.lens_params("fisheye180", "p6")
     p = p.replace(k2=-0.2)                       # r stops increasing at √(1/0.6) ≈ 74°
     with pytest.raises(NonMonotonicError):
-        backward.backproject(np.array([[p.u0 + 10, p.v0]]), p, np.radians(90))
+        compute.backproject(np.array([[p.u0 + 10, p.v0]]), p, np.radians(90))
 
 
 def test_backward_model_error_over_the_image():

@@ -1,6 +1,6 @@
 """Degenerate geometry at the boundary (issue: reliability): data that cannot determine the model
 are refused with exit 2 and a reason naming the views, not "converged". Decided by the geometry
-(reference.result: coinciding image points, the conditioning of Eq. 18, a collapsed camera) and
+(kbref.result: coinciding image points, the conditioning of Eq. 18, a collapsed camera) and
 never by the RMS: noise-free synthetic data legitimately fit to 1e-14 px.
 
 Expected outcomes come from mathematics: a camera is determined by its data or not, and when it
@@ -13,10 +13,11 @@ import sys
 import numpy as np
 import pytest
 
-from reference import calibration as cal, forward, geometry, vectors
-from reference.errors import DegenerateError
-from reference.observations import Nominal, Observations, View
-from reference.synthetic import grid_target, synthetic_observations
+from kbref import compute
+from kbref import calibration as cal, forward, geometry, vectors
+from kbref.errors import DegenerateError
+from kbref.observations import Nominal, Observations, View
+from kbref.synthetic import grid_target, synthetic_observations
 from tests.conftest import ROOT
 
 P9, TM = vectors.lens_params("fisheye180", "p9")
@@ -25,14 +26,14 @@ NOM = Nominal("equidistance", float(P9.mu * P9.k[0]), 90.0)
 
 @pytest.fixture(scope="module")
 def good():
-    return synthetic_observations(lambda X: forward.project(X, P9), TM * 0.9, (1280, 960), NOM, n_views=6, seed=3)
+    return synthetic_observations(lambda X: compute.project(X, P9), TM * 0.9, (1280, 960), NOM, n_views=6, seed=3)
 
 
 def _run_cli(tmp_path, obs, model):
     f = tmp_path / "obs.json"
     f.write_text(json.dumps(obs.to_json()))
     out = tmp_path / "result.json"
-    r = subprocess.run([sys.executable, "-m", "compare.cli", "calibrate", str(f), "--model", model, "--out", str(out)],
+    r = subprocess.run([sys.executable, "-m", "kbref", "calibrate", str(f), "--model", model, "--out", str(out)],
                        capture_output=True, text=True, cwd=ROOT)
     return r, out
 
@@ -95,7 +96,7 @@ def test_planes_through_the_camera_centre_in_general_position_are_not_degenerate
         Xc = X @ R.T + 0.6 * f / np.linalg.norm(f)
         assert np.abs(Xc @ n).max() < 1e-12
         keep = forward.directions(Xc)[0] < TM * 0.95
-        views.append(View(str(j), X[keep], forward.project(Xc[keep], P9)))
+        views.append(View(str(j), X[keep], compute.project(Xc[keep], P9)))
     c = cal.calibrate(Observations("through", (1280, 960), "chessboard", None, NOM, views), "p9")
     assert c.converged and c.rms_px < 1e-9
     np.testing.assert_allclose([c.params["mu"], c.params["mv"]], [P9.mu, P9.mv], rtol=1e-8)

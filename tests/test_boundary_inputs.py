@@ -16,7 +16,7 @@ MODEL = BAD / "model_ok.json"
 
 
 def kbref(*args):
-    return subprocess.run([sys.executable, "-m", "compare.cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "kbref", *map(str, args)], capture_output=True, text=True,
                           cwd=ROOT)
 
 

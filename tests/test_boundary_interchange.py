@@ -35,7 +35,7 @@ P6 = {"model": "p6", "params": {"k1": 1.0, "k2": -0.02, "mu": 300, "mv": 300, "u
 
 
 def kbref(*args):
-    return subprocess.run([sys.executable, "-m", "compare.cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "kbref", *map(str, args)], capture_output=True, text=True,
                           cwd=ROOT)
 
 
@@ -117,6 +117,6 @@ def test_export_does_not_follow_observations_into_a_device(tmp_path):
     # a result's "observations" field is read only as an observations file: /dev/zero is not one
     f = tmp_path / "m.json"
     f.write_text(json.dumps({**P6, "observations": "/dev/zero"}))
-    r = subprocess.run([sys.executable, "-m", "compare.cli", "export", str(f), "--to", "opencv", str(tmp_path / "c.yml")],
+    r = subprocess.run([sys.executable, "-m", "kbref", "export", str(f), "--to", "opencv", str(tmp_path / "c.yml")],
                        capture_output=True, text=True, cwd=ROOT, timeout=60)
     refused(r, "pass --image-size")

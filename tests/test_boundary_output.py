@@ -1,5 +1,5 @@
 """Outputs and streams at the boundary (issue: reliability): where a result goes, what the one
-writer (reference.io.open_output) promises, and signals. Each failure is one line on stderr
+writer (kbref.io.open_output) promises, and signals. Each failure is one line on stderr
 with exit status 2 (130 / 143 for SIGINT / SIGTERM), no traceback, no file left behind."""
 import errno
 import os
@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from reference import io
-from reference.errors import InputError
+from kbref import io
+from kbref.errors import InputError
 from tests.conftest import ROOT
 
 BAD = Path(__file__).parent / "bad_inputs"
@@ -22,7 +22,7 @@ MODEL = BAD / "model_ok.json"
 
 
 def kbref(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "compare.cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "kbref", *map(str, args)], capture_output=True, text=True,
                           cwd=ROOT, **kw)
 
 
@@ -58,10 +58,10 @@ def test_empty_out_is_refused_not_stdout(points):
 
 def test_stdout_full_or_closed(points):
     with open("/dev/full", "w") as full:
-        r = subprocess.run([sys.executable, "-m", "compare.cli", "project", str(MODEL), str(points)],
+        r = subprocess.run([sys.executable, "-m", "kbref", "project", str(MODEL), str(points)],
                            stdout=full, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     assert "No space left on device" in one_line_error(r)
-    r = subprocess.run([sys.executable, "-m", "compare.cli", "project", str(MODEL), str(points)],
+    r = subprocess.run([sys.executable, "-m", "kbref", "project", str(MODEL), str(points)],
                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                        preexec_fn=lambda: os.close(1))
     assert "standard output is closed" in one_line_error(r)
@@ -151,7 +151,7 @@ def _slow_run(tmp_path, sig):
     big.write_text("X,Y,Z\n" + "\n".join(f"{a:.6f},{b:.6f},{c:.6f}" for a, b, c in X) + "\n")
     out = tmp_path / "out.csv"
     out.write_text("an existing result\n")
-    proc = subprocess.Popen([sys.executable, "-m", "compare.cli", "project", str(MODEL), str(big), "--out", str(out)],
+    proc = subprocess.Popen([sys.executable, "-m", "kbref", "project", str(MODEL), str(big), "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     deadline = time.time() + 60
     while time.time() < deadline and not list(tmp_path.glob(".kbref-*.tmp")):

@@ -1,7 +1,7 @@
 """Property-based tests of the command line's promises (issue: reliability), on generated CSV and
 JSON inputs: the exit status is in the documented set, there is no traceback, stderr has at most
 one line, there is no output file unless the command succeeded, and an existing output file is
-left exactly as it was when the command fails. The command line runs in-process (compare.cli.main)."""
+left exactly as it was when the command fails. The command line runs in-process (kbref.cli.main)."""
 import contextlib
 import io as stdio
 import json
@@ -10,7 +10,7 @@ from pathlib import Path
 
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from compare import cli
+from kbref import cli
 from tests.conftest import CONFORMANCE
 
 BAD = Path(__file__).parent / "bad_inputs"

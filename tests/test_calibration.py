@@ -6,12 +6,13 @@ import copy
 import numpy as np
 import pytest
 
-from reference import calibration as cal, delta8, forward, geometry, initialization, models, params as P, vectors
-from reference.prediction import problem_from
-from reference.solver import fit_spec, optimise
-from reference.errors import DegenerateError, InputError
-from reference.observations import Nominal
-from reference.synthetic import synthetic_observations
+from kbref import compute
+from kbref import calibration as cal, delta8, forward, geometry, initialization, models, params as P, vectors
+from kbref.prediction import problem_from
+from kbref.solver import fit_spec, optimise
+from kbref.errors import DegenerateError, InputError
+from kbref.observations import Nominal
+from kbref.synthetic import synthetic_observations
 
 
 def _fisheye(model):
@@ -32,7 +33,7 @@ def _params_of(c):
 @pytest.mark.parametrize("model", ["p6", "p9", "p23"])
 def test_fisheye_beyond_90_recovers_truth(model):
     p, tm, nom = _fisheye(model)
-    obs = synthetic_observations(lambda X: forward.project(X, p), tm, (1024, 768), nom, n_views=8,
+    obs = synthetic_observations(lambda X: compute.project(X, p), tm, (1024, 768), nom, n_views=8,
                                  distance=0.5, seed=3)
     c = cal.calibrate(obs, model)
     assert c.converged and c.rms_px < 1e-8
@@ -52,7 +53,7 @@ def test_conventional_lens_recovers_truth(model):
     p, tm = vectors.lens_params("conventional", model)
     p = p.replace(u0=p.u0 - 2.0)
     nom = Nominal("perspective", float(p.mu * p.k[0]), 40.0)
-    obs = synthetic_observations(lambda X: forward.project(X, p), tm, (1280, 1024), nom, n_views=6,
+    obs = synthetic_observations(lambda X: compute.project(X, p), tm, (1280, 1024), nom, n_views=6,
                                  distance=0.6, seed=5)
     c = cal.calibrate(obs, model)
     assert c.converged and c.rms_px < 1e-8
@@ -76,7 +77,7 @@ def test_circles_with_centroid_correction_recover_truth():
     # observations are exact projected-circle centroids (Eq. 19, K = 256); fitting them with
     # the correction recovers the truth, without it leaves a bias (Section 5.3's point)
     p, tm, nom = _fisheye("p9")
-    obs = synthetic_observations(lambda X: forward.project(X, p), tm, (1024, 768), nom, n_views=8,
+    obs = synthetic_observations(lambda X: compute.project(X, p), tm, (1024, 768), nom, n_views=8,
                                  distance=0.5, radius=0.012, seed=3)
     with_c = cal.calibrate(obs, "p9", centroid_correction=True)
     without = cal.calibrate(obs, "p9", centroid_correction=False)
@@ -93,7 +94,7 @@ def test_noisy_data_rms_matches_the_noise():
     # σ√2·√(1 − d/(2N))
     p, tm, nom = _fisheye("p9")
     sigma = 0.1
-    obs = synthetic_observations(lambda X: forward.project(X, p), tm, (1024, 768), nom, n_views=8,
+    obs = synthetic_observations(lambda X: compute.project(X, p), tm, (1024, 768), nom, n_views=8,
                                  distance=0.5, seed=3, noise_px=sigma)
     c = cal.calibrate(obs, "p9")
     d = 8 + 6 * len(obs.views)
@@ -109,8 +110,8 @@ def test_two_plane_target_initialisation():
                    + [[0.0, y, z] for y in range(1, 8) for z in range(1, 8)]) * 0.03
     R = geometry.rotation_matrix(np.array([0.3, -0.5, 0.2]))
     t = np.array([-0.05, -0.02, 0.8])
-    from reference.observations import View
-    m = forward.project(pts @ R.T + t, p)
+    from kbref.observations import View
+    m = compute.project(pts @ R.T + t, p)
     view = View("two-planes", pts, m)
     w, t_est = initialization.initial_pose(view, p, tm)
     assert np.allclose(geometry.rotation_matrix(w), R, atol=1e-8)
@@ -119,7 +120,7 @@ def test_two_plane_target_initialisation():
 
 def test_bad_calibrations_are_refused():
     p, tm, nom = _fisheye("p9")
-    obs = synthetic_observations(lambda X: forward.project(X, p), tm, (1024, 768), nom, n_views=2, seed=3)
+    obs = synthetic_observations(lambda X: compute.project(X, p), tm, (1024, 768), nom, n_views=2, seed=3)
     few = copy.deepcopy(obs)
     few.views = few.views[:1]
     pick = np.linspace(0, len(few.views[0].image_points) - 1, 5).astype(int)
@@ -139,7 +140,7 @@ def test_bad_calibrations_are_refused():
 
 def test_non_convergence_is_reported():
     p, tm, nom = _fisheye("p9")
-    obs = synthetic_observations(lambda X: forward.project(X, p), tm, (1024, 768), nom, n_views=4, seed=3)
+    obs = synthetic_observations(lambda X: compute.project(X, p), tm, (1024, 768), nom, n_views=4, seed=3)
     c = cal.calibrate(obs, "p9", max_nfev=2)
     assert not c.converged and c.termination.startswith("NOT CONVERGED")
 
@@ -147,7 +148,7 @@ def test_non_convergence_is_reported():
 def test_step1_image_circle_ellipse_gives_mu_mv_u0_v0():
     # Section 4.1 Step 1: for a circular-image fisheye the boundary ellipse (a, b, u0, v0) gives
     # mu = a/r_max, mv = b/r_max with r_max = k1 θmax + k2 θmax³ (k from the nominal fit)
-    from reference.observations import Observations
+    from kbref.observations import Observations
     nom = Nominal("equidistance", 330.0, 95.0, {"u0": 511.7, "v0": 383.4, "a": 547.0, "b": 545.0})
     obs = Observations("circle", (1024, 768), "chessboard", None, nom, [])
     p, tmax = initialization.initial_internal(obs)
@@ -164,7 +165,7 @@ def test_step1_image_circle_ellipse_gives_mu_mv_u0_v0():
 def test_solvers_agree():
     # two independent implementations of Step 4's LM (Schur-complement normal equations and
     # MINPACK's dense QR) must reach the same minimum on real data (Heikkilä's two-plane view)
-    from reference import observations
+    from kbref import observations
     from tests.conftest import ROOT
     obs = observations.load(ROOT / "fixtures" / "observations" / "heikkila-cosmicar.json")
     p0, tmax, poses = cal.initial_parameters(obs)
@@ -183,7 +184,7 @@ def test_solvers_agree():
 
 def test_degenerate_and_weak_geometry_is_explained():
     p, tm, nom = _fisheye("p9")
-    obs = synthetic_observations(lambda X: forward.project(X, p), tm, (1024, 768), nom, n_views=6, seed=3)
+    obs = synthetic_observations(lambda X: compute.project(X, p), tm, (1024, 768), nom, n_views=6, seed=3)
     one = copy.deepcopy(obs)
     one.views = one.views[:1]
     # one view of a plane never determines a pinhole model (Zhang: two constraints on the
@@ -202,23 +203,23 @@ def test_degenerate_and_weak_geometry_is_explained():
                       - forward.project_directions(th[sel], ph[sel], p)).max() < 1e-6
     assert cal.calibrate(one, "p6").converged                # the paper's one-view case works
     # one fronto-parallel view determines p9 only poorly: a warning with the condition number
-    from reference.synthetic import grid_target, observe
+    from kbref.synthetic import grid_target, observe
     Xg = grid_target(10, 10, 0.05)
-    fronto = observe(lambda Y: forward.project(Y, p), [(np.zeros(3), np.array([0.0, 0.0, 0.5]))], Xg, (1024, 768), tm)
-    from reference.observations import Observations
+    fronto = observe(lambda Y: compute.project(Y, p), [(np.zeros(3), np.array([0.0, 0.0, 0.5]))], Xg, (1024, 768), tm)
+    from kbref.observations import Observations
     c = cal.calibrate(Observations("fronto", (1024, 768), "chessboard", None, nom, fronto), "p9")
     assert any("poorly determined" in w and "condition number" in w for w in c.warnings), c.warnings
     # all views fronto-parallel: a warning naming the problem
-    from reference.synthetic import grid_target, observe
+    from kbref.synthetic import grid_target, observe
     X = grid_target(10, 10, 0.05)
     poses = [(np.zeros(3), np.array([dx, dy, 0.6])) for dx, dy in ((0, 0), (0.2, 0.1), (-0.2, -0.1), (0.1, -0.2))]
-    views = observe(lambda Y: forward.project(Y, p), poses, X, (1024, 768), tm)
-    from reference.observations import Observations
+    views = observe(lambda Y: compute.project(Y, p), poses, X, (1024, 768), tm)
+    from kbref.observations import Observations
     fp = Observations("fp", (1024, 768), "chessboard", None, nom, views)
     c = cal.calibrate(fp, "p9")
     assert any("fronto-parallel" in w for w in c.warnings)
     # points only near the centre, for a higher-order model: a warning suggesting p6
-    near = synthetic_observations(lambda Y: forward.project(Y, p), np.radians(15), (1024, 768), nom,
+    near = synthetic_observations(lambda Y: compute.project(Y, p), np.radians(15), (1024, 768), nom,
                                   n_views=5, spacing=0.01, distance=0.6, seed=2)
     c = cal.calibrate(near, "p23")
     assert any("reduced model p6" in w for w in c.warnings)
@@ -240,7 +241,7 @@ def test_polynomial_gauge_keeps_the_function_and_fixes_the_dominant_term():
     # the fixed set still removes exactly the gauges: full column rank on the free columns
     rng = np.random.default_rng(0)
     Xc = rng.normal(size=(400, 3)) * [1, 1, 0.3] + [0, 0, 0.6]
-    _, _, dp = forward.project(Xc, P.Params(v2), jacobians=True)
+    _, _, dp = compute.project(Xc, P.Params(v2), jacobians=True)
     free = models.get("p23").free(names)
     Jf = dp.reshape(-1, P.N_PARAMS)[:, free]
     s = np.linalg.svd(Jf / np.linalg.norm(Jf, axis=0), compute_uv=False)
@@ -251,7 +252,7 @@ def test_centroid_refinement_last_reaches_the_same_minimum():
     # the same cost (Eq. 18 with Eq. 19) minimised along two routes must end at the same minimum
     # (mathematics); truth-generated circles with noise so that the minimum is not the truth
     p, tm, nom = _fisheye("p9")
-    obs = synthetic_observations(lambda X: forward.project(X, p), tm, (1024, 768), nom, n_views=6,
+    obs = synthetic_observations(lambda X: compute.project(X, p), tm, (1024, 768), nom, n_views=6,
                                  grid=(8, 8), spacing=0.05, distance=0.5, radius=0.012, seed=4, noise_px=0.1)
     a = cal.calibrate(obs, "p9", centroid_correction=True, boundary_samples=16)
     b = cal.calibrate(obs, "p9", centroid_correction=True, centroid_stages="last", boundary_samples=16)
@@ -291,9 +292,9 @@ def test_conditioning_from_the_views_qr_factors_is_the_jacobians():
     # result.conditioning takes the SVD of the stacked per-view QR factors (an orthogonal
     # transformation of the rows: mathematics); the expected values are the SVD of the dense,
     # column-scaled Jacobian of Eq. (18) built here from the same blocks
-    from compare.common.experiments import load_fixture
-    from reference import result
-    from reference.prediction import jacobian_blocks
+    from kbref.compare.common.experiments import load_fixture
+    from kbref import result
+    from kbref.prediction import jacobian_blocks
     obs = load_fixture("opencv-jy-left")
     p6, tm, poses = cal.initial_parameters(obs)
     spec = models.get("p9")

@@ -3,9 +3,10 @@ toolbox, an independent Green-theorem reference, convergence, an exact analytic 
 import numpy as np
 import pytest
 
-from compare import conversions as cv
-from reference import centroid as C
-from reference import delta8, forward
+from kbref import compute
+from kbref import conversions as cv
+from kbref import centroid as C
+from kbref import delta8, forward
 from tests.conftest import load_golden
 
 NAMES = ["conv9", "conv23", "fish6", "fish9", "fish23"]
@@ -33,7 +34,7 @@ def test_quadrature_nodes_match_makenintmats():
 def test_area_quadrature_matches_toolbox(name):
     # same 25×25 Simpson 3/8 rule as compcentroidcircle_dh: README tolerance 1e-9 px
     for p, R, t, rows in _setup(name):
-        pj = lambda Xc: forward.project(Xc, p, jacobians=True)[:2]  # noqa: E731
+        pj = lambda Xc: compute.project(Xc, p, jacobians=True)[:2]  # noqa: E731
         c8 = C.centroid_area(pj, R, t, rows[:, 1:3], 60.0, n=8)
         assert np.abs(c8 - cv.pixels_from_toolbox(rows[:, 5:7])).max() <= 1e-9
         c4 = C.centroid_area(pj, R, t, rows[:, 1:3], 60.0, n=4)
@@ -46,7 +47,7 @@ def test_boundary_form_matches_independent_reference(name):
     # spectral derivative), NOT the toolbox. kbref's K = 64 boundary form agrees to 1e-5 px;
     # the toolbox's n = 8 area rule is only within ~2e-4 px of it (README).
     for p, R, t, rows in _setup(name):
-        cb = C.centroid_boundary(lambda X: forward.project(X, p), R, t, rows[:, 1:3], 60.0, K=64)
+        cb = C.centroid_boundary(lambda X: compute.project(X, p), R, t, rows[:, 1:3], 60.0, K=64)
         ref = forward.affine(rows[:, 13:15], p)
         assert np.abs(cb - ref).max() <= 1e-5
 
@@ -54,10 +55,10 @@ def test_boundary_form_matches_independent_reference(name):
 def test_area_and_boundary_converge_to_the_same_value():
     p, R, t, rows = next(_setup("fish9"))
     X0 = rows[:, 1:3]
-    pj = lambda Xc: forward.project(Xc, p, jacobians=True)[:2]  # noqa: E731
+    pj = lambda Xc: compute.project(Xc, p, jacobians=True)[:2]  # noqa: E731
     fine_area = C.centroid_area(pj, R, t, X0, 60.0, n=64)       # 193² nodes
-    b64 = C.centroid_boundary(lambda X: forward.project(X, p), R, t, X0, 60.0, K=64)
-    b512 = C.centroid_boundary(lambda X: forward.project(X, p), R, t, X0, 60.0, K=512)
+    b64 = C.centroid_boundary(lambda X: compute.project(X, p), R, t, X0, 60.0, K=64)
+    b512 = C.centroid_boundary(lambda X: compute.project(X, p), R, t, X0, 60.0, K=512)
     assert np.abs(b64 - b512).max() < 1e-8                       # K = 64 has converged
     assert np.abs(fine_area - b512).max() < 1e-6                 # Eq. (19) ≡ Green form
 
@@ -74,7 +75,7 @@ def test_fronto_parallel_circle_under_a_pinhole_is_centred():
               C.centroid_boundary(lambda X: delta8.project(X, v), R, t, X0, 0.03, K=64)):
         assert np.abs(c - centre).max() < 1e-9
     # and a tilted circle's centroid is NOT its projected centre (the bias of Section 4.2)
-    from reference.geometry import rotation_matrix
+    from kbref.geometry import rotation_matrix
     Rt = rotation_matrix(np.array([0.8, 0.0, 0.0]))
     tilted = C.centroid_area(pj, Rt, t, X0, 0.03, n=8)
     assert np.abs(tilted - delta8.project(np.column_stack([X0, np.zeros(3)]) @ Rt.T + t, v)).max() > 0.01

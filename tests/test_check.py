@@ -10,15 +10,15 @@ import sys
 import numpy as np
 import pytest
 
-from reference import check, forward
-from reference.io import format_csv
+from kbref import check, forward
+from kbref.io import format_csv
 from tests.conftest import CONFORMANCE, ROOT
 
 CASE = CONFORMANCE / "fisheye200mm_p9.json"
 
 
 def kbref(*args):
-    return subprocess.run([sys.executable, "-m", "reference.cli", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "kbref", *map(str, args)],
                           capture_output=True, text=True, cwd=ROOT)
 
 

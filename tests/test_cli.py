@@ -7,14 +7,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from reference.io import format_csv
+from kbref.io import format_csv
 from tests.conftest import CONFORMANCE, ROOT
 
 BAD = Path(__file__).parent / "bad_inputs"
 
 
 def kbref(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "reference.cli", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "kbref", *map(str, args)],
                           capture_output=True, text=True, cwd=cwd or ROOT)
 
 
@@ -47,7 +47,7 @@ def test_project_and_backproject_match_the_conformance_files(tmp_path, name):
         assert r.returncode == 0, r.stderr
         header, out = _parse(r.stdout)
         assert header == ["theta", "phi", "x", "y", "z"]
-        from reference.vectors import ray_angle
+        from kbref.vectors import ray_angle
         assert ray_angle(out[:, :2], np.array(case[key])).max() <= case["tolerance"]["angles"]
         np.testing.assert_allclose(np.linalg.norm(out[:, 2:], axis=1), 1.0, atol=1e-15)
 
@@ -55,7 +55,7 @@ def test_project_and_backproject_match_the_conformance_files(tmp_path, name):
 def test_either_engine_from_the_command_line(tmp_path):
     # --engine numpy runs the reference, --engine c the compiled engine: the conformance file's
     # pixels from both (its tolerance), and an unknown engine is one line and exit 2
-    from reference import engine
+    from kbref import engine
     case, model, pts, _ = _case_files(tmp_path, "fisheye190_p23")
     for e in ("numpy", "c") if engine.available() else ("numpy",):
         r = kbref("--engine", e, "project", model, pts)
@@ -215,13 +215,13 @@ def test_held_out_views_from_the_command_line_and_residuals(tmp_path):
     assert r.returncode == 0, r.stderr
     res = json.loads(out.read_text())
     assert res["held_out_views"] == ["image_3", "image_9"] and res["n_views"] == 32
-    ev = subprocess.run([sys.executable, "-m", "compare.cli", "evaluate", out, obs], capture_output=True, text=True)
+    ev = subprocess.run([sys.executable, "-m", "kbref", "evaluate", out, obs], capture_output=True, text=True)
     held = [v for v in json.loads(ev.stdout)["per_view"] if v["held_out"]]
     assert {v["id"] for v in held} == {"image_3", "image_9"}
     r = kbref("calibrate", obs, "--model", "p9", "--held-out-views", "image_3,nope", "--out", tmp_path / "x.json")
     assert r.returncode == 2 and "'nope' is not a view" in r.stderr and not (tmp_path / "x.json").exists()
     png = tmp_path / "res.png"
-    r = subprocess.run([sys.executable, "-m", "compare.cli", "residuals", out, obs, "--out", png],
+    r = subprocess.run([sys.executable, "-m", "kbref", "residuals", out, obs, "--out", png],
                        capture_output=True, text=True)
     assert r.returncode == 0 and png.read_bytes()[:4] == b"\x89PNG", r.stderr
     rows = {ln.split(",")[0]: float(ln.split(",")[2]) for ln in r.stdout.strip().splitlines()[1:]}

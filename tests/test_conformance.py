@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from reference import forward, vectors
+from kbref import forward, vectors
 from tests.conftest import CONFORMANCE
 
 CASES = [name for name, _, _, _ in vectors.all_cases()]

@@ -31,7 +31,7 @@ def cited(doc: str) -> set[int]:
 def modules():
     for name in PAPER_MODULES:
         try:
-            yield importlib.import_module(f"reference.{name}")
+            yield importlib.import_module(f"kbref.{name}")
         except ModuleNotFoundError:
             continue
 
@@ -49,7 +49,7 @@ def index():
         m = ROW.match(line)
         if m:
             eq = int(m.group(1))
-            funcs = re.findall(r"`(reference\.[\w.]+)`", m.group(3))
+            funcs = re.findall(r"`(kbref\.[\w.]+)`", m.group(3))
             tests = re.findall(r"`(tests/[\w/]+\.py::\w+)`", m.group(4))
             rows[eq] = (funcs, tests)
     return rows
@@ -97,7 +97,7 @@ def test_section_pages_name_real_functions_tests_and_figures(page):
     for m in rows:
         item, funcs, tests, figs = m.group(1), m.group(2), m.group(3), m.group(4)
         eqs = [int(a) for a in re.findall(r"\((\d+)\)", item)]
-        names = re.findall(r"`(reference\.[\w.]+)`", funcs)
+        names = re.findall(r"`(kbref\.[\w.]+)`", funcs)
         assert names, f"{page}: row {item} names no function"
         for dotted in names:
             mod, name = dotted.rsplit(".", 1)
@@ -153,15 +153,15 @@ def test_worked_number_matches_the_papers_formulas():
     assert set(table) == set(expect), set(table) ^ set(expect)
     for name, value in expect.items():
         assert abs(float(table[name]) - value) <= 1e-11 * max(1.0, abs(value)), (name, table[name], value)
-    from reference import forward, params as P
-    uv = forward.project(np.array([[X, Y, Z]]), P.Params.from_dict(d, "p23"))[0]
+    from kbref import compute, params as P
+    uv = compute.project(np.array([[X, Y, Z]]), P.Params.from_dict(d, "p23"))[0]
     assert np.abs(uv - [u, v]).max() < 1e-9
 
 
 def test_parameter_page_follows_the_layout():
     # docs/parameters.md lists every parameter once, in the layout's order, with its symbol, its
     # unit and the models that have it (reference/params.py is the one source)
-    from reference import params as P
+    from kbref import params as P
     rows = re.findall(r"^\| (\w+) \| (\w+) \| [^|]+ \| ([^|]+) \|[^|]*\|\s*(✓?)\s*\|\s*(✓?)\s*\|\s*(✓?)\s*\|",
                       (ROOT / "docs" / "parameters.md").read_text(), re.M)
     assert [r[0] for r in rows] == list(P.NAMES)

@@ -4,7 +4,7 @@ docs/from-opencv.md and docs/from-mrcal.md, and every line they show printed
 made by `make docs` (compare/docs_figures.py) and are in docs/figures."""
 import pytest
 
-from compare import docs_figures
+from kbref.compare import docs_figures
 from tests.conftest import ROOT
 from tests.doc_transcripts import check_page
 
@@ -26,7 +26,7 @@ def test_teaching_figures_exist_and_are_shown():
 
 def test_the_centroid_bias_the_tutorial_quotes(tmp_path):
     # the tutorial's 0.40 px RMS and 1.09 px maximum for a board tilted 45° come from this figure's
-    # computation (reference.centroid, Eq. 19)
+    # computation (kbref.centroid, Eq. 19)
     rms, mx = docs_figures.centroid_bias(tmp_path / "c.png")
     text = (ROOT / "docs" / "tutorial.md").read_text()
     assert f"{rms:.2f} px RMS" in text and f"up to {mx:.2f} px" in text

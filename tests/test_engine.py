@@ -12,8 +12,8 @@ import json
 import numpy as np
 import pytest
 
-from reference import backward, check, engine, forward, radial, vectors
-from reference.errors import DomainError, InputError, NonMonotonicError
+from kbref import backward, check, compute, engine, forward, radial, vectors
+from kbref.errors import DomainError, InputError, NonMonotonicError
 from tests.conftest import CONFORMANCE
 
 pytestmark = pytest.mark.skipif(not engine.available(), reason="make setup builds build/libkbref_engine.so")
@@ -44,13 +44,13 @@ def test_the_two_engines_agree_and_so_do_their_jacobians(name):
     case = json.loads((CONFORMANCE / f"{name}.json").read_text())
     p, tm = vectors.case_params(case), case["theta_max"]
     X = np.array(case["points"])
-    (m1, dX1, dp1), (m2, dX2, dp2) = (forward.project(X, p, jacobians=True, engine=e) for e in ("c", "numpy"))
+    (m1, dX1, dp1), (m2, dX2, dp2) = (compute.project(X, p, jacobians=True, engine=e) for e in ("c", "numpy"))
     assert np.abs(m1 - m2).max() <= 1e-12
     for a, b in ((dX1, dX2), (dp1, dp2)):
         assert np.nanmax(np.abs(a - b) / np.maximum(1.0, np.abs(b))) <= 1e-12
     q = np.array(case["query_pixels"])
     for exact in (False, True):
-        (t1, f1), (t2, f2) = (backward.backproject(q, p, tm, exact, engine=e) for e in ("c", "numpy"))
+        (t1, f1), (t2, f2) = (compute.backproject(q, p, tm, exact, engine=e) for e in ("c", "numpy"))
         assert np.abs(t1 - t2).max() <= 1e-14 and np.abs(np.angle(np.exp(1j * (f1 - f2)))[t2 > 1e-6]).max() <= 1e-14
 
 
@@ -59,16 +59,16 @@ def test_the_two_engines_agree_and_so_do_their_jacobians(name):
 def test_the_two_engines_predict_step_4_alike(fixture, circles, model):
     # Eqs. (17)-(19) with their Jacobian blocks (the centroid correction for Heikkila's circles),
     # at a p23 camera with asymmetric terms: kb_predict against prediction.predict's numpy code
-    from compare.common.experiments import load_fixture
-    from reference import calibration, models, params as P, prediction
+    from kbref.compare.common.experiments import load_fixture
+    from kbref import calibration, models, params as P, prediction
     obs = load_fixture(fixture)
     p6, _, poses = calibration.initial_parameters(obs)             # Steps 1-3: the data's own poses
     v = p6.vector.copy()
     v[P.K] = [1.0, -0.05, 0.004, -2e-4, 1e-5]
     v[P.L], v[P.I], v[P.M], v[P.J] = [1e-3, -2e-4, 3e-5], [0.3, -0.2, 0.1, 0.05], [-1e-3, 1e-4, 2e-5], [0.2, 0.1, -0.3, 0.05]
     prob = prediction.problem_from(obs, circles)
-    a = prediction.predict(models.get(model), v, poses, prob, True, engine="c")
-    b = prediction.predict(models.get(model), v, poses, prob, True, engine="numpy")
+    a = compute.predict(models.get(model), v, poses, prob, True, engine="c")
+    b = compute.predict(models.get(model), v, poses, prob, True, engine="numpy")
     for (m1, dp1, dx1), (m2, dp2, dx2) in zip(a, b):
         assert np.abs(m1 - m2).max() <= 1e-11
         for x, y in ((dp1, dp2), (dx1, dx2)):
@@ -92,26 +92,32 @@ def test_the_same_refusals():
 
 
 def test_which_engine(monkeypatch):
+    # the precedence compute's docstring states: argument, then use()/using(), then KBREF_ENGINE, then built
     monkeypatch.delenv("KBREF_ENGINE", raising=False)
-    assert engine.default() == "c" and engine.choose(None) == "c"           # built: the default
+    assert compute.selected() == "c" and compute.selected(None) == "c"        # built: the default
     monkeypatch.setenv("KBREF_ENGINE", "numpy")
-    assert engine.default() == "numpy" and engine.choose("c") == "c"        # an argument wins
+    assert compute.selected() == "numpy" and compute.selected("c") == "c"     # an argument wins
+    with compute.using("c"):
+        assert compute.selected() == "c" and compute.selected("numpy") == "numpy"   # the setting beats the variable
+    assert compute.selected() == "numpy"                                      # and ends with its block
     monkeypatch.setenv("KBREF_ENGINE", "fortran")
     with pytest.raises(InputError, match="KBREF_ENGINE"):
-        engine.default()
+        compute.selected()
     with pytest.raises(InputError, match="engine"):
-        engine.choose("gpu")
+        compute.selected("gpu")
+    with pytest.raises(InputError, match="engine"):
+        compute.use("gpu")
 
 
 def test_a_calibration_through_the_reference_reaches_the_engines_minimum(monkeypatch):
     # the same Steps 1-4 with every projection and Jacobian computed by numpy, then by kb.c
-    from compare.common.experiments import load_fixture
-    from reference import calibration
+    from kbref.compare.common.experiments import load_fixture
+    from kbref import calibration
     obs = load_fixture("opencv-jy-left")
-    monkeypatch.setenv("KBREF_ENGINE", "numpy")
-    a = calibration.calibrate(obs, "p9")
-    monkeypatch.setenv("KBREF_ENGINE", "c")
-    b = calibration.calibrate(obs, "p9")
+    with compute.using("numpy"):
+        a = calibration.calibrate(obs, "p9")
+    with compute.using("c"):
+        b = calibration.calibrate(obs, "p9")
     assert abs(a.rms_px - b.rms_px) < 1e-9 and a.converged and b.converged
     assert max(abs(a.params[k] - b.params[k]) / max(1.0, abs(a.params[k])) for k in a.params) < 1e-6
 
@@ -127,13 +133,13 @@ def test_many_points_take_the_tables_and_still_agree(lens):
         th = np.concatenate([rng.uniform(0, tm, 19_990), [0.0, 1e-12, 1e-8, tm, tm * (1 - 1e-12)] * 2])
         ph = np.concatenate([rng.uniform(-np.pi, np.pi, 19_990), [0.0, np.pi, -np.pi / 2, np.pi / 2, 3.0] * 2])
         X = backward.ray(th, ph)
-        m1, m2 = (forward.project(X, p, engine=e) for e in ("c", "numpy"))
+        m1, m2 = (compute.project(X, p, engine=e) for e in ("c", "numpy"))
         assert np.abs(m1 - m2).max() <= 1e-12
         for exact in (False, True):
             out = {}
             for e in ("c", "numpy"):
                 try:
-                    out[e] = backward.backproject(m2, p, tm, exact, engine=e)
+                    out[e] = compute.backproject(m2, p, tm, exact, engine=e)
                 except DomainError as err:        # a rim pixel Eq. (16) takes outside r's range
                     out[e] = str(err)
             if isinstance(out["numpy"], str):
@@ -150,8 +156,8 @@ def test_many_points_take_the_tables_and_still_agree(lens):
 def test_the_engines_normal_equations_are_the_references(fixture, circles):
     # kb_normal's blocks against solver.normal_equations from the numpy reference's Jacobian rows
     # (the same sums: mathematics), p23 with asymmetric terms over the free parameters of its gauge
-    from compare.common.experiments import load_fixture
-    from reference import calibration, models, params as P, prediction, solver
+    from kbref.compare.common.experiments import load_fixture
+    from kbref import calibration, models, params as P, prediction, solver
     obs = load_fixture(fixture)
     p6, _, poses = calibration.initial_parameters(obs)
     v = p6.vector.copy()
@@ -161,9 +167,7 @@ def test_the_engines_normal_equations_are_the_references(fixture, circles):
     prob = prediction.problem_from(obs, circles)
     Xt, first, K, D = prediction.engine_inputs(prob)
     r, *blocks = engine.normal(v, poses, Xt, first, np.concatenate(prob.m), free, K, D)
-    with_numpy = pytest.MonkeyPatch.context()
-    with with_numpy as mp:
-        mp.setenv("KBREF_ENGINE", "numpy")
+    with compute.using("numpy"):
         rn, A, B = prediction.stacked_blocks(spec, v, poses, prob, free)        # rn = m − m̂ (numpy)
     ref = solver.normal_equations(A, B, -rn, prob.row_offsets)
     assert np.abs(r.ravel() + rn).max() <= 1e-11

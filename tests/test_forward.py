@@ -2,8 +2,9 @@
 import numpy as np
 import pytest
 
-from reference import backward, forward, params as P, vectors
-from reference.errors import DomainError
+from kbref import compute
+from kbref import backward, forward, params as P, vectors
+from kbref.errors import DomainError
 
 
 def _fisheye(model="p23"):
@@ -13,7 +14,7 @@ def _fisheye(model="p23"):
 def test_conventions_phi_from_x_towards_y():
     # Eq. (7): x = r cos φ, y = r sin φ with φ = atan2(Y, X): +X → +u, +Y → +v (v points down)
     p, _ = _fisheye("p9")
-    m = forward.project(np.array([[1.0, 0, 1], [0, 1.0, 1], [-1.0, 0, 1], [0, -1.0, 1]]), p)
+    m = compute.project(np.array([[1.0, 0, 1], [0, 1.0, 1], [-1.0, 0, 1], [0, -1.0, 1]]), p)
     assert m[0, 0] > p.u0 and m[0, 1] == pytest.approx(p.v0, abs=1e-12)
     assert m[1, 1] > p.v0 and m[1, 0] == pytest.approx(p.u0, abs=1e-12)
     assert m[2, 0] < p.u0 and m[3, 1] < p.v0
@@ -21,13 +22,13 @@ def test_conventions_phi_from_x_towards_y():
 
 def test_on_axis_ray_maps_to_principal_point(lens):
     p, _ = lens
-    m, dX, dp = forward.project(np.array([[0.0, 0.0, 3.0]]), p, jacobians=True)
+    m, dX, dp = compute.project(np.array([[0.0, 0.0, 3.0]]), p, jacobians=True)
     np.testing.assert_array_equal(m[0], [p.u0, p.v0])
     assert np.all(np.isfinite(dX)) and np.all(np.isfinite(dp))
 
 
 def test_symmetric_model_against_direct_formula(lens):
-    # Independent re-computation (written out here on purpose, not through reference.forward):
+    # Independent re-computation (written out here on purpose, not through kbref.forward):
     # u = mu·r(θ)·X/ρ + u0, v = mv·r(θ)·Y/ρ + v0 with r(θ) = Σ k_n θ^(2n−1).
     p, tm = lens
     p = p.restricted("p9")
@@ -40,7 +41,7 @@ def test_symmetric_model_against_direct_formula(lens):
     r = sum(p.k[n] * theta ** (2 * n + 1) for n in range(5))
     u = p.mu * r * X[:, 0] / rho + p.u0
     v = p.mv * r * X[:, 1] / rho + p.v0
-    np.testing.assert_allclose(forward.project(X, p), np.stack([u, v], -1), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(compute.project(X, p), np.stack([u, v], -1), rtol=0, atol=1e-9)
 
 
 def test_asymmetric_terms_against_direct_formula():
@@ -66,13 +67,13 @@ def test_exact_reductions(lens):
     p, tm = lens
     X = vectors.sample_points(tm, 5)
     full = P.Params(p.vector)
-    np.testing.assert_allclose(forward.project(X, full.restricted("p9")),
-                               forward.project(X, P.Params(np.where(P.MASKS["p9"], full.vector, 0))), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(compute.project(X, full.restricted("p9")),
+                               compute.project(X, P.Params(np.where(P.MASKS["p9"], full.vector, 0))), rtol=0, atol=1e-12)
     p6 = full.restricted("p6")
     v = full.vector.copy()
     v[P.K][2:] = 0
     v[5:19] = 0
-    np.testing.assert_allclose(forward.project(X, p6), forward.project(X, P.Params(v)), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(compute.project(X, p6), compute.project(X, P.Params(v)), rtol=0, atol=1e-12)
 
 
 def test_rays_beyond_90_degrees_work_up_to_theta_max():
@@ -81,23 +82,23 @@ def test_rays_beyond_90_degrees_work_up_to_theta_max():
     th = np.radians([89.0, 90.0, 92.0, 94.9])
     X = backward.ray(th, np.full(4, 0.3))
     assert np.all(X[1:, 2] <= 1e-15)
-    m = forward.project(X, p, theta_max=tm)
+    m = compute.project(X, p, theta_max=tm)
     assert np.all(np.isfinite(m))
     # the image radius keeps increasing through 90° (monotonic r)
     rad = np.hypot(*(forward.affine_inverse(m, p.restricted("p9"))).T)
     assert np.all(np.diff(rad) > 0)
     with pytest.raises(DomainError, match="beyond"):
-        forward.project(backward.ray(np.radians([96.0]), [0.0]), p, theta_max=tm)
+        compute.project(backward.ray(np.radians([96.0]), [0.0]), p, theta_max=tm)
 
 
 def test_camera_centre_has_no_direction():
     p, _ = _fisheye()
     with pytest.raises(DomainError, match="camera centre"):
-        forward.project(np.zeros((1, 3)), p)
+        compute.project(np.zeros((1, 3)), p)
 
 
 def test_params_validation():
-    from reference.errors import InputError
+    from kbref.errors import InputError
     with pytest.raises(InputError, match="missing parameter 'k2'"):
         P.Params.from_dict({"k1": 1, "mu": 1, "mv": 1, "u0": 0, "v0": 0}, "p6")
     with pytest.raises(InputError, match="has no parameter k3"):

@@ -1,13 +1,14 @@
 """Parity with the authors' MATLAB toolbox (run under GNU Octave 7.3): forward and backward model.
 
 Expected values: fixtures/golden/kannala_toolbox (provenance and tolerances in its README).
-The toolbox's letters and pixel origin (1, 1) are converted by compare/conversions.py.
+The toolbox's letters and pixel origin (1, 1) are converted by reference/conversions.py.
 """
 import numpy as np
 import pytest
 
-from compare import conversions as cv
-from reference import backward, forward, radial, vectors
+from kbref import compute
+from kbref import conversions as cv
+from kbref import backward, forward, radial, vectors
 from tests.conftest import load_golden
 
 NAMES = ["conv9", "conv23", "fish6", "fish9", "fish23"]
@@ -30,7 +31,7 @@ def test_forwardproj_directions(name):
 def test_forward_camera_frame_points(name):
     g = load_golden(f"forward_cam_{name}.txt")              # X Y Z u v; row 1 on the axis
     p = _params(name)
-    m = forward.project(g[:, :3], p)
+    m = compute.project(g[:, :3], p)
     assert np.abs(m - cv.pixels_from_toolbox(g[:, 3:5])).max() <= 1e-9
 
 
@@ -40,7 +41,7 @@ def test_forward_with_pose(name):
     pose = load_golden("pose_forward.txt")[0]               # w(3) R(9, row-major) t(3)
     R, t = pose[3:12].reshape(3, 3), pose[12:15]
     p = _params(name)
-    m = forward.project(g[:, :3] @ R.T + t, p)
+    m = compute.project(g[:, :3] @ R.T + t, p)
     assert np.abs(m - cv.pixels_from_toolbox(g[:, 3:5])).max() <= 1e-9
 
 
@@ -53,7 +54,7 @@ def test_backproject(name):
     # the toolbox's default θmax for the conventional lenses is 180° ("[]" argument);
     # kbref's own largest admissible θmax is used there (r is monotonic on [0, π]).
     tm = np.radians(110) if name.startswith("fish") else radial.stationary_theta(p.k)
-    th, ph = backward.backproject(uv[ok], p, tm)
+    th, ph = compute.backproject(uv[ok], p, tm)
     got = np.stack([th, ph], -1)
     want = g[ok][:, 3:5]
     # README: backward θ, φ to 1e-10 rad (compared as the angle between rays: φ ranges differ)
@@ -72,7 +73,7 @@ def test_fish6_principal_point_artefact_follows_the_paper():
     row = g[g[:, -1] == 1][0]
     p = _params("fish6")
     assert row[3] > np.pi                                   # the toolbox artefact is there
-    th, _ = backward.backproject(cv.pixels_from_toolbox(row[None, 1:3]), p, np.radians(110))
+    th, _ = compute.backproject(cv.pixels_from_toolbox(row[None, 1:3]), p, np.radians(110))
     assert th[0] == pytest.approx(0.0, abs=1e-12)
 
 

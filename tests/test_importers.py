@@ -10,7 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-from reference import backward, forward, geometry, params as P, synthetic
+from kbref import compute
+from kbref import backward, forward, geometry, params as P, synthetic
 from tests.conftest import ROOT
 
 CAM = P.Params.from_named(k1=1.0, k2=-0.04, k3=0.001, mu=350.0, mv=351.0, u0=319.5, v0=239.5)
@@ -18,7 +19,7 @@ CORNERS, SPACING = (10, 10), 0.03
 
 
 def kbref(*args):
-    return subprocess.run([sys.executable, "-m", "compare.cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "kbref", *map(str, args)], capture_output=True, text=True,
                           cwd=ROOT)
 
 
@@ -36,12 +37,12 @@ def rendered(tmp_path_factory):
         w = rng.uniform(-0.5, 0.5, 3) * np.array([1, 1, 0.3])
         R = geometry.rotation_matrix(w)
         t = c - R @ np.array([4.5 * SPACING, 4.5 * SPACING, 0])
-        g = synthetic.render_chessboard(lambda uv: backward.ray(*backward.backproject(uv, CAM, 1.4, exact=True)),
+        g = synthetic.render_chessboard(lambda uv: backward.ray(*compute.backproject(uv, CAM, 1.4, exact=True)),
                                         R, t, CORNERS, SPACING, (640, 480), supersample=6)
         g = ndimage.gaussian_filter(g, 1.0)               # blurred by σ = 1 px, as Section 5.3's synthetic images
         plt.imsave(d / f"view{k}.png", np.clip(np.round(20 + 215 * g), 0, 255).astype(np.uint8), cmap="gray",
                    vmin=0, vmax=255)
-        truth[f"view{k}"] = forward.project(synthetic.board_points(CORNERS, SPACING) @ R.T + t, CAM)
+        truth[f"view{k}"] = compute.project(synthetic.board_points(CORNERS, SPACING) @ R.T + t, CAM)
     return d, truth
 
 

@@ -1,4 +1,4 @@
-"""Exports and imports (compare/interchange.py), each checked by the peer's own reader where one
+"""Exports and imports (reference/interchange.py), each checked by the peer's own reader where one
 is installed (cv2.FileStorage, mrcal.cameramodel) and its projection of the conformance points
 (cv2.fisheye.projectPoints, mrcal.project) against the conformance files' expected pixels."""
 import json
@@ -10,15 +10,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from compare import interchange
-from reference import delta8, forward, params as P, radial
+from kbref import compute
+from kbref import interchange
+from kbref import delta8, forward, params as P, radial
 from tests.conftest import CONFORMANCE, ROOT
 
 SIZE = ["1280", "960"]
 
 
 def run(*args):
-    return subprocess.run([sys.executable, "-m", "compare.interchange", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "kbref", *map(str, args)],
                           capture_output=True, text=True, cwd=ROOT)
 
 
@@ -73,7 +74,7 @@ def test_delta8_exports_exactly_to_opencv_and_mrcal(tmp_path):
 @pytest.mark.slow
 def test_mrcal_fitted_export_states_its_error_truthfully(tmp_path):
     import mrcal
-    from reference import backward
+    from kbref import backward
     case, model, X, _ = _model_file(tmp_path, "fisheye190_p23")
     out = tmp_path / "cam.cameramodel"
     r = run("export", model, "--to", "mrcal", "--image-size", *SIZE, out)
@@ -88,7 +89,7 @@ def test_mrcal_fitted_export_states_its_error_truthfully(tmp_path):
     uv = np.stack([uu.ravel(), vv.ravel()], -1)
     x_d = forward.affine_inverse(uv, p)
     uv = uv[np.hypot(*x_d.T) < 0.98 * radial.r_of_theta(tm, p.k)]      # the region the note states
-    th, ph = backward.backproject(uv, p, tm, exact=True)
+    th, ph = compute.backproject(uv, p, tm, exact=True)
     e = np.hypot(*(mrcal.project(backward.ray(th, ph), *m.intrinsics()) - uv).T)
     assert float(stated.group(2)) < 0.05                    # useful: well below a typical calibration RMS
     # and the conformance points (inside the fitted region) reproject within the stated maximum
@@ -134,7 +135,7 @@ def test_kalibr_and_colmap_exports_and_the_round_trip(tmp_path):
     assert r.returncode == 0, r.stderr
     back = json.loads((tmp_path / "back.json").read_text())
     pb = P.Params.from_dict(back["params"], model="p9")
-    assert np.abs(forward.project(X[front], pb) - expected).max() < 1e-9
+    assert np.abs(compute.project(X[front], pb) - expected).max() < 1e-9
     assert back["image_size"] == [1280, 960]
 
 
@@ -153,7 +154,7 @@ def test_import_of_a_file_written_by_opencv(tmp_path):
     rng = np.random.default_rng(2)
     X = np.column_stack([rng.uniform(-2, 2, (300, 2)), np.ones(300)])
     uv, _ = cv2.fisheye.projectPoints(X.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, D)
-    assert np.abs(forward.project(X, p) - uv.reshape(-1, 2)).max() < 1e-9
+    assert np.abs(compute.project(X, p) - uv.reshape(-1, 2)).max() < 1e-9
 
 
 BAD_CASES = [

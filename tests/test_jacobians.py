@@ -4,7 +4,7 @@ gauges and the registry-wide Jacobian tests: tests/test_models.py)."""
 import numpy as np
 import pytest
 
-from reference import forward, params as P, vectors
+from kbref import forward, params as P, vectors
 
 
 def _points(tm, n=300, seed=3):

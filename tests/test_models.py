@@ -8,7 +8,8 @@ without a test case here fails ``test_every_model_has_a_case``.
 import numpy as np
 import pytest
 
-from reference import backward, models, params as P, vectors
+from kbref import compute
+from kbref import backward, models, params as P, vectors
 
 
 def _rays(theta_max, n=300, seed=3, theta_min=0.02):
@@ -107,7 +108,7 @@ def test_round_trip_through_the_backward_model_including_beyond_90_degrees(name)
     X = _rays(tm, theta_min=0.0)
     assert np.degrees(np.arctan2(np.hypot(X[:, 0], X[:, 1]), X[:, 2])).max() > 90
     uv = m.project(X, v)
-    th, ph = backward.backproject(uv, P.Params(v), tm / 0.999, exact=True)
+    th, ph = compute.backproject(uv, P.Params(v), tm / 0.999, exact=True)
     ray = X / np.linalg.norm(X, axis=1, keepdims=True)
     cross = np.linalg.norm(np.cross(backward.ray(th, ph), ray), axis=1)
     assert cross.max() <= 1e-10
@@ -115,7 +116,7 @@ def test_round_trip_through_the_backward_model_including_beyond_90_degrees(name)
 
 @pytest.mark.parametrize("name", [n for n in NAMES if not models.get(n).can_project_behind_camera])
 def test_models_that_cannot_see_behind_the_camera_refuse(name):
-    from reference.errors import DomainError
+    from kbref.errors import DomainError
     v, _ = _case(name)
     with pytest.raises(DomainError):
         models.get(name).project(np.array([[0.1, 0.0, -1.0]]), v)

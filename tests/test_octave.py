@@ -5,8 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from compare.peers.octave_toolbox import OctaveKB
-from reference import vectors
+from kbref import compute
+from kbref.compare.peers.octave_toolbox import OctaveKB
+from kbref import vectors
 from tests.conftest import CONFORMANCE, load_golden
 
 
@@ -42,5 +43,5 @@ def test_octave_matches_the_toolbox_forward(octave_out, name):
 def test_octave_adapter_project():
     p, _ = vectors.lens_params("fisheye190", "p23")
     X = vectors.sample_points(np.radians(95), 3)[:50]
-    from reference import forward
-    assert np.abs(OctaveKB.project(p, X) - forward.project(X, p)).max() <= 1e-9
+    from kbref import forward
+    assert np.abs(OctaveKB.project(p, X) - compute.project(X, p)).max() <= 1e-9

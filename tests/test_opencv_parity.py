@@ -5,9 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from compare import conversions as cv
-from compare.peers.opencv_fisheye import OpenCVFisheyeCpp, OpenCVFisheyePython
-from reference import backward, forward, vectors
+from kbref import compute
+from kbref import conversions as cv
+from kbref.compare.peers.opencv_fisheye import OpenCVFisheyeCpp, OpenCVFisheyePython
+from kbref import backward, forward, vectors
 from tests.conftest import CONFORMANCE
 
 CASES = [n for n, _, m, _ in vectors.all_cases() if m in ("p6", "p9")]      # KB4 files too
@@ -39,7 +40,7 @@ def test_conversion_round_trip():
     K, D = cv.p9_to_opencv_fisheye(p)
     q = cv.opencv_fisheye_to_p9(K, D)              # gauge k1 = 1: a different vector, same camera
     X = vectors.sample_points(np.radians(70), 1)
-    np.testing.assert_allclose(forward.project(X, q), forward.project(X, p), atol=1e-9)
+    np.testing.assert_allclose(compute.project(X, q), compute.project(X, p), atol=1e-9)
 
 
 def test_what_cannot_convert_is_refused():

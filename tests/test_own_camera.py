@@ -12,17 +12,18 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from reference import calibration, evaluation, forward, geometry, params as P, vectors
-from reference.errors import DegenerateError
-from reference.observations import Nominal, Observations, View
-from reference.synthetic import synthetic_observations
+from kbref import compute
+from kbref import calibration, evaluation, forward, geometry, params as P, vectors
+from kbref.errors import DegenerateError
+from kbref.observations import Nominal, Observations, View
+from kbref.synthetic import synthetic_observations
 from tests.conftest import ROOT
 
 OBS = ROOT / "fixtures" / "observations"
 
 
 def kbref(*args):
-    return subprocess.run([sys.executable, "-m", "compare.cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "kbref", *map(str, args)], capture_output=True, text=True,
                           cwd=ROOT)
 
 
@@ -38,8 +39,8 @@ def test_calibrate_honours_held_out_views_and_reports_their_rms(tmp_path):
     assert {p["id"] for p in d["poses"]}.isdisjoint(held) and set(d["held_out_views"]) == held
     # independent reference: each held-out view's pose fitted by MINPACK (numerical Jacobian),
     # intrinsics fixed, from the same start; the RMS over all held-out points
-    from reference import observations
-    from reference.result import Calibration
+    from kbref import observations
+    from kbref.result import Calibration
     cal = Calibration.from_json(d)
     test = observations.load(OBS / "babelcalib-ov.json")
     test = test.subset([v.id for v in test.views if v.id in held])
@@ -48,7 +49,7 @@ def test_calibrate_honours_held_out_views_and_reports_their_rms(tmp_path):
     for view, (w, t) in zip(test.views, seeds):
         def resid(x):
             Xc = view.object_points @ geometry.rotation_matrix(x[:3]).T + x[3:]
-            return (forward.project(Xc, cal.camera) - view.image_points).ravel()
+            return (compute.project(Xc, cal.camera) - view.image_points).ravel()
         sol = least_squares(resid, np.concatenate([w, t]), method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
         d2.append(np.sum(sol.fun.reshape(-1, 2) ** 2, axis=1))
     ref = float(np.sqrt(np.mean(np.concatenate(d2))))
@@ -66,7 +67,7 @@ def test_evaluate_reproduces_a_results_own_rms_and_evaluates_other_views(tmp_pat
     # poses), and views the result never saw fit its camera to ~0 (the camera is the truth)
     p, tm = vectors.lens_params("fisheye180", "p9")
     nom = Nominal("equidistance", float(p.mu * p.k[0]), 90.0)
-    obs = synthetic_observations(lambda X: forward.project(X, p), tm * 0.9, (1280, 960), nom, n_views=8, seed=2)
+    obs = synthetic_observations(lambda X: compute.project(X, p), tm * 0.9, (1280, 960), nom, n_views=8, seed=2)
     train = obs.subset([v.id for v in obs.views[:6]])
     f_train, f_all = tmp_path / "train.json", tmp_path / "all.json"
     f_train.write_text(json.dumps(train.to_json()))
@@ -84,7 +85,7 @@ def test_evaluate_reproduces_a_results_own_rms_and_evaluates_other_views(tmp_pat
 def _fisheye_covering(theta_data_deg, model="p23"):
     p, tm = vectors.lens_params("fisheye190", "p9")
     nom = Nominal("equidistance", float(p.mu * p.k[0]), 95.0)
-    obs = synthetic_observations(lambda X: forward.project(X, p), np.radians(theta_data_deg), (1024, 768), nom,
+    obs = synthetic_observations(lambda X: compute.project(X, p), np.radians(theta_data_deg), (1024, 768), nom,
                                  n_views=8, seed=4, noise_px=0.1)
     return obs, calibration.calibrate(obs, model)
 
@@ -96,17 +97,17 @@ def test_a_fit_that_covers_less_than_the_lens_says_so_and_held_out_views_still_e
     # 1.2 × nominal raised a raw scipy error beyond r's turning point)
     obs, cal = _fisheye_covering(60.0)
     assert any("control points reach" in w or "stops increasing" in w for w in cal.warnings), cal.warnings
-    more = synthetic_observations(lambda X: forward.project(X, vectors.lens_params("fisheye190", "p9")[0]),
+    more = synthetic_observations(lambda X: compute.project(X, vectors.lens_params("fisheye190", "p9")[0]),
                                   np.radians(60), (1024, 768), obs.nominal, n_views=3, seed=9, noise_px=0.1)
     held, per, _ = evaluation.heldout_fit(cal, more)
     assert held < 0.2 and len(per) == len(more.views)            # noise σ = 0.1 px per coordinate
 
 
 def test_a_fit_dominated_by_outliers_says_so():
-    from compare.studies.robustness import inject_outliers
+    from kbref.compare.studies.robustness import inject_outliers
     p, tm = vectors.lens_params("fisheye180", "p9")
     nom = Nominal("equidistance", float(p.mu * p.k[0]), 90.0)
-    clean = synthetic_observations(lambda X: forward.project(X, p), tm * 0.9, (1280, 960), nom, n_views=8, seed=5,
+    clean = synthetic_observations(lambda X: compute.project(X, p), tm * 0.9, (1280, 960), nom, n_views=8, seed=5,
                                    noise_px=0.1)
     assert not any("median residual" in w for w in calibration.calibrate(clean, "p9").warnings)
     dirty, _ = inject_outliers(clean, 0.03, seed=3)
@@ -116,24 +117,24 @@ def test_a_fit_dominated_by_outliers_says_so():
 def test_a_pinhole_model_on_rays_behind_the_camera_names_the_views():
     # a view of a target centred at θ = 90°, half behind the camera plane (seen by the 190° lens):
     # under any pose that fits it, its points have Z < 0, which δ8 (a pinhole) cannot project
-    from reference.synthetic import grid_target, observe
+    from kbref.synthetic import grid_target, observe
     p, tm = vectors.lens_params("fisheye190", "p9")
     nom = Nominal("equidistance", float(p.mu * p.k[0]), 95.0)
-    good = synthetic_observations(lambda X: forward.project(X, p), np.radians(60), (1024, 768), nom, n_views=4, seed=3)
+    good = synthetic_observations(lambda X: compute.project(X, p), np.radians(60), (1024, 768), nom, n_views=4, seed=3)
     th, ph = np.radians(90.0), np.radians(30.0)
     centre = 0.5 * np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
     zax = centre / np.linalg.norm(centre)
     xax = np.cross([0.0, 0.0, 1.0], zax)
     xax /= np.linalg.norm(xax)
     R = np.column_stack([xax, np.cross(zax, xax), zax])
-    back = observe(lambda X: forward.project(X, p), [(geometry.rotation_vector(R), centre)], grid_target(8, 8, 0.04),
+    back = observe(lambda X: compute.project(X, p), [(geometry.rotation_vector(R), centre)], grid_target(8, 8, 0.04),
                    (1024, 768), tm)[0]
     back.id = "behind"
     obs = Observations("mixed", (1024, 768), "chessboard", None, nom, good.views + [back])
     # the true pose puts part of that view behind the camera (Z < 0): a pinhole model refuses,
     # naming the view, its count and θ, and the stage (Steps 1–3 keep the target along its
     # observed rays, errata E11, so this is met when a pose comes from elsewhere, e.g. a peer)
-    from reference.result import check_in_front
+    from kbref.result import check_in_front
     Xc = back.object_points @ R.T + centre
     assert np.sum(Xc[:, 2] <= 0) > 0
     poses = [(np.zeros(3), np.array([0, 0, 1.0]))] * len(good.views) + [(geometry.rotation_vector(R), centre)]
@@ -160,7 +161,7 @@ def _cube(nominal_factor, f=350.0):
         xax = np.cross([0.0, 0.0, 1.0], zax)
         xax /= np.linalg.norm(xax)
         R = np.stack([xax, np.cross(zax, xax), zax])
-        views.append(View(str(j), X, forward.project(X @ R.T - R @ cam, p), N))
+        views.append(View(str(j), X, compute.project(X @ R.T - R @ cam, p), N))
     return Observations("cube", (1024, 768), "chessboard", None, Nominal("equidistance", f * nominal_factor, 70.0), views), p
 
 
@@ -175,7 +176,7 @@ def test_step1_on_a_synthetic_cube_from_a_poor_focal_length(factor):
 
 @pytest.mark.parametrize("factor", [1 / 3, 3.0])
 def test_step1_on_heikkilas_two_planes_from_a_poor_focal_length(factor):
-    from reference import observations
+    from kbref import observations
     obs = observations.load(OBS / "heikkila-cosmicar.json")
     ref = calibration.calibrate(obs, "p9", centroid_correction=False)
     o = copy.deepcopy(obs)
@@ -189,7 +190,7 @@ def test_kbref_compare_on_ones_own_observations(tmp_path):
     # synthetic p9 camera + 0.1 px noise per coordinate, one view held out: every model and peer in
     # one command; kbref's rows are what `kbref calibrate` (another command) gives on the same file
     p, tm = vectors.lens_params("fisheye180", "p9")
-    obs = synthetic_observations(lambda X: forward.project(X, p), np.radians(45), (1280, 960),
+    obs = synthetic_observations(lambda X: compute.project(X, p), np.radians(45), (1280, 960),
                                  Nominal("equidistance", 330.0, 90.0), n_views=8, seed=4, noise_px=0.1)
     obs.held_out = [obs.views[-1].id]
     f = tmp_path / "mine.json"
@@ -259,8 +260,8 @@ def test_the_image_circle_of_a_circular_fisheye():
     # images lit inside r(θmax) only (a 190° equidistance-like lens whose circle fits the image):
     # the ellipse found is the truth's, mu·r(θmax) by mv·r(θmax) about (u0, v0), to half a pixel
     # (mathematics: the lit pixels are exactly those whose back-projected θ is below θmax)
-    from compare.common.fixture_import import image_circle
-    from reference import backward, params as P, radial
+    from kbref.importers import image_circle
+    from kbref import backward, params as P, radial
     p = P.Params.from_named(k1=1.0, k2=-0.02, mu=140.0, mv=137.0, u0=331.2, v0=242.7)
     tm = np.radians(95.0)
     u, v = np.meshgrid(np.arange(640.0), np.arange(480.0))

@@ -4,16 +4,17 @@ per point from the parameters each tool returns."""
 import numpy as np
 import pytest
 
-from compare.peers.mrcal_models import Mrcal
-from compare.peers.opencv_fisheye import OpenCVFisheyePython
-from reference import calibration, delta8, forward, geometry, observations, params as P
+from kbref import compute
+from kbref.compare.peers.mrcal_models import Mrcal
+from kbref.compare.peers.opencv_fisheye import OpenCVFisheyePython
+from kbref import calibration, delta8, forward, geometry, observations, params as P
 from tests.conftest import ROOT
 
 OBS = ROOT / "fixtures" / "observations"
 
 
 def _rms_p9(obs, p, rvecs, tvecs):
-    d2 = [np.sum((forward.project(v.object_points @ geometry.rotation_matrix(w).T + t, p) - v.image_points) ** 2, 1)
+    d2 = [np.sum((compute.project(v.object_points @ geometry.rotation_matrix(w).T + t, p) - v.image_points) ** 2, 1)
           for v, w, t in zip(obs.views, rvecs, tvecs)]
     return float(np.sqrt(np.mean(np.concatenate(d2))))
 
@@ -63,7 +64,7 @@ def test_mrcal_opencv4_calibration_reaches_kbref_delta8(fixture):
 def test_opencv_standard_calibration_reaches_kbref_delta8():
     # OpenCV's standard model with k3 = 0 is δ8's function (mathematics; projection parity in
     # tests/test_opencv_parity.py style below): on the same planar views both reach one minimum
-    from compare.peers.opencv_standard import OpenCVStandard
+    from kbref.compare.peers.opencv_standard import OpenCVStandard
     obs = observations.load(OBS / "heikkila-pulnix.json")
     ours = calibration.calibrate(obs, "delta8", centroid_correction=False)
     r = OpenCVStandard.calibrate(obs)

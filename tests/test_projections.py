@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from reference import projections as pr
-from reference.errors import DomainError
+from kbref import projections as pr
+from kbref.errors import DomainError
 
 
 @pytest.mark.parametrize("name,theta,expected", [

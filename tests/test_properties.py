@@ -6,7 +6,8 @@ drop derandomize locally to explore further."""
 import numpy as np
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from reference import backward, forward, params as P, radial
+from kbref import compute
+from kbref import backward, forward, params as P, radial
 
 FINITE = dict(allow_nan=False, allow_infinity=False)
 
@@ -46,7 +47,7 @@ def test_exact_round_trip(model, dirs):
     th = np.array([d[0] for d in dirs]) * tm
     ph = np.array([d[1] for d in dirs])
     m = forward.project_directions(th, ph, p)
-    te, pe = backward.backproject(m, p, tm, exact=True)
+    te, pe = compute.backproject(m, p, tm, exact=True)
     assert np.abs(forward.project_directions(te, pe, p) - m).max() <= 1e-9
 
 
@@ -83,7 +84,7 @@ def test_taylor_backward_error_is_second_order(model, dirs):
     th = np.array([d[0] for d in dirs]) * tm * 0.97
     ph = np.array([d[1] for d in dirs])
     m = forward.project_directions(th, ph, p)
-    tt, pt = backward.backproject(m, p, tm)
+    tt, pt = compute.backproject(m, p, tm)
     err = np.hypot(*(forward.project_directions(tt, pt, p) - m).T)
     shift = np.hypot(*(m - forward.project_directions(th, ph, p.restricted("p9"))).T)
     assert np.all(err <= 0.02 * shift.max() + 1e-9)

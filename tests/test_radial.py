@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from reference import projections as pr
-from reference import radial
-from reference.errors import DomainError, NonMonotonicError
+from kbref import projections as pr
+from kbref import radial
+from kbref.errors import DomainError, NonMonotonicError
 
 
 def test_equidistance_reduction():

@@ -2,17 +2,18 @@
 import numpy as np
 import pytest
 
-from compare.common import report
-from compare.studies import comparison
-from reference import forward, vectors
-from reference.observations import Nominal
-from reference.synthetic import synthetic_observations
+from kbref import compute
+from kbref.compare.common import report
+from kbref.compare.studies import comparison
+from kbref import forward, vectors
+from kbref.observations import Nominal
+from kbref.synthetic import synthetic_observations
 
 
 @pytest.mark.slow
 def test_comparison_rows_are_complete_and_consistent():
     p, tm = vectors.lens_params("fisheye180", "p9")
-    obs = synthetic_observations(lambda X: forward.project(X, p), np.radians(45), (1280, 960),
+    obs = synthetic_observations(lambda X: compute.project(X, p), np.radians(45), (1280, 960),
                                  Nominal("equidistance", 330.0, 90.0), n_views=8, seed=4, noise_px=0.1)
     res = {}
     rows = comparison.compare_camera(obs, wide=True, log=lambda s: None, kbref_results=res, include_splined=False)
@@ -44,7 +45,7 @@ def test_report_header_has_date_versions_and_times(tmp_path):
 
 
 def test_toolbox_parity_table(tmp_path):
-    from compare.paper import toolbox_parity as toolbox_table
+    from kbref.compare.paper import toolbox_parity as toolbox_table
     toolbox_table.write(tmp_path, log=lambda s: None)
     rows = [ln for ln in (tmp_path / "toolbox_parity.md").read_text().splitlines() if ln.startswith("| ")][1:]
     assert len(rows) == 15
@@ -55,7 +56,7 @@ def test_docs_figures_come_only_from_this_run(tmp_path):
     # a QUICK run's figure left in results/ must never replace the committed docs figure
     import os
     import time
-    from compare.common import report
+    from kbref.compare.common import report
     figs = tmp_path / "results" / "figures"
     figs.mkdir(parents=True)
     (figs / "fig6.png").write_bytes(b"old quick run")
@@ -68,17 +69,17 @@ def test_docs_figures_come_only_from_this_run(tmp_path):
 
 
 def test_a_background_part_writes_what_it_writes_in_the_foreground(tmp_path, monkeypatch, capsys):
-    # make tables runs the Section 5.3 part beside the others (compare.tables.BACKGROUND): the same
+    # make tables runs the Section 5.3 part beside the others (kbref.compare.tables.BACKGROUND): the same
     # files as when it runs in turn, its timing in the report, and its error is make tables' error
     import os
     blas = {v: os.environ.get(v) for v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
-    from compare import tables                  # sets one BLAS thread for the processes it starts:
+    from kbref.compare import tables                  # sets one BLAS thread for the processes it starts:
     for v, old in blas.items():                 # not for the other tests' subprocesses
         if old is None:
             os.environ.pop(v, None)
         else:
             os.environ[v] = old
-    from reference.errors import DegenerateError
+    from kbref.errors import DegenerateError
     fg, bg = tmp_path / "fg", tmp_path / "bg"
     assert tables.main(["--quick", "1", "--only", "table1", "toolbox", "--results", str(fg)]) == 0
     monkeypatch.setattr(tables, "BACKGROUND", ("table1",))

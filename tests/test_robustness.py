@@ -5,9 +5,9 @@ start (the same cost function has the same minimum: mathematics)."""
 import numpy as np
 import pytest
 
-from compare.studies import robustness as R
-from reference import calibration, forward, params as P
-from reference.errors import InputError
+from kbref.compare.studies import robustness as R
+from kbref import calibration, forward, params as P
+from kbref.errors import InputError
 
 
 def _max_pixel_difference(a, b, tm):

@@ -9,8 +9,9 @@ import json
 import numpy as np
 import pytest
 
-from compare.paper import fig6
-from reference import backward, forward, params as P
+from kbref import compute
+from kbref.compare.paper import fig6
+from kbref import backward, forward, params as P
 
 
 @pytest.mark.slow
@@ -28,7 +29,7 @@ def test_truth_file_is_reproduced_by_its_command(tmp_path):
     assert np.abs(forward.project_directions(th, ph, a) - forward.project_directions(th, ph, b)).max() < 1e-4
     # what the file says it is: 640×480, the whole image inside the monotonic part of r(θ)
     p, trange = fig6.load_truth()
-    th, _ = backward.backproject(np.array([[0.0, 0.0], [639.0, 479.0]]), p, trange, exact=True)
+    th, _ = compute.backproject(np.array([[0.0, 0.0], [639.0, 479.0]]), p, trange, exact=True)
     assert stored["image_size"] == [640, 480] and np.all(th < np.radians(90))
 
 

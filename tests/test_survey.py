@@ -8,8 +8,8 @@ import json
 
 import numpy as np
 
-from compare.studies import survey
-from compare.survey.drivers import write_rows
+from kbref.compare.studies import survey
+from kbref.compare.survey.drivers import write_rows
 from tests import mutants
 from tests.conftest import ROOT
 

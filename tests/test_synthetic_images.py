@@ -1,8 +1,9 @@
 """Section 5.3 building blocks: the circle renderer and the centroid detector."""
 import numpy as np
 
-from reference import centroid as C
-from reference import delta8, synthetic
+from kbref import compute
+from kbref import centroid as C
+from kbref import delta8, synthetic
 
 
 def _pinhole(f=400.0, cx=159.5, cy=119.5):
@@ -33,7 +34,7 @@ def test_detector_recovers_eq19_centroids_of_tilted_circles():
     # no blur, no noise: the area-weighted centroid of the rendered pixels must match the
     # centroid of the projected circle (Eq. 19) — which differs from the projected centre
     v, unproject = _pinhole()
-    from reference.geometry import rotation_matrix
+    from kbref.geometry import rotation_matrix
     R = rotation_matrix(np.array([0.6, -0.3, 0.1]))
     t = np.array([0.0, 0.0, 1.5])
     centres = np.array([[x, y] for x in (-0.15, 0.0, 0.15) for y in (-0.1, 0.1)])
@@ -48,16 +49,16 @@ def test_detector_recovers_eq19_centroids_of_tilted_circles():
 
 
 def _fisheye_scene():
-    from reference import backward, forward, geometry, params as P, vectors
+    from kbref import backward, forward, geometry, params as P, vectors
     p, tm = vectors.lens_params("fisheye180", "p23")
     p = P.Params(p.vector * np.where(np.isin(np.arange(23), [P.INDEX[n] for n in ("mu", "mv", "u0", "v0")]), 0.25, 1))
 
     def unproject(uv):
-        th, ph = backward.backproject(uv, p, tm, exact=True)
+        th, ph = compute.backproject(uv, p, tm, exact=True)
         return backward.ray(th, ph)
 
     def valid(uv):          # inside the circular image of the field θ < θmax
-        from reference import radial
+        from kbref import radial
         return np.hypot(*forward.affine_inverse(uv, p).T) < 0.98 * radial.r_of_theta(tm, p.k)
     R = geometry.rotation_matrix(np.array([0.7, 0.2, 0.0]))
     t = np.array([0.1, -0.05, 0.35])

@@ -5,7 +5,7 @@ import csv
 import numpy as np
 import pytest
 
-from reference import fits, projections as pr
+from kbref import fits, projections as pr
 
 F = 200.0
 
@@ -83,7 +83,7 @@ def test_step1_initial_k_uses_the_same_fit():
 
 
 def test_table1_csv(tmp_path):
-    from compare.paper import table1
+    from kbref.compare.paper import table1
     table1.write(tmp_path, log=lambda s: None)
     rows = list(csv.DictReader((tmp_path / "table1.csv").open()))
     assert list(rows[0]) == ["projection", "model", "max_error_px", "paper_max_error_px"]

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from compare.common import fixture_import
-from reference import calibration, observations
+from kbref.compare.common import fixture_import
+from kbref import calibration, observations
 from tests.conftest import ROOT
 
 OBS = ROOT / "fixtures" / "observations"

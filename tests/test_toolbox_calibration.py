@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from compare import conversions as cv
-from compare.peers.octave_toolbox import golden_observations, golden_result_lines
-from reference import calibration, forward, params as P
+from kbref import conversions as cv
+from kbref.compare.peers.octave_toolbox import golden_observations, golden_result_lines
+from kbref import calibration, forward, params as P
 from tests.conftest import load_golden
 
 

@@ -7,9 +7,10 @@ import copy
 import numpy as np
 import pytest
 
-from reference import calibration, forward, vectors
-from reference.observations import Nominal
-from reference.synthetic import synthetic_observations
+from kbref import compute
+from kbref import calibration, forward, vectors
+from kbref.observations import Nominal
+from kbref.synthetic import synthetic_observations
 
 SIGMA = 0.3
 
@@ -19,7 +20,7 @@ def noisy_views():
     noise of σ = SIGMA px per coordinate at each call."""
     p, tm = vectors.lens_params("fisheye180", "p9")
     nom = Nominal("equidistance", float(p.mu * p.k[0]), 90.0)
-    base = synthetic_observations(lambda X: forward.project(X, p), tm * 0.9, (1280, 960), nom, n_views=6, seed=3)
+    base = synthetic_observations(lambda X: compute.project(X, p), tm * 0.9, (1280, 960), nom, n_views=6, seed=3)
     rng = np.random.default_rng(0)
 
     def noisy():
@@ -52,8 +53,8 @@ def test_projection_uncertainty_matches_a_small_monte_carlo_and_the_command(tmp_
     import json
     import subprocess
     import sys
-    from compare.studies.uncertainty_mc import run_case
-    from reference import synthetic
+    from kbref.compare.studies.uncertainty_mc import run_case
+    from kbref import synthetic
     from tests.conftest import ROOT
     p, tm = vectors.lens_params("fisheye180", "p9")
     poses = synthetic.covering_poses(6, tm * 0.9, 0.5, seed=3)
@@ -64,7 +65,7 @@ def test_projection_uncertainty_matches_a_small_monte_carlo_and_the_command(tmp_
         # the issue's criterion; the standard error of a standard deviation from 60 draws is ~9 %
         assert np.mean(np.abs(ratio - 1) < 0.2) >= 0.9, (frame, np.round(ratio, 3))
     # the command gives projection_uncertainty's numbers for a calibration and its observations
-    from reference.uncertainty import projection_uncertainty
+    from kbref.uncertainty import projection_uncertainty
     noisy = noisy_views()
     obs = noisy()
     cal = calibration.calibrate(obs, "p9")
@@ -72,29 +73,29 @@ def test_projection_uncertainty_matches_a_small_monte_carlo_and_the_command(tmp_
     X = 2.0 * backward_ray(th.ravel(), ph.ravel())
     (tmp_path / "obs.json").write_text(json.dumps(obs.to_json()))
     (tmp_path / "r.json").write_text(json.dumps(cal.to_json()))
-    from reference.io import format_csv
+    from kbref.io import format_csv
     (tmp_path / "dirs.csv").write_text(format_csv(("X", "Y", "Z"), X))
     for frame in ("boards", "camera"):
-        r = subprocess.run([sys.executable, "-m", "compare.cli", "uncertainty", tmp_path / "r.json", tmp_path / "obs.json",
+        r = subprocess.run([sys.executable, "-m", "kbref", "uncertainty", tmp_path / "r.json", tmp_path / "obs.json",
                             tmp_path / "dirs.csv", "--frame", frame], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode == 0, r.stderr
         got = np.array([[float(x) for x in ln.split(",")] for ln in r.stdout.strip().splitlines()[1:]])
         assert np.abs(got[:, 5] - projection_uncertainty(cal, obs, X, frame, at_infinity=False)).max() < 1e-9
-    r = subprocess.run([sys.executable, "-m", "compare.cli", "uncertainty", tmp_path / "r.json", tmp_path / "obs.json",
+    r = subprocess.run([sys.executable, "-m", "kbref", "uncertainty", tmp_path / "r.json", tmp_path / "obs.json",
                         "--grid", "9"], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0 and r.stdout.startswith("u,v,std_px\n"), r.stderr
 
 
 def backward_ray(theta, phi):
-    from reference import backward
+    from kbref import backward
     return backward.ray(theta, phi)
 
 
 def test_boards_and_camera_definitions_agree_where_no_pose_is_uncertain():
     # mathematics: with the poses' covariance removed, the "boards" propagation equals the
     # "camera" one (the extra columns multiply zero); with it, "boards" adds the poses' share
-    from reference import uncertainty, models
-    from reference.prediction import problem_from
+    from kbref import uncertainty, models
+    from kbref.prediction import problem_from
     obs = noisy_views()()
     cal = calibration.calibrate(obs, "p9")
     spec = models.get("p9")
@@ -119,15 +120,16 @@ def test_uncertainty_maps_of_a_real_camera_beside_mrcal(tmp_path):
     import json
     import subprocess
     import sys
-    from compare.studies import comparison, uncertainty_maps
+    from kbref.compare.common import experiments
+    from kbref.compare.studies import uncertainty_maps
     from tests.conftest import ROOT
-    cams = [c for c in comparison.CAMERAS if c[1] in ("opencv-jy-left", "heikkila-cosmicar")]
-    saved = list(comparison.CAMERAS)
-    comparison.CAMERAS[:] = cams
+    cams = [c for c in experiments.CAMERAS if c[1] in ("opencv-jy-left", "heikkila-cosmicar")]
+    saved = list(experiments.CAMERAS)
+    experiments.CAMERAS[:] = cams
     try:
         uncertainty_maps.write(tmp_path, log=lambda s: None)
     finally:
-        comparison.CAMERAS[:] = saved
+        experiments.CAMERAS[:] = saved
     with open(tmp_path / "uncertainty_maps.csv") as fh:
         rows = {(r["camera"], r["model"]): r for r in csv.DictReader(fh)}
     assert set(rows) == {("opencv-jy-left", "kbref p9"), ("opencv-jy-left", "kbref p23"),
@@ -137,20 +139,20 @@ def test_uncertainty_maps_of_a_real_camera_beside_mrcal(tmp_path):
         assert 0 < float(r["median_std_px"]) <= float(r["max_std_px"]) and int(r["n_pixels"]) > 100
     assert (tmp_path / "figures" / "uncertainty_map_opencv-jy-left.png").exists()
     # the same numbers through the command, from a result file and the observations
-    from compare.common.experiments import load_fixture, split_views
-    from reference.evaluation import fitted_views
+    from kbref.compare.common.experiments import load_fixture, split_views
+    from kbref.evaluation import fitted_views
     obs = load_fixture("opencv-jy-left")
     train, _ = split_views(obs, None)
     cal = calibration.calibrate(train, "p9")
     (tmp_path / "r.json").write_text(json.dumps(cal.to_json()))
-    r = subprocess.run([sys.executable, "-m", "compare.cli", "uncertainty", tmp_path / "r.json",
+    r = subprocess.run([sys.executable, "-m", "kbref", "uncertainty", tmp_path / "r.json",
                         ROOT / "fixtures" / "observations" / "opencv-jy-left.json", "--grid", "41"],
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     got = np.array([[float(x) for x in ln.split(",")] for ln in r.stdout.strip().splitlines()[1:]])
-    from reference.uncertainty import projection_uncertainty
-    from reference import backward
-    X = backward.ray(*backward.backproject(got[:, :2], cal.camera, cal.theta_max, exact=True))
+    from kbref.uncertainty import projection_uncertainty
+    from kbref import backward
+    X = backward.ray(*compute.backproject(got[:, :2], cal.camera, cal.theta_max, exact=True))
     # 1e-6: the σ carry the covariance's conditioning; a process with one BLAS thread against one
     # with two (OPENBLAS_NUM_THREADS, which make tables sets) differs by 4e-8 relative (measured)
     np.testing.assert_allclose(got[:, 2], projection_uncertainty(cal, fitted_views(cal, train), X),

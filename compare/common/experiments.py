@@ -11,12 +11,21 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, calibration, forward, geometry, observations, params as P
-from reference.observations import Observations
-from reference.prediction import predict, problem_from
+from kbref import compute
+from kbref import backward, calibration, forward, geometry, observations, params as P
+from kbref.observations import Observations
+from kbref.prediction import problem_from
+from kbref.compute import predict
 
 ROOT = Path(__file__).resolve().parents[2]
 OBSERVATIONS = ROOT / "fixtures" / "observations"
+
+#: The real cameras of the comparison and the studies: (label, fixture, wide-angle).
+CAMERAS = [("Cosmicar (Heikkilä)", "heikkila-cosmicar", False), ("Pulnix (Heikkilä)", "heikkila-pulnix", False),
+           ("Bouguet calib_example", "bouguet-detected", False), ("OpenCV JY left", "opencv-jy-left", True),
+           ("OpenCV JY right", "opencv-jy-right", True), ("BabelCalib OV", "babelcalib-ov", True)]
+QUICK_CAMERAS = ("heikkila-cosmicar", "opencv-jy-left")
+
 
 
 def load_fixture(name: str) -> Observations:
@@ -36,9 +45,9 @@ def split_views(obs: Observations, held_out_ids=None):
 
 def heldout_rms(model: str, v, obs: Observations, centroid: bool, theta_max: float | None = None) -> float:
     """RMS on held-out views: the intrinsics ``v`` of ``model`` fixed, only each view's pose
-    fitted (``reference.evaluation.heldout_fit_camera``, the paper's "additional image" protocol
+    fitted (``kbref.evaluation.heldout_fit_camera``, the paper's "additional image" protocol
     of Section 5.2 — the same code as ``kbref calibrate`` and ``kbref evaluate``)."""
-    from reference.evaluation import heldout_fit_camera
+    from kbref.evaluation import heldout_fit_camera
     return heldout_fit_camera(model, v, obs, centroid, theta_max)[0]
 
 
@@ -53,7 +62,7 @@ def asymmetric_shift_px(p: P.Params, uv, theta_max):
     """The paper's asymmetric distortion Δr u_r + Δt u_φ (Eqs. 8–10, ``forward.shift``) of a
     camera at pixels uv, in pixels: each pixel back-projected exactly, the shift s(θ, φ) scaled by
     (mu, mv). Paper: the quantity of Figs. 3(a) and 5(a). Returns (N, 2)."""
-    th, ph = backward.backproject(uv, p, theta_max, exact=True)
+    th, ph = compute.backproject(uv, p, theta_max, exact=True)
     return forward.shift(th, ph, p) * np.array([p.mu, p.mv])
 
 
@@ -61,7 +70,7 @@ def beyond_p9(p: P.Params, uv, theta_max):
     """The asymmetric distortion a radially symmetric model cannot absorb, at pixels uv:
     uv − P_p9(P_p23⁻¹(uv)) with p9 the best p9 fit to p23 at those rays (errata E7: the raw
     Δr u_r + Δt u_φ is dominated by a near-gauge). Returns (N, 2) pixels. Used by Figs. 3, 5."""
-    th, ph = backward.backproject(uv, p, theta_max, exact=True)
+    th, ph = compute.backproject(uv, p, theta_max, exact=True)
     p9 = calibration.fit_to_directions(th, ph, uv, p, "p9")
     return uv - forward.project_directions(th, ph, p9)
 
@@ -95,7 +104,7 @@ def projection_difference(p23: P.Params, theta_max, project_peer, image_size, fr
     uu, vv = np.meshgrid(np.arange(0, W, step, dtype=float), np.arange(0, H, step, dtype=float))
     uv = np.stack([uu.ravel(), vv.ravel()], -1)
     uv = uv[backward.pixels_in_field(uv, p23, theta_max)]
-    th, ph = backward.backproject(uv, p23, theta_max, exact=True)
+    th, ph = compute.backproject(uv, p23, theta_max, exact=True)
     rays = backward.ray(th, ph)
     if front_only:
         front = rays[:, 2] > 1e-3
@@ -105,12 +114,13 @@ def projection_difference(p23: P.Params, theta_max, project_peer, image_size, fr
 
 
 def _one_engine_thread():
-    os.environ["KBREF_THREADS"] = "1"
+    from kbref import engine
+    engine.set_threads(1)
 
 
 def process_pool(n_jobs: int | None = None):
     """A pool of forked worker processes, one per core (at most 2) unless ``n_jobs``, each running
-    kbref's compiled engine on one thread (KBREF_THREADS=1: the processes already use the cores)."""
+    kbref's compiled engine on one thread (``engine.set_threads(1)``: the processes already use the cores)."""
     import multiprocessing
     n = n_jobs or max(1, min(2, os.cpu_count() or 1))
     return multiprocessing.get_context("fork").Pool(processes=n, initializer=_one_engine_thread)

@@ -1,7 +1,7 @@
 """Convert the real fixtures (fixtures/real/*, copied from their sources with PROVENANCE.md)
 into kbref-observations-1 files under fixtures/observations/.
 
-``make fixtures`` (``python -m compare.common.fixture_import``) rewrites them;
+``make fixtures`` (``python -m kbref.compare.common.fixture_import``) rewrites them;
 tests/test_table2.py::test_committed_observations_equal_a_fresh_conversion checks that the
 committed files equal a fresh conversion. Nominal
 values (focal length, field of view) come from each fixtures/real/*/PROVENANCE.md; each
@@ -11,35 +11,16 @@ from __future__ import annotations
 
 import argparse
 import math
-from pathlib import Path
 
 import numpy as np
 
-from reference.io import atomic_write_json
-from reference.observations import FORMAT
+from kbref.io import atomic_write_json
+from kbref.importers import (detect_chessboard, from_babelcalib, from_opencv_xml, nominal_dict,
+                             observations_dict)
 
 from .experiments import OBSERVATIONS as OUT, ROOT
 
 REAL = ROOT / "fixtures" / "real"
-
-
-def _nominal(projection, f_px, tmax_deg) -> dict:
-    return {"projection": projection, "focal_length_px": f_px, "theta_max_deg": tmax_deg}
-
-
-def _obs(name, size, target, radius, nominal: dict | None, views):
-    """A kbref-observations-1 object; ``nominal`` None leaves the lens to be estimated
-    (``reference.calibration.ensure_nominal``)."""
-    out = []
-    for vid, X, m, *rest in views:
-        d = {"id": vid, "object_points": np.asarray(X, float).tolist(),
-             "image_points": np.asarray(m, float).tolist()}
-        if rest and rest[0] is not None:
-            d["object_normals"] = np.asarray(rest[0], float).tolist()
-        out.append(d)
-    return {"format": FORMAT, "name": name, "image_size": list(size),
-            "target": {"type": target, "circle_radius": radius},
-            "nominal": nominal, "views": out}
 
 
 def heikkila() -> dict:
@@ -52,39 +33,15 @@ def heikkila() -> dict:
     d = m["data3d"]
     fx = 8.5 / (6.2031 / 768)
     half_diag = math.hypot(6.2031, 4.6515) / 2
-    cos = _obs("heikkila-cosmicar", (768, 576), "circles", 5.0,
-               _nominal("perspective", fx, round(math.degrees(math.atan(half_diag / 8.5)) + 5, 1)),
+    cos = observations_dict("heikkila-cosmicar", (768, 576), "circles", 5.0,
+               nominal_dict("perspective", fx, round(math.degrees(math.atan(half_diag / 8.5)) + 5, 1)),
                [("data3d", d[:, :3], d[:, 3:5], m["snorm"])])
     fp = 16 / (4.3569 / 512)
     half_diag = math.hypot(4.3569, 4.2496) / 2
-    pul = _obs("heikkila-pulnix", (512, 512), "circles", 15.0,
-               _nominal("perspective", fp, round(math.degrees(math.atan(half_diag / 16)) + 5, 1)),
+    pul = observations_dict("heikkila-pulnix", (512, 512), "circles", 15.0,
+               nominal_dict("perspective", fp, round(math.degrees(math.atan(half_diag / 16)) + 5, 1)),
                [(f"data{i}", m[f"data{i}"][:, :3], m[f"data{i}"][:, 3:5]) for i in (1, 2, 3)])
     return {"heikkila-cosmicar": cos, "heikkila-pulnix": pul}
-
-
-def _opencv_xml(path, cols):
-    import re
-    text = Path(path).read_text()
-    return {k: np.array(body.split(), float).reshape(-1, cols)
-            for k, body in re.findall(r"<(image_\d+)>(.*?)</\1>", text, re.S)}
-
-
-def from_opencv_xml(object_xml, image_xml, image_size, nominal: dict, name: str) -> dict:
-    """OpenCV FileStorage point lists (the form of OpenCV's fisheye test data): ``object_xml`` and
-    ``image_xml`` hold one matrix per view, ``<image_N>``, of 3-D target points and of pixels, in
-    the same order; OpenCV's pixel (0, 0) is the centre of the top-left pixel, as kbref's."""
-    from reference.errors import InputError
-    obj = _opencv_xml(object_xml, 3)
-    img = _opencv_xml(image_xml, 2)
-    missing = sorted(set(img) - set(obj))
-    if missing:
-        raise InputError(f"{image_xml}: views {missing[:3]} have no target points in {object_xml}")
-    keys = sorted(img, key=lambda k: int(k.split("_")[1]))
-    if not keys:
-        raise InputError(f"{image_xml}: no <image_N> matrices")
-    d = _obs(name, image_size, "chessboard", None, nominal, [(k, obj[k], img[k]) for k in keys])
-    return _validated(d, str(image_xml))
 
 
 def opencv_jy() -> dict:
@@ -98,42 +55,6 @@ def opencv_jy() -> dict:
                                                  REAL / "opencv-fisheye-jy" / f"{side}.xml", (1280, 800), nominal,
                                                  f"opencv-jy-{side}")
             for side in ("left", "right")}
-
-
-def from_babelcalib(base, image_size, nominal: dict, name: str, scale: float = 10.0) -> dict:
-    """A BabelCalib dataset folder: the target description ``*.dsc`` (boards of corner nodes,
-    coordinates × ``scale`` — BabelCalib's are in cm, × 10 gives mm) and ``corners/{train,test}/
-    *.orpc`` (per image: rows of board id, node id, …, u, v, 0-based pixels = kbref's). Only the
-    first board (id 0) is read; the dataset's test split becomes ``held_out_views``."""
-    from reference.errors import InputError
-    base = Path(base)
-    dsc = sorted(base.glob("*.dsc"))
-    if len(dsc) != 1:
-        raise InputError(f"{base}: expected one BabelCalib .dsc file, found {len(dsc)}")
-    nodes = {}
-    lines = dsc[0].read_text().splitlines()
-    k = 0
-    while k < len(lines):
-        head = [x.strip() for x in lines[k].split(",")]
-        if len(head) == 4 and head[0].lstrip("-").isdigit():
-            bid, n, m = int(head[0]), int(head[1]), int(head[2])
-            count = (n - 1) * (m - 1)
-            rows = [list(map(float, ln.split(","))) for ln in lines[k + 2:k + 2 + count]]
-            nodes[bid] = np.array([[r[3] * scale, r[4] * scale, r[5] * scale] for r in rows])
-            k += 2 + count
-        else:
-            k += 1
-    if 0 not in nodes:
-        raise InputError(f"{dsc[0]}: no board 0")
-    views = {"train": [], "test": []}
-    for split in ("train", "test"):
-        for f in sorted((base / "corners" / split).glob("*.orpc")):
-            rows = [list(map(float, ln.split(","))) for ln in f.read_text().splitlines()[5:] if ln.strip()]
-            a = np.array(rows)
-            views[split].append((f"{split}/{f.stem}", nodes[0][a[:, 1].astype(int)], a[:, 3:5]))
-    obs = _obs(name, image_size, "chessboard", None, nominal, views["train"] + views["test"])
-    obs["held_out_views"] = [v[0] for v in views["test"]]
-    return _validated(obs, str(base))
 
 
 def babelcalib() -> dict:
@@ -156,60 +77,7 @@ def bouguet_provided() -> dict:
         views.setdefault(name, []).append([float(X), float(Y), float(Z), float(u), float(v)])
     order = sorted(views, key=lambda n: int(n.replace("Image", "").split(".")[0]))
     vs = [(n.split(".")[0], np.array(views[n])[:, :3], np.array(views[n])[:, 3:5]) for n in order]
-    return {"bouguet-provided": _obs("bouguet-provided", (640, 480), "chessboard", None, _nominal("perspective", 640.0, 35.0), vs)}
-
-
-def from_bouguet(mat_path, nominal: dict | None, name: str | None = None) -> dict:
-    """Jean-Yves Bouguet's MATLAB calibration toolbox's ``calib_data.mat`` (or ``Calib_Results.mat``)
-    → kbref-observations-1: for every active image i, ``x_i`` (2 × N pixels) and ``X_i`` (3 × N
-    target points, the toolbox's unit: mm for its example), ``nx`` × ``ny`` the image size. The
-    toolbox puts (0, 0) at the centre of the upper-left pixel, as kbref does: no shift (unlike
-    files written 1-based by other MATLAB code)."""
-    import scipy.io as sio
-    from reference.errors import InputError
-    try:
-        m = sio.loadmat(str(mat_path))
-    except Exception as e:  # noqa: BLE001 - scipy raises several types for a bad file
-        raise InputError(f"{mat_path}: not a MATLAB .mat file scipy can read ({type(e).__name__})") from None
-    for key in ("n_ima", "nx", "ny"):
-        if key not in m:
-            raise InputError(f"{mat_path}: no variable {key!r} (expected the Bouguet toolbox's calib_data.mat)")
-    n = int(np.ravel(m["n_ima"])[0])
-    active = np.ravel(m.get("active_images", np.ones(n))).astype(bool)
-    views = []
-    for i in range(1, n + 1):
-        if not active[i - 1]:
-            continue
-        if f"x_{i}" not in m or f"X_{i}" not in m:
-            raise InputError(f"{mat_path}: image {i} is active but x_{i} or X_{i} is missing")
-        x, X = np.asarray(m[f"x_{i}"], float), np.asarray(m[f"X_{i}"], float)
-        if x.shape[0] != 2 or X.shape[0] != 3 or x.shape[1] != X.shape[1]:
-            raise InputError(f"{mat_path}: x_{i} is {x.shape}, X_{i} is {X.shape}; expected 2 x N and 3 x N")
-        if np.all(np.isnan(x)):
-            continue                                      # the toolbox's placeholder for a skipped image
-        views.append((f"Image{i}", X.T, x.T))
-    if not views:
-        raise InputError(f"{mat_path}: no active image with corners")
-    size = (int(np.ravel(m["nx"])[0]), int(np.ravel(m["ny"])[0]))
-    d = _obs(name or Path(mat_path).stem, size, "chessboard", None, nominal, views)
-    return _validated(d, str(mat_path))
-
-
-def detect_chessboard(img, corners, also_transposed: bool = False):
-    """(corners (nx·ny, 2) in pixels, (nx, ny)) of a chessboard in a grayscale image, or (None,
-    None): OpenCV's ``cv2.findChessboardCornersSB``, then ``cv2.cornerSubPix`` (5×5 window, as
-    Bouguet's toolbox, wintx = winty = 5). With ``also_transposed`` an (ny, nx) board is tried when
-    the (nx, ny) one is not found. OpenCV's pixel (0, 0) is the centre of the top-left pixel, as
-    kbref's. The corners come row by row, x fastest: the order of ``synthetic.board_points``."""
-    import cv2
-    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
-    shapes = [tuple(corners)] + ([tuple(corners)[::-1]] if also_transposed else [])
-    for shape in shapes:
-        ok, c = cv2.findChessboardCornersSB(img, shape)
-        if ok:
-            c = cv2.cornerSubPix(img, c.astype(np.float32), (5, 5), (-1, -1), crit)
-            return c.reshape(-1, 2).astype(float), shape
-    return None, None
+    return {"bouguet-provided": observations_dict("bouguet-provided", (640, 480), "chessboard", None, nominal_dict("perspective", 640.0, 35.0), vs)}
 
 
 def detect_bouguet(log=None):
@@ -219,7 +87,7 @@ def detect_bouguet(log=None):
     which only changes each view's pose. Returns (views, per-image comparison with the provided
     corners: nearest-neighbour distances)."""
     import cv2
-    from reference.synthetic import board_points
+    from kbref.synthetic import board_points
     provided = bouguet_provided()["bouguet-provided"]
     prov = {v["id"]: np.array(v["image_points"]) for v in provided["views"]}
     views, report = [], []
@@ -238,7 +106,7 @@ def detect_bouguet(log=None):
 
 def bouguet_detected() -> dict:
     views, _ = detect_bouguet()
-    return {"bouguet-detected": _obs("bouguet-detected", (640, 480), "chessboard", None, _nominal("perspective", 640.0, 35.0), views)}
+    return {"bouguet-detected": observations_dict("bouguet-detected", (640, 480), "chessboard", None, nominal_dict("perspective", 640.0, 35.0), views)}
 
 
 CONVERTERS = [heikkila, opencv_jy, babelcalib, bouguet_provided, bouguet_detected]
@@ -252,7 +120,7 @@ def convert_all() -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m compare.common.fixture_import")
+    ap = argparse.ArgumentParser(prog="python -m kbref.compare.common.fixture_import")
     ap.parse_args(argv)
     for name, obs in convert_all().items():
         path = OUT / f"{name}.json"
@@ -264,149 +132,3 @@ def main(argv=None) -> int:
 if __name__ == "__main__":
     raise SystemExit(main())
 
-
-# ---------------------------------------------------------------------------------------
-# Importers for anyone's corner data (``kbref observations FORMAT …``)
-# ---------------------------------------------------------------------------------------
-def parse_nominal(text: str | None):
-    """``PROJECTION:F_PX:THETA_MAX_DEG`` (e.g. ``equidistance:500:90``) → the observations'
-    ``nominal`` object, validated as the observations reader validates it; None (not given) →
-    None: the lens is estimated at calibration (``reference.calibration.ensure_nominal``)."""
-    from reference.errors import InputError
-    if text is None:
-        return None
-    parts = str(text).split(":")
-    if len(parts) != 3:
-        raise InputError(f"--nominal: expected PROJECTION:F_PX:THETA_MAX_DEG, got {text!r}")
-    try:
-        f, tmax = float(parts[1]), float(parts[2])
-    except ValueError:
-        raise InputError(f"--nominal: focal length and θmax must be numbers, got {text!r}") from None
-    return {"projection": parts[0], "focal_length_px": f, "theta_max_deg": tmax}
-
-
-def _validated(d: dict, where: str) -> dict:
-    """Every importer's output goes through the observations reader's checks."""
-    from reference import observations
-    observations.parse(d, where)
-    return d
-
-
-def from_mrgingham(vnl, corners, spacing: float, image_size, nominal: dict, name: str | None = None) -> dict:
-    """mrgingham's ``corners.vnl`` (vnlog: ``filename x y [level]``, one row per corner, ``-`` for
-    an image without a board) → kbref-observations-1. mrgingham reports the nx·ny corners of a
-    square grid row by row in pixels whose (0, 0) is the centre of the top-left pixel (mrcal's
-    convention, kbref's too: no shift). Object points: ``synthetic.board_points`` order."""
-    from reference.errors import InputError
-    from reference.io import read_text
-    from reference.synthetic import board_points
-    text = read_text(vnl, "mrgingham corners.vnl")
-    by_image, order = {}, []
-    for n, line in enumerate(text.splitlines(), 1):
-        if not line.strip() or line.startswith("#"):
-            continue
-        cells = line.split()
-        if len(cells) < 3:
-            raise InputError(f"{vnl}: line {n}: expected 'filename x y [level]', got {line[:60]!r}")
-        if cells[0] not in by_image:
-            by_image[cells[0]] = []
-            order.append(cells[0])
-        if cells[1] == "-":
-            continue
-        try:
-            by_image[cells[0]].append((float(cells[1]), float(cells[2])))
-        except ValueError:
-            raise InputError(f"{vnl}: line {n}: x, y must be numbers, got {cells[1]!r} {cells[2]!r}") from None
-    nx, ny = corners
-    X = board_points(corners, spacing)
-    views = []
-    for img in order:
-        pts = by_image[img]
-        if not pts:
-            continue                                    # mrgingham found no board in this image
-        if len(pts) != nx * ny:
-            raise InputError(f"{vnl}: image {img}: {len(pts)} corners, expected {nx}x{ny} = {nx * ny}")
-        views.append((Path(img).stem, X, np.array(pts)))
-    if not views:
-        raise InputError(f"{vnl}: no image with a detected board")
-    d = _obs(name or Path(vnl).stem, image_size, "chessboard", None, nominal, views)
-    return _validated(d, str(vnl))
-
-
-def from_images(paths, corners, spacing: float, nominal: dict | None, name: str = "images", log=None) -> dict:
-    """Images of a chessboard → kbref-observations-1, the corners found by ``detect_chessboard``.
-    Images without a board are skipped (and said to ``log``); all images must have one size."""
-    import cv2
-    from reference.errors import InputError
-    from reference.synthetic import board_points
-    X = board_points(corners, spacing)
-    views, size = [], None
-    for path in sorted(map(str, paths)):
-        img = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
-        if img is None:
-            raise InputError(f"{path}: not an image OpenCV can read")
-        if size is None:
-            size = (img.shape[1], img.shape[0])
-        elif size != (img.shape[1], img.shape[0]):
-            raise InputError(f"{path}: {img.shape[1]}x{img.shape[0]} px, the other images are {size[0]}x{size[1]}")
-        c, _ = detect_chessboard(img, corners)
-        if c is None:
-            if log:
-                log(f"{path}: no {corners[0]}x{corners[1]} chessboard found; skipped")
-            continue
-        views.append((Path(path).stem, X, c))
-    if not views:
-        raise InputError(f"none of the {len(list(paths))} images shows a {corners[0]}x{corners[1]} chessboard")
-    if nominal is None:
-        circle = image_circle([cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(map(str, paths))])
-        if circle is not None:
-            # Step 1 with the image circle (Section 4.1): an equidistance lens of 180° whose circle
-            # this is; Step 4 refines it. NOT IN PAPER: the paper measures the ellipse by hand.
-            nominal = _nominal("equidistance", float((circle["a"] + circle["b"]) / np.pi), 90.0)
-            nominal["image_circle"] = circle
-            if log:
-                log(f"no --nominal: a circular fisheye, image circle centre ({circle['u0']:.1f}, {circle['v0']:.1f}), "
-                    f"semi-axes {circle['a']:.1f} x {circle['b']:.1f} px; nominal equidistance 180° from it")
-    d = _obs(name, size, "chessboard", None, nominal, views)
-    return _validated(d, name)
-
-
-#: ``image_circle``: the lit region must be one ellipse to within this fraction of its size, and
-#: cover between these fractions of the image (a full-frame lens lights everything).
-CIRCLE_FIT_TOL, CIRCLE_AREA = 0.01, (0.2, 0.92)
-
-
-def image_circle(images):
-    """The image circle of a circular fisheye — the ellipse ((u − u0)/a)² + ((v − v0)/b)² = 1 that
-    bounds the lit part of the images (Section 4.1, Step 1) — or None when the images do not show
-    one. The per-pixel maximum over the images, thresholded at a tenth of its range, its largest
-    region's boundary fitted by ``cv2.fitEllipse``; refused unless the region is an axis-aligned
-    ellipse to ``CIRCLE_FIT_TOL`` of its size and covers ``CIRCLE_AREA`` of the image. NOT IN PAPER
-    (the paper leaves how the ellipse is found open)."""
-    import cv2
-    stack = np.max(np.stack([np.asarray(i, float) for i in images]), axis=0)
-    lo, hi = np.percentile(stack, 1), np.percentile(stack, 99)
-    if hi - lo < 10:
-        return None
-    mask = (stack > lo + 0.1 * (hi - lo)).astype(np.uint8)
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask)
-    if n < 2:
-        return None
-    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    region = (lab == k).astype(np.uint8)
-    frac = region.sum() / region.size
-    if not CIRCLE_AREA[0] <= frac <= CIRCLE_AREA[1]:
-        return None
-    contours, _ = cv2.findContours(region, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    c = max(contours, key=len).reshape(-1, 2).astype(float)
-    H, W = region.shape
-    inside = (c[:, 0] > 0) & (c[:, 1] > 0) & (c[:, 0] < W - 1) & (c[:, 1] < H - 1)   # not the image border
-    if inside.sum() < 50:
-        return None
-    (u0, v0), (d1, d2), ang = cv2.fitEllipse(c[inside].astype(np.float32))
-    a, b = (d1 / 2, d2 / 2) if abs(((ang + 45) % 180) - 45) < 45 else (d2 / 2, d1 / 2)
-    r = np.hypot((c[inside, 0] - u0) / a, (c[inside, 1] - v0) / b)
-    if np.max(np.abs(r - 1)) > CIRCLE_FIT_TOL * 10 or np.sqrt(np.mean((r - 1) ** 2)) > CIRCLE_FIT_TOL:
-        return None
-    # the region's boundary runs through the outermost lit pixel centres: half a pixel inside the edge
-    return {"u0": float(u0), "v0": float(v0), "a": float(a + 0.5), "b": float(b + 0.5)}

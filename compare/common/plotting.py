@@ -1,9 +1,9 @@
-"""Figure helpers: figures are written through kbref's one writer (reference.io.open_output)."""
+"""Figure helpers: figures are written through kbref's one writer (kbref.io.open_output)."""
 from __future__ import annotations
 
 from pathlib import Path
 
-from reference.io import open_output
+from kbref.io import open_output
 
 
 def save_figure(fig, path: Path, dpi: int = 110) -> None:

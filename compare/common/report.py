@@ -5,15 +5,15 @@ import datetime
 import subprocess
 from pathlib import Path
 
-from reference.io import atomic_write_text, write_output
+from kbref.io import atomic_write_text, write_output
 
 
 def versions() -> dict:
     import cv2
     import numpy
     import scipy
-    import reference
-    v = {"kbref": reference.__version__, "numpy": numpy.__version__, "scipy": scipy.__version__,
+    import kbref
+    v = {"kbref": kbref.__version__, "numpy": numpy.__version__, "scipy": scipy.__version__,
          "OpenCV (Python wheel)": cv2.__version__}
     try:
         from ..peers.opencv_fisheye import OpenCVFisheyeCpp
@@ -119,7 +119,7 @@ def write(results: Path, timings: dict, summaries: dict, total_s: float, quick: 
            "- versions: " + "; ".join(f"{k} {val}" for k, val in v.items()),
            "- wall time: " + "; ".join(f"{k} {t:.1f} s" for k, t in timings.items()) + f"; total {total_s:.1f} s",
            f"- mode: {'QUICK (reduced sweeps: not the paper in full)' if quick else 'full'}",
-           "- made by: `make tables` (python -m compare.tables)", ""]
+           "- made by: `make tables` (python -m kbref.compare.tables)", ""]
     for part, title, intro, items in SECTIONS:
         if part not in timings:
             continue
@@ -127,7 +127,6 @@ def write(results: Path, timings: dict, summaries: dict, total_s: float, quick: 
             out += [f"## {title}", "", intro, ""]
         for item in items:
             out += _item(results, item)
-    from compare.studies.survey import report_section           # `make survey`'s results, or how to make them
     out += [report_section(results)]
     atomic_write_text(results / "REPORT.md", "\n".join(out) + "\n")
 
@@ -145,3 +144,17 @@ def copy_doc_figures(results: Path, docs_figures: Path, since: float = 0.0) -> l
             write_output(docs_figures / name, src.read_bytes(), create_parents=True)
             copied.append(name)
     return copied
+
+
+#: The heading of REPORT.md's survey section (written by compare/studies/survey.py, kept by make tables).
+REPORT_HEADING = "## Conformance survey — other libraries' Kannala–Brandt (KB4) models (NOT IN PAPER)"
+
+
+def report_section(results: Path) -> str:
+    """REPORT.md's survey section: results/survey.md when it exists, else how to make it."""
+    md = results / "survey.md"
+    body = md.read_text().split("\n", 1)[1].strip() if md.exists() else (
+        "Not run. `make survey` builds its own environment (`.venv-survey`, from PyPI: GTSAM, pycolmap, PoseLib, "
+        "Project Aria tools, SymForce) and writes `results/survey.csv` and `results/survey.md`, which this section "
+        "then shows.")
+    return f"{REPORT_HEADING}\n\n{body}\n"

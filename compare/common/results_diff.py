@@ -1,6 +1,6 @@
 """Compare two results/ folders: every number to a relative tolerance, all other text exactly.
 
-``python -m compare.common.results_diff OLD NEW [--rtol 1e-6]`` reads every .csv, .md and .json
+``python -m kbref.compare.common.results_diff OLD NEW [--rtol 1e-6]`` reads every .csv, .md and .json
 file of OLD (REPORT.md aside: dates and versions), finds its twin in NEW, and compares them
 line by line: numbers (decimal or scientific) must agree to ``rtol`` relative (or 1e-12
 absolute), the text between them must be equal. Wall times are left out: CSV columns named
@@ -101,7 +101,7 @@ def compare_files(a: Path, b: Path, rtol: float) -> list[str]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m compare.common.results_diff")
+    ap = argparse.ArgumentParser(prog="python -m kbref.compare.common.results_diff")
     ap.add_argument("old")
     ap.add_argument("new")
     ap.add_argument("--rtol", type=float, default=1e-6)

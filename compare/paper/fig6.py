@@ -8,7 +8,7 @@ centre of mass; 10 calibrations at each noise level from 0 to 15 gray levels.
 What kbref's set-up is (the paper gives only the numbers above; docs/section5.md):
 - Truth: ``fixtures/synthetic/section53_truth.json`` — kbref's p23 calibration of OpenCV's JY
   left fisheye camera (``fixtures/observations/opencv-jy-left.json``, training views, made by
-  ``make fixtures``: ``python -m compare.paper.fig6 --make-truth``), its pixel scale halved (1280×800 → 640×400) and
+  ``make fixtures``: ``python -m kbref.compare.paper.fig6 --make-truth``), its pixel scale halved (1280×800 → 640×400) and
   the principal point moved down by 40 px to fit a 640×480 image. The paper used its own
   fisheye camera (Fig. 5), whose parameters it does not list.
 - Target: 12 × 8 circles of radius 60 mm at 250 mm spacing (2.75 m × 1.75 m of centres) on a
@@ -36,27 +36,25 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, calibration, forward, geometry, models, radial, synthetic
-from reference import centroid as C
-from reference import params as P
-from reference.io import atomic_write_json, atomic_write_text, open_output
-from reference.observations import Nominal, Observations, View
-from reference.prediction import predict, problem_from
-from reference.result import pose_pairs
+from kbref import compute
+from kbref import backward, calibration, forward, geometry, models, synthetic
+from kbref import centroid as C
+from kbref import params as P
+from kbref.io import atomic_write_json, atomic_write_text, open_output
+from kbref.observations import Nominal, Observations, View
+from kbref.prediction import problem_from
+from kbref.compute import predict
+from kbref.result import pose_pairs
 
 from ..common.experiments import ROOT, field_error as field_error_of, process_pool, split_views
-TRUTH_FILE = ROOT / "fixtures" / "synthetic" / "section53_truth.json"
+from ..common.section53 import GRID, IMAGE_SIZE, RADIUS, THETA_LIMIT, TRUTH_FILE, load_truth, poses, target
+
 SOURCE_OBS = ROOT / "fixtures" / "observations" / "opencv-jy-left.json"
-IMAGE_SIZE = (640, 480)
-GRID = (12, 8)
-SPACING = 0.25
-RADIUS = 0.06
 FG, BG = 180.0, 5.0
 THRESHOLD = 92.5
 MIN_AREA = 10
 CLICK_ERROR_PX = 2.0
 NOMINAL = Nominal("equidistance", 280.0, 90.0)
-THETA_LIMIT = np.radians(90.0)           # circles must lie wholly inside this field to be rendered as visible
 K_FIT = 16                               # boundary samples of Eq. (19) in the sweep's calibrations
 P23_STARTS = ("relaxed", "zero")         # both of calibrate's p23 starts, the better kept
 K_TRUE = 64                              # ... and for the true centroids
@@ -71,20 +69,20 @@ PAPER_RMS_BIAS_PX = 0.45
 # ---------------------------------------------------------------------------------------
 def make_truth(path: Path = TRUTH_FILE, log=print) -> dict:
     """Calibrate p23 on JY left (training views, as in Section 5.2's comparison), scale it to
-    640×480 and write the truth file. Run by ``make fixtures`` (``python -m compare.paper.fig6 --make-truth``)."""
-    from reference import observations
+    640×480 and write the truth file. Run by ``make fixtures`` (``python -m kbref.compare.paper.fig6 --make-truth``)."""
+    from kbref import observations
     obs = observations.load(SOURCE_OBS)
     train, _ = split_views(obs, obs.held_out or None)
     log(f"calibrating p23 on {SOURCE_OBS.name}: {len(train.views)} training views, {train.n_points} points")
     cal = calibration.calibrate(train, "p23", progress=log)
-    from ..conversions import scale_image
+    from kbref.conversions import scale_image
     v = scale_image(P.Params.from_dict(cal.params), 0.5, (0.0, 40.0)).vector
     d = {"format": "kbref-camera-truth-1",
          "what": "ground truth of the Section 5.3 reproduction (compare/paper/fig6.py)",
          "source": {"observations": "fixtures/observations/opencv-jy-left.json",
                     "calibration": "kbref calibrate p23 on its training views (every 5th view held out)",
                     "calibration_rms_px": cal.rms_px, "calibration_params_1280x800": cal.params,
-                    "command": "make fixtures (python -m compare.paper.fig6 --make-truth)"},
+                    "command": "make fixtures (python -m kbref.compare.paper.fig6 --make-truth)"},
          "transform": "pixel scale halved (1280x800 -> 640x400: mu, mv / 2; u0, v0 -> (x + 0.5)/2 - 0.5), "
                       "then v0 + 40 px to centre it in a 640x480 image",
          "image_size": list(IMAGE_SIZE), "model": "p23",
@@ -94,43 +92,11 @@ def make_truth(path: Path = TRUTH_FILE, log=print) -> dict:
     return d
 
 
-def load_truth(path: Path = TRUTH_FILE):
-    """(Params, θ-range of the back-projection) of the Section 5.3 truth."""
-    from reference.io import load_json
-    d = load_json(path)
-    p = P.Params.from_dict(d["params"])
-    return p, float(radial.stationary_theta(p.k))
-
-
-def target():
-    """Circle centres (M, 3) on the plane Z = 0, row-major over GRID."""
-    return synthetic.grid_target(*GRID, SPACING)
-
-
-def poses(distance: float = 1.1):
-    """The 12 views: (w, t) with the plane's centre in direction (θc, φc) at ``distance`` and the
-    plane turned by τ about an in-plane axis at angle α from facing the camera. NOT IN PAPER."""
-    spec = [(0, 0, 0, 0), (0, 0, 35, 90),
-            (40, 0, 25, 90), (40, 90, 25, 0), (40, 180, 25, 90), (40, 270, 25, 0),
-            (65, 45, 30, 135), (65, 135, 30, 45), (65, 225, 30, 135), (65, 315, 30, 45),
-            (70, 0, 30, 90), (70, 180, 30, 90)]
-    out = []
-    for thc, phc, tau, axis in np.radians(spec):
-        c = distance * np.array([np.sin(thc) * np.cos(phc), np.sin(thc) * np.sin(phc), np.cos(thc)])
-        z = c / np.linalg.norm(c)                   # the plane's +Z points away from the camera
-        x = np.cross([0.0, 1.0, 0.0], z)
-        x /= np.linalg.norm(x)
-        R0 = np.column_stack([x, np.cross(z, x), z])
-        R = R0 @ geometry.rotation_matrix(tau * np.array([np.cos(axis), np.sin(axis), 0.0]))
-        out.append((geometry.rotation_vector(R), c))
-    return out
-
-
 def _boundaries(p, pose, X):
     """θ (M, 64) and pixels (M, 64, 2) of 64 boundary samples of every circle."""
     R = geometry.rotation_matrix(pose[0])
     Xb = C.boundary_points(X[:, :2], RADIUS, 64) @ R.T + pose[1]
-    return forward.directions(Xb)[0], forward.project(Xb, p)
+    return forward.directions(Xb)[0], compute.project(Xb, p)
 
 
 def visible(p, pose, X, margin: float = 1.5):
@@ -152,7 +118,7 @@ def true_centroids(p, pose, X, K: int = K_TRUE):
     out = np.full((len(X), 2), np.nan)
     idx = in_field(p, pose, X)
     R = geometry.rotation_matrix(pose[0])
-    out[idx] = C.centroid_boundary(lambda Xc: forward.project(Xc, p), R, pose[1], X[idx, :2], RADIUS, K)
+    out[idx] = C.centroid_boundary(lambda Xc: compute.project(Xc, p), R, pose[1], X[idx, :2], RADIUS, K)
     return out
 
 
@@ -163,7 +129,7 @@ _S: dict = {}
 
 
 def _unproject(uv):
-    th, ph = backward.backproject(uv, _S["p"], _S["theta_range"], exact=True)
+    th, ph = compute.backproject(uv, _S["p"], _S["theta_range"], exact=True)
     return backward.ray(th, ph)
 
 
@@ -243,7 +209,7 @@ def setup(log=print, n_jobs=None):
     _S.update(p=p, theta_range=trange, X=X, poses=ps)
     _S["visible"] = [visible(p, q, X) for q in ps]
     _S["centroids"] = [true_centroids(p, q, X) for q in ps]
-    _S["centres_px"] = [forward.project(X @ geometry.rotation_matrix(w).T + t, p) for w, t in ps]
+    _S["centres_px"] = [compute.project(X @ geometry.rotation_matrix(w).T + t, p) for w, t in ps]
     n_jobs = n_jobs or _workers()
     t0 = time.perf_counter()
     with _pool(n_jobs) as pool:
@@ -304,7 +270,7 @@ def rendering_error(log=print):
     for jj, (w, t) in enumerate(_S["poses"]):
         vis = _S["visible"][jj]
         Rj = geometry.rotation_matrix(w)
-        pr = (lambda Xc: forward.project(Xc, _S["p"]))
+        pr = (lambda Xc: compute.project(Xc, _S["p"]))
         a16 = C.centroid_boundary(pr, Rj, t, _S["X"][vis, :2], RADIUS, K_FIT)
         a512 = C.centroid_boundary(pr, Rj, t, _S["X"][vis, :2], RADIUS, 512)
         q = max(q, float(np.abs(a16 - a512).max()))
@@ -340,7 +306,7 @@ def field_error(est, truth, n: int = 41) -> float:
     """Largest error of the estimated camera against the truth over the whole image
     (``common.experiments.field_error``; every pixel of the 640×480 image is inside the truth's
     field: the field's limit is 0.999 of its back-projection range, r(θ)'s turning point)."""
-    return field_error_of(lambda Xc: forward.project(Xc, est), truth, _S["theta_range"] * 0.999, IMAGE_SIZE, n)
+    return field_error_of(lambda Xc: compute.project(Xc, est), truth, _S["theta_range"] * 0.999, IMAGE_SIZE, n)
 
 
 def sweep(noise_levels, trials, log=print, n_jobs=None):
@@ -500,7 +466,7 @@ def markdown(summary, bias, samples, quick) -> str:
 
 def main(argv=None) -> int:
     import argparse
-    ap = argparse.ArgumentParser(prog="python -m compare.paper.fig6")
+    ap = argparse.ArgumentParser(prog="python -m kbref.compare.paper.fig6")
     ap.add_argument("--make-truth", action="store_true", help="regenerate fixtures/synthetic/section53_truth.json")
     ap.add_argument("--results", default="results")
     ap.add_argument("--quick", type=int, default=0)

@@ -1,6 +1,6 @@
 """Table 1 and Figs. 1(a), 2 of Section 3: writes results/table1.{csv,md} and the figures.
 
-Only tabulates and plots: the fits are reference.fits.table1_fits.
+Only tabulates and plots: the fits are kbref.fits.table1_fits.
 """
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import fits, projections as pr
-from reference.io import atomic_write_text
+from kbref import fits, projections as pr
+from kbref.io import atomic_write_text
 
 MODELS = ("M1", "M2", "P3", "P9")
 EQ = {name: i + 1 for i, name in enumerate(pr.PROJECTIONS)}
@@ -97,7 +97,7 @@ def _figures(folder: Path, t) -> None:
         ax.plot(np.degrees(theta), pr.micusik_m2(theta, *t[name]["M2"].params), "-.", label="M2")
         k = np.zeros(5)
         k[:2] = t[name]["P3"].params
-        from reference.radial import r_of_theta
+        from kbref.radial import r_of_theta
         ax.plot(np.degrees(theta), r_of_theta(theta, k), ":", lw=2, label="P3")
         ax.set_title(f"({EQ[name]}) {name}")
         ax.set_xlabel("θ (deg)")

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, calibration, models
-from reference.io import atomic_write_json, atomic_write_text
-from reference.result import data_theta_max
+from kbref import backward, calibration, models
+from kbref.io import atomic_write_json, atomic_write_text
+from kbref.result import data_theta_max
 
 from ..common.experiments import load_fixture
 

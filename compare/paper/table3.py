@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, calibration, forward
-from reference.io import atomic_write_json, atomic_write_text
-from reference.result import data_theta_max
+from kbref import compute
+from kbref import backward, calibration, forward
+from kbref.io import atomic_write_json, atomic_write_text
+from kbref.result import data_theta_max
 
 
 #: Table 3 of the paper (RMS residual, px): cameras we do not have.
@@ -136,14 +137,14 @@ def corner_table(results: Path) -> None:
 def undistort_table(results: Path) -> None:
     """cv2.fisheye.undistortPoints against kbref's exact inverse as θ grows (not pass/fail)."""
     from ..peers.opencv_fisheye import OpenCVFisheyeCpp, OpenCVFisheyePython
-    from reference import vectors
+    from kbref import vectors
     p, tm = vectors.lens_params("fisheye190", "p9")        # a 190° lens (conformance case)
     lines = ["theta_deg,opencv_python_theta_error_rad,opencv_cpp_theta_error_rad,note"]
     phi = 0.7
     for deg in (30, 60, 80, 89, 89.9, 92, 95):
         th = np.radians(deg)
         uv = forward.project_directions(np.array([th]), np.array([phi]), p)
-        kb_th, _ = backward.backproject(uv, p, tm, exact=True)
+        kb_th, _ = compute.backproject(uv, p, tm, exact=True)
         errs = []
         for peer in (OpenCVFisheyePython, OpenCVFisheyeCpp):
             try:
@@ -189,7 +190,7 @@ def fig4(results: Path, obs, cal) -> None:
     uv = np.stack([uu.ravel(), vv.ravel()], -1)
     inside = backward.pixels_in_field(uv, p, tm)
     img = np.full(len(uv), 0.35)
-    th, ph = backward.backproject(uv[inside], p, tm, exact=True)
+    th, ph = compute.backproject(uv[inside], p, tm, exact=True)
     ray = backward.ray(th, ph)
     front = ray[:, 2] > 0.05
     XY = ray[front, :2] / ray[front, 2:3]
@@ -203,7 +204,7 @@ def fig4(results: Path, obs, cal) -> None:
     f = p.mu * p.k[0] * 0.6
     pu, pv = np.meshgrid(np.arange(0, W, 2.0) - W / 2, np.arange(0, H, 2.0) - H / 2)
     Xp = np.stack([pu.ravel() / f, pv.ravel() / f, np.ones(pu.size)], -1)
-    m = forward.project(Xp, p)
+    m = compute.project(Xp, p)
     ui = np.clip(np.round(m[:, 0] / 2).astype(int), 0, fisheye.shape[1] - 1)
     vi = np.clip(np.round(m[:, 1] / 2).astype(int), 0, fisheye.shape[0] - 1)
     outside = (m[:, 0] < 0) | (m[:, 1] < 0) | (m[:, 0] > W - 1) | (m[:, 1] > H - 1)

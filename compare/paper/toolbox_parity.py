@@ -7,10 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, centroid as C, fits, forward, radial, vectors
-from reference.io import atomic_write_text
+from kbref import compute
+from kbref import backward, centroid as C, fits, forward, radial, vectors
+from kbref.io import atomic_write_text
 
-from .. import conversions as cv
+from kbref import conversions as cv
 from ..peers.octave_toolbox import GOLDEN
 
 NAMES = ["conv9", "conv23", "fish6", "fish9", "fish23"]
@@ -30,7 +31,7 @@ def write(results: Path, log=print) -> dict:
         g = _g(f"backproject_{n}.txt")
         ok = g[:, -1] == 0
         tm = np.radians(110) if n.startswith("fish") else radial.stationary_theta(p.k)
-        th, ph = backward.backproject(cv.pixels_from_toolbox(g[ok][:, 1:3]), p, tm)
+        th, ph = compute.backproject(cv.pixels_from_toolbox(g[ok][:, 1:3]), p, tm)
         e = vectors.ray_angle(np.stack([th, ph], -1), g[ok][:, 3:5]).max()
         note = f" ({int((~ok).sum())} toolbox artefact row(s) left out: kbref gives θ = 0 at the principal point, as the paper)" if (~ok).any() else ""
         rows.append((f"backproject_{n}", f"{e:.1e} rad{note}", "1e-10 rad"))
@@ -39,7 +40,7 @@ def write(results: Path, log=print) -> dict:
         ec = 0.0
         for pose in poses:
             r = gc[gc[:, 0] == pose[0]]
-            pj = lambda Xc: forward.project(Xc, p, jacobians=True)[:2]  # noqa: E731
+            pj = lambda Xc: compute.project(Xc, p, jacobians=True)[:2]  # noqa: E731
             c8 = C.centroid_area(pj, pose[4:13].reshape(3, 3), pose[13:16], r[:, 1:3], 60.0, 8)
             ec = max(ec, np.abs(c8 - cv.pixels_from_toolbox(r[:, 5:7])).max())
         rows.append((f"centroid_{n} (same 25×25 Simpson 3/8 rule)", f"{ec:.1e} px", "1e-9 px"))

@@ -5,14 +5,14 @@ kbref's Octave implementation) and offers, where the peer can:
 
 - ``name`` and ``version()``;
 - ``supports(...)`` → (bool, reason): whether the peer can represent a camera or a point set
-  (the reasons are stated once, in ``compare.conversions``);
-- ``project`` / ``unproject``: kbref parameters (``reference.params.Params``, or the peer's own
+  (the reasons are stated once, in ``kbref.conversions``);
+- ``project`` / ``unproject``: kbref parameters (``kbref.params.Params``, or the peer's own
   intrinsics where no exact conversion exists) and camera-frame points or pixels in, pixels or
   rays out;
-- ``calibrate(obs, …)``: kbref observations (``reference.observations.Observations``) in, a
+- ``calibrate(obs, …)``: kbref observations (``kbref.observations.Observations``) in, a
   ``PeerFit`` out.
 
-Every unit and convention change goes through ``compare.conversions``. A peer that is not
+Every unit and convention change goes through ``kbref.conversions``. A peer that is not
 installed raises ``PeerUnavailable``; a peer's own failure is raised as the peer raised it (the
 comparison turns it into an error row).
 """
@@ -23,7 +23,7 @@ from typing import Callable
 
 import numpy as np
 
-from reference import geometry
+from kbref import geometry
 
 
 class PeerUnavailable(RuntimeError):

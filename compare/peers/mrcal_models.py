@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from reference.errors import InputError
+from kbref import compute, conversions
+from kbref.errors import InputError, KbrefError
 
 from .base import PeerFit, PeerUnavailable
 
@@ -101,7 +102,7 @@ def calibrate_board(obs, grid, spacing: float, lensmodel: str, intrinsics0, pose
     """Calibrate from a planar grid target with mrcal's *board* observations (its natural form
     for chessboards, and the one its outlier rejection works on: mrcal marks outliers by a
     weight < 0 in ``observations_board``). ``obs`` views hold points of the ``grid`` = (nx, ny)
-    target centred at the origin (``reference.synthetic.grid_target``); missing points get
+    target centred at the origin (``kbref.synthetic.grid_target``); missing points get
     weight −1. ``poses0`` = [(w, t)] target → camera. Returns a PeerFit (poses target → camera)
     whose ``extra`` holds ``frames`` (rt board → camera, board corner (0, 0) at the origin),
     ``camera_points`` (each view's points in the camera frame) and ``rejected`` [(view id,
@@ -165,3 +166,23 @@ def projection_uncertainty(fit: PeerFit, uv, sigma_px: float):
     cov = mrcal.projection_uncertainty(p, model=model, atinfinity=True, what="covariance",
                                        observed_pixel_uncertainty=float(sigma_px))
     return np.sqrt(cov[..., 0, 0] + cov[..., 1, 1])
+
+
+def splined_seed(obs, seed9):
+    """A LENSMODEL_SPLINED_STEREOGRAPHIC seed: the stereographic core matched to kbref's p9
+    focal length (r ≈ 2f tan(θ/2) ≈ fθ near the axis), zero spline, field of view from p9."""
+    import mrcal
+    p = seed9.camera
+    W, H = obs.image_size
+    tm = seed9.theta_max or np.pi / 2
+    edge = np.array([[0.0, p.v0], [W - 1.0, p.v0]])
+    try:
+        th, _ = compute.backproject(edge, p, tm)
+        fov = float(np.degrees(th.sum())) + 10
+    except KbrefError:
+        fov = float(np.degrees(2 * tm))
+    fov = min(fov, 179.0) if tm < np.pi / 2 else min(fov, 200.0)
+    lens = f"LENSMODEL_SPLINED_STEREOGRAPHIC_order=3_Nx=16_Ny=10_fov_x_deg={int(round(fov))}"
+    intr = np.zeros(mrcal.lensmodel_num_params(lens))
+    intr[:4] = conversions.mrcal_core(p)
+    return lens, intr

@@ -3,7 +3,7 @@ have it, the authors' own MATLAB toolbox (``make parity TOOLBOX=/path``).
 
 The contract of compare/peers/base.py: ``name``, ``version()``, ``supports``, ``project``.
 The Octave code uses the toolbox's parameter layout and pixel origin (1, 1); conversions
-come from compare/conversions.py.
+come from reference/conversions.py.
 """
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..conversions import params_to_toolbox, pixels_from_toolbox, pixels_to_toolbox
+from kbref.conversions import params_to_toolbox, pixels_from_toolbox, pixels_to_toolbox
 from .base import PeerUnavailable
 
 HERE = Path(__file__).resolve().parent
@@ -80,7 +80,7 @@ def _golden(name):
 def golden_observations(case: str):
     """The toolbox's calibration inputs (calib_<case>_data.txt, _sys.txt) as kbref
     Observations (pixels moved to kbref's origin; the nominal lens from sys)."""
-    from reference.observations import Nominal, Observations, View
+    from kbref.observations import Nominal, Observations, View
     size, proj, radius = GOLDEN_CASES[case]
     data = _golden(f"calib_{case}_data.txt")
     focal, view, mu, mv, u0, v0 = _golden(f"calib_{case}_sys.txt")[0][:6]
@@ -103,7 +103,7 @@ def toolbox_parity(toolbox: Path) -> int:
     """Run the authors' toolbox functions (forward projection, backward model) on the
     conformance vectors and report the differences to kbref's expected values."""
     import json
-    from reference.vectors import case_params, ray_angle
+    from kbref.vectors import case_params, ray_angle
     fwd = next((n for n in ("forwardproj", "forwardproj_dh") if (toolbox / f"{n}.m").exists()), None)
     back = next((n for n in ("backproject", "backproject_dh") if (toolbox / f"{n}.m").exists()), None)
     if not fwd or not back:
@@ -115,7 +115,7 @@ def toolbox_parity(toolbox: Path) -> int:
         p = case_params(case)
         pt = params_to_toolbox(p)
         vec = "[" + " ".join(f"{v:.17g}" for v in pt) + "]"
-        from reference import forward
+        from kbref import forward
         th, ph = forward.directions(np.array(case["points"]))
         with tempfile.TemporaryDirectory() as d:
             np.savetxt(Path(d) / "d.csv", np.column_stack([th, ph]), delimiter=",", fmt="%.17g")
@@ -134,7 +134,7 @@ def toolbox_parity(toolbox: Path) -> int:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m compare.peers.octave_toolbox")
+    ap = argparse.ArgumentParser(prog="python -m kbref.compare.peers.octave_toolbox")
     ap.add_argument("--toolbox", required=True, help="folder with the authors' toolbox .m files")
     a = ap.parse_args(argv)
     tb = Path(a.toolbox)

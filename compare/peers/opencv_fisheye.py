@@ -2,7 +2,7 @@
 
 The contract of compare/peers/base.py: ``name``, ``version()``, ``supports(p)`` → (bool, reason),
 ``project(p, X)`` → (N, 2) pixels, ``unproject``, and (Python) ``calibrate(obs)`` → ``PeerFit``.
-Conversions come from ``compare.conversions`` only.
+Conversions come from ``kbref.conversions`` only.
 """
 from __future__ import annotations
 
@@ -12,10 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import forward, params as P
-from reference.errors import InputError
+from kbref import compute
+from kbref import forward, params as P
+from kbref.errors import InputError
 
-from ..conversions import OPENCV_FISHEYE_LIMITS, opencv_fisheye_to_p9, p9_to_opencv_fisheye
+from kbref.conversions import OPENCV_FISHEYE_LIMITS, opencv_fisheye_to_p9, p9_to_opencv_fisheye
 from .base import PeerFit, PeerUnavailable
 
 HARNESS = Path(__file__).resolve().parents[2] / "build" / "kbref_ocv_harness"
@@ -92,7 +93,7 @@ class OpenCVFisheyePython(_Guarded):
                                                         flags=flags, criteria=crit)
         p = opencv_fisheye_to_p9(K, D)
         return PeerFit.measured("opencv-fisheye-python", "KB4", [K[0, 0], K[1, 1], K[0, 2], K[1, 2], *np.ravel(D)],
-                                list(zip(rvecs, tvecs)), lambda Xc: forward.project(Xc, p), obs.views,
+                                list(zip(rvecs, tvecs)), lambda Xc: compute.project(Xc, p), obs.views,
                                 peer_rms_px=float(rms), params=p, extra={"flags": int(flags)})
 
 

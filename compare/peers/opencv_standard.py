@@ -1,18 +1,18 @@
 """Adapter: OpenCV's standard camera model (``cv2.calibrateCamera``) with k1, k2, p1, p2.
 
 The contract of compare/peers/base.py. OpenCV's standard model with k3 = 0 is the function of
-Heikkilä's δ8 (``reference.delta8``; parity tested in tests/test_peer_calibration.py), so the
+Heikkilä's δ8 (``kbref.delta8``; parity tested in tests/test_peer_calibration.py), so the
 returned camera is a δ8 vector and projects with kbref's δ8; (K, D) ↔ δ8 is
-``compare.conversions.delta8_to_opencv``.
+``kbref.conversions.delta8_to_opencv``.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from reference import delta8, forward
-from reference.errors import InputError
+from kbref import delta8, forward
+from kbref.errors import InputError
 
-from ..conversions import delta8_to_opencv, opencv_to_delta8
+from kbref.conversions import delta8_to_opencv, opencv_to_delta8
 from .base import PeerFit
 
 #: What OpenCV's standard model cannot represent, stated once.

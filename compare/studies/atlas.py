@@ -2,7 +2,7 @@
 
 NOT IN PAPER. For one fisheye lens (a p9 model) and each tool — kbref (p9 and its p23 form),
 OpenCV's fisheye model (the Python wheel and the C++ library, through the exact p9 → KB4
-conversion), mrcal's SPLINED_STEREOGRAPHIC (fitted to the lens, ``compare.interchange.mrcal_fit``),
+conversion), mrcal's SPLINED_STEREOGRAPHIC (fitted to the lens, ``kbref.interchange.mrcal_fit``),
 mrcal's pinhole-based OPENCV4 (checked against kbref's δ8) and its pure STEREOGRAPHIC core — a ray at θ = 0, 60, 89.9, 90, 120, 180, 190° (φ = 30°)
 is projected, and the lens's pixel of that θ is unprojected. Each outcome is classified:
 
@@ -29,8 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, delta8, forward, params as P, radial, vectors
-from reference.io import atomic_write_text
+from kbref import compute
+from kbref import backward, delta8, forward, params as P, radial, vectors
+from kbref.io import atomic_write_text
 
 THETAS_DEG = (0.0, 60.0, 89.9, 90.0, 120.0, 180.0, 190.0)
 PHI = math.radians(30.0)
@@ -94,18 +95,18 @@ def _run(fn):
 
 def tools(p, tm, image_size):
     """(name, project(X) → uv, unproject(uv) → unit ray, projection tolerance, ray tolerance)."""
-    from ..interchange import mrcal_fit
+    from kbref.interchange import mrcal_fit
     from ..peers import opencv_fisheye as ocv
     from ..peers.mrcal_models import Mrcal
     p23 = P.Params(p.vector.copy())          # the same lens written as p23 (zero asymmetric terms)
 
     def kb_unproject(q, model_p):
-        th, ph = backward.backproject(q, model_p, tm, exact=True)
+        th, ph = compute.backproject(q, model_p, tm, exact=True)
         return backward.ray(th, ph)
 
     out = [
-        ("kbref p9", lambda X: forward.project(X, p, theta_max=tm), lambda q: kb_unproject(q, p), 1e-6, 1e-9),
-        ("kbref p23", lambda X: forward.project(X, p23, theta_max=tm), lambda q: kb_unproject(q, p23), 1e-6, 1e-9),
+        ("kbref p9", lambda X: compute.project(X, p, theta_max=tm), lambda q: kb_unproject(q, p), 1e-6, 1e-9),
+        ("kbref p23", lambda X: compute.project(X, p23, theta_max=tm), lambda q: kb_unproject(q, p23), 1e-6, 1e-9),
         ("OpenCV fisheye (Python 4.10)", lambda X: ocv.OpenCVFisheyePython.project_raw(p, X),
          lambda q: _ray_of_xy(ocv.OpenCVFisheyePython.unproject(p, q)), 1e-6, 1e-9),
     ]
@@ -144,7 +145,7 @@ def atlas_rows():
             th = math.radians(deg)
             truth = None
             if pinhole:
-                # δ8 (reference.delta8) is defined for Z > 0 only: beyond 90° a pinhole has no pixel
+                # δ8 (kbref.delta8) is defined for Z > 0 only: beyond 90° a pinhole has no pixel
                 truth = delta8.project(_ray(th), d8) if deg < 90 else None
             elif stereo:
                 fs = p.mu * p.k[0] / 2
@@ -167,7 +168,7 @@ def atlas_rows():
                 elif outcome == "wrong" and not stereo:
                     back = _theta_of_pixel(p, uv)
                     detail += f" (the lens's pixel of θ = {math.degrees(back):.2f}°)"
-                    antipode = forward.project(-_ray(th), p)
+                    antipode = compute.project(-_ray(th), p)
                     if truth is None and deg > 90 and np.abs(np.asarray(uv).reshape(-1) - antipode.reshape(-1)).max() < 1e-6:
                         outcome = "fold-back"          # Z < 0 treated as the antipodal ray −X in front
                     elif truth is None:
@@ -204,8 +205,8 @@ def turning_rows():
     ts = float(radial.stationary_theta(p.k))
     tm_before = ts - math.radians(1)
 
-    tools_ = [("kbref p9", lambda X, tm: forward.project(X, p, theta_max=tm),
-               lambda q, tm: backward.ray(*backward.backproject(q, p, tm, exact=True)).reshape(-1))]
+    tools_ = [("kbref p9", lambda X, tm: compute.project(X, p, theta_max=tm),
+               lambda q, tm: backward.ray(*compute.backproject(q, p, tm, exact=True)).reshape(-1))]
     tools_.append(("OpenCV fisheye (Python 4.10)", lambda X, tm: ocv.OpenCVFisheyePython.project_raw(p, X),
                    lambda q, tm: _ray_of_xy(ocv.OpenCVFisheyePython.unproject(p, q))))
     if ocv.available_cpp():

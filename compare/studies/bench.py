@@ -20,8 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, forward, vectors
-from reference.io import atomic_write_text
+from kbref import compute
+from kbref import backward, forward, vectors
+from kbref.io import atomic_write_text
 
 
 def _best(fn, repeat):
@@ -34,14 +35,14 @@ def _best(fn, repeat):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m compare.studies.bench")
+    ap = argparse.ArgumentParser(prog="python -m kbref.compare.studies.bench")
     ap.add_argument("--n", type=int, default=1_000_000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--out", default="results/bench.csv")
     a = ap.parse_args(argv)
     import cv2
     import mrcal
-    from ..conversions import p9_to_opencv_fisheye
+    from kbref.conversions import p9_to_opencv_fisheye
 
     n = a.n
     p9, tm = vectors.lens_params("fisheye180", "p9")
@@ -50,8 +51,8 @@ def main(argv=None) -> int:
     th = rng.uniform(0, np.radians(85), n)        # < 90°: every peer can represent these rays
     ph = rng.uniform(-np.pi, np.pi, n)
     X = backward.ray(th, ph)
-    m9 = forward.project(X, p9)
-    m23 = forward.project(X, p23)
+    m9 = compute.project(X, p9)
+    m23 = compute.project(X, p23)
     K, D = p9_to_opencv_fisheye(p9)
     Xcv = np.ascontiguousarray(X.reshape(-1, 1, 3))
     m9cv = np.ascontiguousarray(m9.reshape(-1, 1, 2))
@@ -69,10 +70,9 @@ def main(argv=None) -> int:
         print(f"  {op:<20} {impl:<38} {n / t / 1e6:8.2f} M points/s", flush=True)
 
     print(f"kbref bench: {n} points, best of {a.repeat}")
-    import os
-    from reference import engine
+    from kbref import engine
     nthreads = engine.threads() if engine.available() else 1
-    # (label, engine, KBREF_THREADS): the numpy reference, kb.c on one thread — like for like with
+    # (label, engine, threads): the numpy reference, kb.c on one thread — like for like with
     # the peers, which use one — and kb.c as kbref runs it by default (its calls split over the cores)
     engines = [("numpy", "numpy", "1")]
     if engine.available():
@@ -82,32 +82,32 @@ def main(argv=None) -> int:
 
     def each_engine(fn):
         for L, e, k in engines:
-            os.environ["KBREF_THREADS"] = k
+            engine.set_threads(int(k))
             fn(L, e)
-        os.environ.pop("KBREF_THREADS")
+        engine.set_threads(None)
 
     def fwd(L, e):
-        run("forward", f"kbref p9 ({L})", lambda: forward.project(X, p9, engine=e))
-        run("forward", f"kbref p23 ({L})", lambda: forward.project(X, p23, engine=e))
+        run("forward", f"kbref p9 ({L})", lambda: compute.project(X, p9, engine=e))
+        run("forward", f"kbref p23 ({L})", lambda: compute.project(X, p23, engine=e))
     each_engine(fwd)
     run("forward", "cv2.fisheye.projectPoints (KB4)", lambda: cv2.fisheye.projectPoints(Xcv, zero, zero, K, D))
     run("forward", "mrcal.project (OPENCV4)", lambda: mrcal.project(Xm, *lens_cv4))
 
     def bwd(L, e):
-        run("backward", f"kbref p9 ({L})", lambda: backward.backproject(m9, p9, tm, engine=e))
-        run("backward", f"kbref p23 Taylor ({L})", lambda: backward.backproject(m23, p23, tm, engine=e))
-        run("backward", f"kbref p23 exact ({L})", lambda: backward.backproject(m23, p23, tm, exact=True, engine=e))
+        run("backward", f"kbref p9 ({L})", lambda: compute.backproject(m9, p9, tm, engine=e))
+        run("backward", f"kbref p23 Taylor ({L})", lambda: compute.backproject(m23, p23, tm, engine=e))
+        run("backward", f"kbref p23 exact ({L})", lambda: compute.backproject(m23, p23, tm, exact=True, engine=e))
     each_engine(bwd)
     run("backward", "cv2.fisheye.undistortPoints (KB4)", lambda: cv2.fisheye.undistortPoints(m9cv, K, D))
     run("backward", "mrcal.unproject (OPENCV4)", lambda: mrcal.unproject(mm, *lens_cv4))
 
     # whole calibrations on the same real data (JY left, 34 views × 48 corners): wall time from each
     # tool's own start, the RMS recomputed per point (Mrcal, OpenCVFisheyePython) beside it
-    from reference import calibration
+    from kbref import calibration
     from ..common.experiments import load_fixture
     from ..peers.mrcal_models import Mrcal
     from ..peers.opencv_fisheye import OpenCVFisheyePython
-    from .comparison import splined_seed
+    from ..peers.mrcal_models import splined_seed
     obs = load_fixture("opencv-jy-left")
     seed = calibration.calibrate(obs, "p9", centroid_correction=False)
     lens, intr = splined_seed(obs, seed)
@@ -122,10 +122,9 @@ def main(argv=None) -> int:
         print(f"  {'calibrate':<20} {impl:<38} {t:8.3f} s   RMS {out['rms']:.6f} px", flush=True)
     cal_engines = [(L, e) for L, e, k in engines if k == "1"]        # a calibration's calls are small: one thread
     for L, e in cal_engines:
-        os.environ["KBREF_ENGINE"] = e
-        run_cal(f"kbref p9 ({L})", lambda: calibration.calibrate(obs, "p9", centroid_correction=False))
-        run_cal(f"kbref p23 ({L})", lambda: calibration.calibrate(obs, "p23", centroid_correction=False))
-    os.environ.pop("KBREF_ENGINE")
+        with compute.using(e):
+            run_cal(f"kbref p9 ({L})", lambda: calibration.calibrate(obs, "p9", centroid_correction=False))
+            run_cal(f"kbref p23 ({L})", lambda: calibration.calibrate(obs, "p23", centroid_correction=False))
     run_cal("cv2.fisheye.calibrate (KB4)", lambda: OpenCVFisheyePython.calibrate(obs))
     run_cal(f"mrcal.optimize ({lens.replace('LENSMODEL_', '')[:28]})",
             lambda: Mrcal.calibrate(obs, lens, intr, seed.pose_pairs, regularization=True))

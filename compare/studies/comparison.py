@@ -28,20 +28,15 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, calibration, delta8, forward, models
-from reference.errors import KbrefError
-from reference.io import atomic_write_json, atomic_write_text
-from reference.observations import Observations
-from reference.result import Calibration, data_theta_max
+from kbref import calibration, delta8, forward, models
+from kbref.io import atomic_write_json, atomic_write_text
+from kbref.observations import Observations
+from kbref.result import Calibration, data_theta_max
 
-from .. import conversions
-from ..common.experiments import heldout_rms, load_fixture, projection_difference, split_views
+from ..common.experiments import CAMERAS, QUICK_CAMERAS, heldout_rms, load_fixture, projection_difference, split_views
+from ..peers.mrcal_models import splined_seed
 
 #: Every real camera of the comparison: (label, fixture, wide lens).
-CAMERAS = [("Cosmicar (Heikkilä)", "heikkila-cosmicar", False), ("Pulnix (Heikkilä)", "heikkila-pulnix", False),
-           ("Bouguet calib_example", "bouguet-detected", False), ("OpenCV JY left", "opencv-jy-left", True),
-           ("OpenCV JY right", "opencv-jy-right", True), ("BabelCalib OV", "babelcalib-ov", True)]
-QUICK_CAMERAS = ("heikkila-cosmicar", "opencv-jy-left")
 #: A peer that "succeeds" this far above the best row (and above 5 px) has diverged.
 DIVERGED_FACTOR, DIVERGED_MIN_PX = 100, 5.0
 
@@ -143,30 +138,12 @@ def compare_camera(obs: Observations, held_out_ids=None, wide: bool = False, log
     return rows
 
 
-def splined_seed(obs: Observations, seed9: Calibration):
-    """A LENSMODEL_SPLINED_STEREOGRAPHIC seed: the stereographic core matched to kbref's p9
-    focal length (r ≈ 2f tan(θ/2) ≈ fθ near the axis), zero spline, field of view from p9."""
-    import mrcal
-    p = seed9.camera
-    W, H = obs.image_size
-    tm = seed9.theta_max or np.pi / 2
-    edge = np.array([[0.0, p.v0], [W - 1.0, p.v0]])
-    try:
-        th, _ = backward.backproject(edge, p, tm)
-        fov = float(np.degrees(th.sum())) + 10
-    except KbrefError:
-        fov = float(np.degrees(2 * tm))
-    fov = min(fov, 179.0) if tm < np.pi / 2 else min(fov, 200.0)
-    lens = f"LENSMODEL_SPLINED_STEREOGRAPHIC_order=3_Nx=16_Ny=10_fov_x_deg={int(round(fov))}"
-    intr = np.zeros(mrcal.lensmodel_num_params(lens))
-    intr[:4] = conversions.mrcal_core(p)
-    return lens, intr
 
 
 def mrcal_heldout(test: Observations, lensmodel, intrinsics, seed9: Calibration) -> float:
     """Held-out RMS for a mrcal model: mrcal.optimize with the intrinsics fixed, poses seeded
     by Steps 2–3 with kbref's p9."""
-    from reference import initialization
+    from kbref import initialization
     from ..peers.mrcal_models import Mrcal
     p = seed9.camera
     tm = seed9.theta_max or np.pi / 2
@@ -259,8 +236,8 @@ def write_user_camera(obs: Observations, out_dir: Path, label: str, wide: bool, 
     ``out_dir``: comparison.csv (the columns of results/comparison_<camera>.csv), comparison.md,
     per_view.csv (every kbref model's RMS per view, held-out views marked), calibrations/<model>.json
     (kbref's results on the training views), figures/residuals_<model>.png. Returns the rows."""
-    from reference.evaluation import evaluate
-    from reference.evaluation import fitted_views
+    from kbref.evaluation import evaluate
+    from kbref.evaluation import fitted_views
     from ..common.plotting import residual_figure
     train, res, rows = run_camera(obs, wide, log)
     write_output = atomic_write_text

@@ -36,13 +36,14 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, calibration, forward, geometry, initialization, radial, vectors
-from reference.io import atomic_write_text
-from reference.observations import Nominal, Observations, View
-from reference.synthetic import synthetic_observations
+from kbref import compute
+from kbref import backward, calibration, forward, geometry, initialization, radial, vectors
+from kbref.io import atomic_write_text
+from kbref.observations import Nominal, Observations, View
+from kbref.synthetic import synthetic_observations
 
 from ..common.experiments import field_error, load_fixture
-from .comparison import splined_seed
+from ..peers.mrcal_models import splined_seed
 
 LENS = ("fisheye180", "p9")
 OUTLIER_FRACTION = 0.03
@@ -55,7 +56,7 @@ def synthetic_fisheye(seed=5, noise=0.1):
     p, tm = vectors.lens_params(*LENS)
     W, H = int(round(2 * p.u0 + 1)), int(round(2 * p.v0 + 1))
     nom = Nominal("equidistance", float(p.mu * p.k[0]), float(np.degrees(tm)))
-    obs = synthetic_observations(lambda X: forward.project(X, p), tm * 0.95, (W, H), nom, n_views=8,
+    obs = synthetic_observations(lambda X: compute.project(X, p), tm * 0.95, (W, H), nom, n_views=8,
                                  grid=GRID, spacing=SPACING, distance=0.4, seed=seed, noise_px=noise,
                                  name="synthetic-fisheye180")
     return obs, p, tm
@@ -88,7 +89,7 @@ def _with_nominal(obs, nominal, pp, subset):
     nom = nominal
     if pp is not None:
         # Step 1's principal point comes from the image circle: give it with the nominal size
-        from reference import fits
+        from kbref import fits
         tm = math.radians(nom.theta_max_deg)
         k = fits.initial_k(nom.projection, 1.0, tm)
         rmax = radial.r_of_theta(tm, np.array([k[0], k[1], 0, 0, 0])) * nom.focal_length_px
@@ -215,7 +216,7 @@ def outlier_rows(log=print):
     clean_mask = [np.array([(v.id, i) not in bad for i in range(len(v.image_points))]) for v in obs.views]
     n_bad = len(bad)
     # the field the data cover: the largest θ of any observed point (truth's back-projection)
-    th_all = np.concatenate([backward.backproject(v.image_points, p, tm, exact=True)[0] for v in obs.views])
+    th_all = np.concatenate([compute.backproject(v.image_points, p, tm, exact=True)[0] for v in obs.views])
     tm = float(th_all.max())
 
     def clean_rms(pred_per_view):
@@ -226,10 +227,10 @@ def outlier_rows(log=print):
     def kb_row(label, cal):
         q = cal.camera
         by = cal.poses_by_id()
-        pred = [forward.project(v.object_points @ geometry.rotation_matrix(by[v.id][0]).T + by[v.id][1], q)
+        pred = [compute.project(v.object_points @ geometry.rotation_matrix(by[v.id][0]).T + by[v.id][1], q)
                 for v in dirty.views]
         found = len({(o["view"], o["index"]) for o in cal.outliers} & bad)
-        rows.append((label, clean_rms(pred), _field_error(lambda X: forward.project(X, q), p, tm, obs.image_size),
+        rows.append((label, clean_rms(pred), _field_error(lambda X: compute.project(X, q), p, tm, obs.image_size),
                      len(cal.outliers), found, n_bad))
     kb_row("reference: kbref p9 on the data without outliers",
            calibration.calibrate(obs, "p9", centroid_correction=False))
@@ -238,10 +239,10 @@ def outlier_rows(log=print):
     try:
         r = CV.calibrate(dirty, recompute_extrinsic=True)
         q = r.params
-        pred = [forward.project(v.object_points @ geometry.rotation_matrix(rv).T + tv, q)
+        pred = [compute.project(v.object_points @ geometry.rotation_matrix(rv).T + tv, q)
                 for v, (rv, tv) in zip(dirty.views, r.poses)]
         rows.append(("OpenCV fisheye + RECOMPUTE_EXTRINSIC (no outlier option)", clean_rms(pred),
-                     _field_error(lambda X: forward.project(X, q), p, tm, obs.image_size), 0, 0, n_bad))
+                     _field_error(lambda X: compute.project(X, q), p, tm, obs.image_size), 0, 0, n_bad))
     except Exception as e:                    # noqa: BLE001
         import re
         m = re.search(r"\(-\d+:[^)]*\)[^\n]*", str(e))

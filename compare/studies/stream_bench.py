@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reference.io import atomic_write_text
+from kbref.io import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[2]
 MODEL = ROOT / "tests" / "bad_inputs" / "model_ok.json"
@@ -37,7 +37,7 @@ def _write_points(path: Path, n: int, seed: int = 0, block: int = 1_000_000) -> 
 
 
 def _timed(args) -> dict:
-    r = subprocess.run(["/usr/bin/time", "-v", sys.executable, "-m", "compare.cli", *map(str, args)],
+    r = subprocess.run(["/usr/bin/time", "-v", sys.executable, "-m", "kbref", *map(str, args)],
                        capture_output=True, text=True, cwd=ROOT)
     if r.returncode != 0:
         raise RuntimeError(f"{' '.join(map(str, args[:1]))} failed: {r.stderr.strip().splitlines()[-1:]}")
@@ -49,7 +49,7 @@ def _timed(args) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m compare.studies.stream_bench")
+    ap = argparse.ArgumentParser(prog="python -m kbref.compare.studies.stream_bench")
     ap.add_argument("--rows", type=int, nargs="+", default=[1_000_000, 10_000_000])
     ap.add_argument("--out", default="results/stream_bench.csv")
     ap.add_argument("--scratch", default=None, help="folder for the large inputs (default: a temporary one)")

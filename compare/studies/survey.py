@@ -4,7 +4,7 @@ NOT IN PAPER.
 ``make survey`` runs the drivers (compare/survey/drivers.py) in ``.venv-survey`` — GTSAM,
 pycolmap, PoseLib, Project Aria tools, SymForce, from PyPI — and then this module in ``.venv``:
 it adds OpenCV's ``cv::fisheye`` (the Python wheel and Debian's C++ through the harness, the
-adapters of compare/peers/), grades every output with ``reference.check`` and writes
+adapters of compare/peers/), grades every output with ``kbref.check`` and writes
 ``results/survey.csv``, ``results/survey.md`` and the survey section of ``results/REPORT.md``.
 
 Every implementation gets the 12 KB4-convention files (6 lenses × p6, p9), forward (pixels)
@@ -22,23 +22,23 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.common.experiments import ROOT
-from compare.survey.drivers import theta_phi_from_plane, write_rows     # the drivers' own output form
-from reference import check, forward
-from reference.io import atomic_write_text
+from kbref.compare.common.experiments import ROOT
+from kbref.compare.common.report import REPORT_HEADING, report_section
+from kbref.compare.survey.drivers import theta_phi_from_plane, write_rows     # the drivers' own output form
+from kbref import check, forward
+from kbref.io import atomic_write_text
 
 CONFORMANCE = ROOT / "fixtures" / "conformance"
 COLUMNS = ("implementation", "version", "lens", "model", "direction", "verdict", "worst_error_px",
            "unsupported_rows", "note")
 DIRECTIONS = (("forward", "pixels"), ("backward", "backward_exact"))
-REPORT_HEADING = "## Conformance survey — other libraries' Kannala–Brandt (KB4) models (NOT IN PAPER)"
 
 
 def run_opencv(out: Path) -> dict:
     """OpenCV's fisheye model (Python and C++) on the KB4 files, written like the drivers' outputs.
     Rays with Z ≤ 0 have no point on the plane Z = 1 that cv::fisheye takes: unsupported."""
-    from compare.peers.opencv_fisheye import OpenCVFisheyeCpp, OpenCVFisheyePython, available_cpp
-    from reference.vectors import case_params
+    from kbref.compare.peers.opencv_fisheye import OpenCVFisheyeCpp, OpenCVFisheyePython, available_cpp
+    from kbref.vectors import case_params
     found = {}
     for peer, name in ((OpenCVFisheyePython, "opencv-python"), (OpenCVFisheyeCpp, "opencv-cpp")):
         if peer is OpenCVFisheyeCpp and not available_cpp():
@@ -225,19 +225,9 @@ def _fmt(v):
     return "(" + ", ".join(f"{x:.10g}" for x in v) + ")"
 
 
-def report_section(results: Path) -> str:
-    """REPORT.md's survey section: results/survey.md when it exists, else how to make it."""
-    md = results / "survey.md"
-    body = md.read_text().split("\n", 1)[1].strip() if md.exists() else (
-        "Not run. `make survey` builds its own environment (`.venv-survey`, from PyPI: GTSAM, pycolmap, PoseLib, "
-        "Project Aria tools, SymForce) and writes `results/survey.csv` and `results/survey.md`, which this section "
-        "then shows.")
-    return f"{REPORT_HEADING}\n\n{body}\n"
-
-
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m compare.studies.survey", description=__doc__.split("\n")[0])
-    ap.add_argument("drivers_out", type=Path, help="the folder compare.survey.drivers wrote")
+    ap = argparse.ArgumentParser(prog="python -m kbref.compare.studies.survey", description=__doc__.split("\n")[0])
+    ap.add_argument("drivers_out", type=Path, help="the folder kbref.compare.survey.drivers wrote")
     ap.add_argument("--out", type=Path, default=ROOT / "results")
     a = ap.parse_args(argv)
     vfile = a.drivers_out / "versions.json"

@@ -4,7 +4,7 @@ NOT IN PAPER.
 For every real fixture (compare/studies/comparison.py's cameras), on its calibration views
 (the held-out views left out): kbref's p9 and p23 (the comparison's calibrations when
 ``make tables`` made them, else calibrated here) and σ_uv of the pixel of the direction of every
-pixel of a grid inside the field — ``reference.uncertainty.projection_uncertainty``, the
+pixel of a grid inside the field — ``kbref.uncertainty.projection_uncertainty``, the
 "boards" definition at infinity, σ̂ from each fit's own residuals. Beside them, where the
 views are one planar grid of points (mrcal's board form; not the circle targets, which mrcal
 fits without a centroid correction, nor BabelCalib's several boards), mrcal's
@@ -21,15 +21,16 @@ import json
 
 import numpy as np
 
-from compare.common.experiments import load_fixture, split_views
-from reference.evaluation import fitted_views
-from compare.common.plotting import save_figure
-from compare.studies.comparison import CAMERAS, QUICK_CAMERAS, splined_seed
-from reference import backward, calibration
-from reference.errors import KbrefError
-from reference.io import atomic_write_text
-from reference.result import Calibration
-from reference.uncertainty import projection_uncertainty
+from kbref.compare.common.experiments import load_fixture, split_views
+from kbref.evaluation import fitted_views
+from kbref.compare.common.plotting import save_figure
+from kbref.compare.common.experiments import CAMERAS, QUICK_CAMERAS
+from kbref.compare.peers.mrcal_models import splined_seed
+from kbref import backward, calibration
+from kbref.errors import KbrefError
+from kbref.io import atomic_write_text
+from kbref.result import Calibration
+from kbref.uncertainty import projection_uncertainty
 
 GRID = 41                      # pixels across the image (rows in proportion)
 THRESHOLD_PX = 0.5             # "where the camera is known to half a pixel" (the maps' white line)
@@ -66,7 +67,7 @@ def _board(train):
 def mrcal_map(train, seed9: Calibration, uv, sigma):
     """mrcal's splined model on the training views in board form, and its projection σ at uv."""
     import copy
-    from reference import geometry
+    from kbref import geometry
     from ..peers.mrcal_models import calibrate_board, projection_uncertainty as mrcal_uncertainty
     board = _board(train)
     if board is None:

@@ -11,7 +11,7 @@ the truth restricted to the model, so the model is right and only noise is in th
    image coordinate; each draw calibrated by Step 4 (Levenberg–Marquardt, Eq. 18) from the
    truth — the local spread of the estimate the covariance describes, not Steps 1–3;
 2. the prediction from the first draw alone, as a user has it: σ̂ from its residuals and the
-   covariance at its optimum (``reference.uncertainty``), for the directions of a 9 × 9 grid of
+   covariance at its optimum (``kbref.uncertainty``), for the directions of a 9 × 9 grid of
    pixels inside the field, at infinity;
 3. the empirical standard deviation over the draws of where each estimated camera maps the
    same direction — for the "boards" definition (the direction fixed relative to the
@@ -30,11 +30,11 @@ import copy
 
 import numpy as np
 
-from compare.common.plotting import save_figure
-from reference import backward, models, params as P, solver, synthetic, uncertainty, vectors
-from reference.io import atomic_write_text
-from reference.observations import Nominal, Observations
-from reference.prediction import problem_from
+from kbref.compare.common.plotting import save_figure
+from kbref import backward, models, params as P, solver, synthetic, uncertainty, vectors
+from kbref.io import atomic_write_text
+from kbref.observations import Nominal, Observations
+from kbref.prediction import problem_from
 
 SIGMA_PX = 0.25
 N_DRAWS, N_DRAWS_QUICK = 100, 20
@@ -46,9 +46,9 @@ COLUMNS = ("camera", "model", "u", "v", "predicted_std_px", "empirical_std_px", 
 
 def cameras():
     """name → (p23 truth Params, θmax, poses [(w, t)], target points (M, 3), image size)."""
-    from compare.paper import fig6
-    p53, tr53 = fig6.load_truth()
-    out = {"section53": (p53, min(tr53, fig6.THETA_LIMIT), fig6.poses(), fig6.target(), fig6.IMAGE_SIZE)}
+    from kbref.compare.common import section53 as s53
+    p53, tr53 = s53.load_truth()
+    out = {"section53": (p53, min(tr53, s53.THETA_LIMIT), s53.poses(), s53.target(), s53.IMAGE_SIZE)}
     p, tm = vectors.lens_params("fisheye200mm", "p23")
     out["fisheye200"] = (p, tm, synthetic.covering_poses(10, tm, 0.5, seed=7), synthetic.grid_target(12, 12, 0.05),
                          (1280, 1024))

@@ -298,7 +298,7 @@ def run(out: Path, only=None) -> int:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m compare.survey.drivers", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m kbref.compare.survey.drivers", description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--only", nargs="*", help="implementation names (default: all)")
     a = ap.parse_args(argv)

@@ -1,22 +1,22 @@
 """The compiled engine: kb.c (C99: libm, and malloc for scratch) behind the numpy reference's own signatures.
 
-NOT IN PAPER (an implementation detail). ``make setup`` builds ``build/libkbref_engine.so`` with
-the system's gcc, as it builds the OpenCV harness; ``available()`` says whether it is there.
-``project`` and ``backproject`` take and return what ``reference.forward.project`` and
-``reference.backward.backproject`` do, with the same checks and errors (the checks run here, in
+NOT IN PAPER (an implementation detail). The build backend (setup.py) compiles kb.c with the
+system's C compiler into ``_kb<platform suffix>`` beside this file — ``pip install`` into the
+package, ``make setup`` into the source tree; ``available()`` says whether it is there.
+``project`` and ``backproject`` take and return what ``kbref.forward.project`` and
+``kbref.backward.backproject`` do, with the same checks and errors (the checks run here, in
 Python, before the C loop); tests/test_engine.py holds the two engines to 1e-12 px and 1e-14 rad
 on every conformance file and to 1e-12 (relative) on every Jacobian entry.
 
-Which engine the rest of kbref uses is ``choose(engine)``: the compiled one whenever it is built,
-the numpy reference when it is not, or when asked for by ``engine="numpy"`` (``forward.project``,
-``backward.backproject``, ``prediction.predict``), ``--engine numpy`` on the command line, or the
-environment variable ``KBREF_ENGINE=numpy``. ``predict`` is Step 4's predictions with their Jacobian
-blocks (``reference.prediction.predict``: Eqs. 17–19, the centroid correction included) and
-``normal`` the blocks of its normal equations (``reference.solver.normal_equations``).
+This binding chooses nothing: ``kbref.compute`` decides, in one place, whether a call runs here or
+on the numpy reference. ``predict`` is Step 4's predictions with their Jacobian
+blocks (``kbref.prediction.predict``: Eqs. 17–19, the centroid correction included) and
+``normal`` the blocks of its normal equations (``kbref.solver.normal_equations``).
 """
 from __future__ import annotations
 
 import ctypes
+import importlib.machinery
 import os
 from pathlib import Path
 
@@ -25,22 +25,33 @@ import numpy as np
 from .. import forward, params as P, radial
 from ..errors import DomainError, InputError
 
-LIBRARY = Path(__file__).resolve().parents[2] / "build" / "libkbref_engine.so"
+def _library_path() -> Path:
+    """kb.c as the build backend compiles it (setup.py: ``_kb`` + the platform's extension suffix),
+    next to this file: in the wheel, or in the source tree after ``make setup``."""
+    here = Path(__file__).resolve().parent
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        if (here / f"_kb{suffix}").exists():
+            return here / f"_kb{suffix}"
+    return here / f"_kb{importlib.machinery.EXTENSION_SUFFIXES[0]}"
+
+
+LIBRARY = _library_path()
 SOURCES = (Path(__file__).with_name("kb.c"), Path(__file__).with_name("kb.h"))
 _lib = None
 _D = ctypes.POINTER(ctypes.c_double)
 _L = ctypes.POINTER(ctypes.c_long)
 
 
-def _not_built(what: str) -> InputError:
-    return InputError(f"{what}: the compiled engine is not built ({LIBRARY}); `make setup` builds it")
+def not_built(what: str) -> InputError:
+    return InputError(f"{what}: the compiled engine is not built ({LIBRARY.name} is missing; `make setup` or "
+                      "`pip install` builds it)")
 
 
 def _load():
     global _lib
     if _lib is None:
         if not LIBRARY.exists():
-            raise _not_built("engine")
+            raise not_built("engine")
         lib = ctypes.CDLL(str(LIBRARY))
         lib.kb_project.argtypes = [_D, _D, ctypes.c_long, _D, _D, _D, _L]
         lib.kb_project.restype = ctypes.c_int
@@ -59,30 +70,6 @@ def _load():
 
 def available() -> bool:
     return LIBRARY.exists()
-
-
-ENGINES = ("c", "numpy")
-
-
-def default() -> str:
-    """The engine kbref uses when none is asked for: "c" when built, unless KBREF_ENGINE=numpy."""
-    env = os.environ.get("KBREF_ENGINE", "")
-    if env not in ("",) + ENGINES:
-        raise InputError(f"KBREF_ENGINE={env!r}: expected one of {', '.join(ENGINES)}")
-    if env == "c" and not available():
-        raise _not_built("KBREF_ENGINE=c")
-    return "numpy" if env == "numpy" or not available() else "c"
-
-
-def choose(engine: str | None = None) -> str:
-    """``engine`` ("c", "numpy") checked, or ``default()`` when it is None."""
-    if engine is None:
-        return default()
-    if engine not in ENGINES:
-        raise InputError(f"engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
-    if engine == "c" and not available():
-        raise _not_built("engine 'c'")
-    return engine
 
 
 def _ptr(a, row: int = 0):
@@ -106,8 +93,22 @@ def _forget_pool():
 os.register_at_fork(after_in_child=_forget_pool)
 
 
+_threads: int | None = None
+
+
+def set_threads(n: int | None) -> None:
+    """How many threads large calls use from now on (None: KBREF_THREADS or the cores again)."""
+    global _threads
+    if n is not None and (not isinstance(n, int) or n < 1):
+        raise InputError(f"threads: expected a whole number ≥ 1, got {n!r}")
+    _threads = n
+
+
 def threads() -> int:
-    """How many threads a large call uses: KBREF_THREADS (≥ 1), else the machine's cores, at most 8."""
+    """How many threads a large call uses: ``set_threads``'s, else KBREF_THREADS (≥ 1, read, never
+    written), else the machine's cores, at most 8."""
+    if _threads is not None:
+        return _threads
     env = os.environ.get("KBREF_THREADS", "")
     if env:
         if not env.isdigit() or int(env) < 1:
@@ -140,7 +141,7 @@ def _vec(p) -> np.ndarray:
 
 
 def project(X, p, theta_max: float | None = None, jacobians: bool = False):
-    """``reference.forward.project`` computed by kb.c: X (..., 3) → m (..., 2) [, duv_dX, duv_dp]."""
+    """``kbref.forward.project`` computed by kb.c: X (..., 3) → m (..., 2) [, duv_dX, duv_dp]."""
     lib = _load()
     X = np.asarray(X, dtype=float)
     if X.shape[-1:] != (3,):
@@ -168,7 +169,7 @@ def project(X, p, theta_max: float | None = None, jacobians: bool = False):
 
 
 def theta_of_r(r, k, theta_max: float):
-    """``reference.radial.theta_of_r`` (with its checks) computed by kb.c: r (...) → θ (...)."""
+    """``kbref.radial.theta_of_r`` (with its checks) computed by kb.c: r (...) → θ (...)."""
     lib = _load()
     k = np.ascontiguousarray(k, dtype=np.float64)
     radial.check_monotonic(k, theta_max)
@@ -180,7 +181,7 @@ def theta_of_r(r, k, theta_max: float):
 
 
 def backproject(m, p, theta_max: float, exact: bool = False):
-    """``reference.backward.backproject`` computed by kb.c: m (..., 2) → theta, phi (...)."""
+    """``kbref.backward.backproject`` computed by kb.c: m (..., 2) → theta, phi (...)."""
     lib = _load()
     m = np.asarray(m, dtype=float)
     if m.shape[-1:] != (2,):
@@ -199,7 +200,7 @@ def backproject(m, p, theta_max: float, exact: bool = False):
     if status in (2, 3):
         # a refusal: the reference says why, in its own words (it raises on the same pixels)
         from .. import backward
-        backward.backproject(m, p, theta_max, exact, engine="numpy")
+        backward.backproject(m, p, theta_max, exact)
         raise DomainError(f"pixel {mc[bad].tolist()} is outside r's range (θmax = {np.degrees(theta_max):.6g}°)"
                           if status == 2 else "exact backward model did not converge: the distorted mapping may not "
                           "be invertible at these pixels (asymmetric terms too large?)")
@@ -221,7 +222,7 @@ def _status(status: int) -> None:
 
 
 def predict(v, poses, Xt, first, K: int = 1, D=None, jacobians: bool = False):
-    """``reference.prediction.predict``'s arithmetic computed by kb.c, for all views at once.
+    """``kbref.prediction.predict``'s arithmetic computed by kb.c, for all views at once.
 
     v (23,); poses [(w, t)] per view, or a (views, 6) array of them; Xt (N·K, 3) the target points (K = 1) or each circle's K
     boundary samples in turn (K ≥ 2, with D (K, K) the spectral derivative matrix); first
@@ -244,7 +245,7 @@ def predict(v, poses, Xt, first, K: int = 1, D=None, jacobians: bool = False):
 
 
 def normal(v, poses, Xt, first, m_meas, free, K: int = 1, D=None):
-    """Step 4's normal-equation blocks (``reference.solver.normal_equations``) computed by kb.c from
+    """Step 4's normal-equation blocks (``kbref.solver.normal_equations``) computed by kb.c from
     the same predictions as ``predict``: → r (N, 2) = m̂ − m_meas, U (nf, nf), ga (nf,), V (views,
     6, 6), W (views, nf, 6), gb (views, 6), over the free parameter indices ``free``."""
     lib = _load()

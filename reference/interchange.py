@@ -1,6 +1,6 @@
 """Interchange: kbref calibrations to and from the peers' camera files.
 
-NOT IN PAPER. Every unit and convention change is in ``compare/conversions.py``; this module
+NOT IN PAPER. Every unit and convention change is in ``reference/conversions.py``; this module
 only writes and reads the files:
 
 | format | what is written | exact? |
@@ -13,7 +13,7 @@ only writes and reads the files:
 Imports (OpenCV fisheye YAML, Kalibr pinhole-equi) give p9 in the gauge k1 = 1.
 
 Command line: ``kbref export CALIBRATION.json --to FORMAT OUT`` and
-``kbref import FILE --from opencv|kalibr OUT.json`` (compare/cli.py) (model JSON as
+``kbref import FILE --from opencv|kalibr OUT.json`` (reference/cli.py) (model JSON as
 ``kbref project`` reads it). Exit 2 with one line on bad input; output written atomically.
 """
 from __future__ import annotations
@@ -24,11 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
-from reference import backward, models, observations, params as P, radial
-from reference.errors import InputError, KbrefError
-from reference.io import (MAX_IMAGE_SIDE, check_output, image_size as checked_size, load_json, open_output, quote,
+from kbref import backward, models, observations, params as P, radial
+from kbref.errors import InputError, KbrefError
+from kbref.io import (MAX_IMAGE_SIDE, check_output, image_size as checked_size, load_json, open_output, quote,
                           read_text, write_output)
 
+from . import compute
 from . import conversions
 
 FORMATS = ("opencv", "mrcal", "kalibr", "colmap")
@@ -154,7 +155,7 @@ def mrcal_fit(p: P.Params, theta_max: float, size, nx: int = 16, ny: int = 10, s
     uv = np.stack([uu.ravel(), vv.ravel()], -1)
     theta_fit = float(radial.theta_of_r(MRCAL_FIT_RADIUS_FRACTION * radial.r_of_theta(theta_max, p.k), p.k, theta_max))
     uv = uv[backward.pixels_in_field(uv, p, theta_fit)]
-    th, ph = backward.backproject(uv, p, theta_max, exact=True)
+    th, ph = compute.backproject(uv, p, theta_max, exact=True)
     rays = backward.ray(th, ph)
     fov = float(np.degrees(2 * th.max())) + 5
     lens = f"LENSMODEL_SPLINED_STEREOGRAPHIC_order=3_Nx={nx}_Ny={ny}_fov_x_deg={int(np.ceil(min(fov, 230)))}"
@@ -364,13 +365,3 @@ def import_model(path, fmt: str, out) -> str:
     import json
     write_output(out, json.dumps(d, indent=1, allow_nan=False) + "\n")
     return f"wrote {out} (p9 from {fmt})"
-
-
-def main(argv=None) -> int:
-    """``python -m compare.interchange …`` is ``kbref …`` (compare/cli.py), kept for old scripts."""
-    from .cli import main as kbref_main
-    return kbref_main(argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -7,7 +7,7 @@ Peers covered here:
 - the authors' toolbox (Kannala's "Camera Calibration Toolbox for Generic Lenses"): its
   parameter vector order and letters (fixtures/golden/kannala_toolbox/README.md);
 - OpenCV ``cv::fisheye`` (KB4): θ_d = θ(1 + k1θ² + k2θ⁴ + k3θ⁶ + k4θ⁸), u = fx·x' + cx, …
-- OpenCV's standard model and mrcal's LENSMODEL_OPENCV4: δ8 (``reference.delta8``) as (K, D);
+- OpenCV's standard model and mrcal's LENSMODEL_OPENCV4: δ8 (``kbref.delta8``) as (K, D);
 - mrcal's core intrinsics (fx, fy, cx, cy) of a kbref camera, which seed its models;
 - COLMAP's pixel origin.
 """
@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from reference import params as P
-from reference.errors import InputError
+from kbref import params as P
+from kbref.errors import InputError
 
 # ---------------------------------------------------------------------------------------
 # The authors' toolbox

@@ -1,0 +1,18 @@
+"""The compiled engine for the build backend (pyproject.toml holds everything else).
+
+kb.c is plain C99 with libm, loaded by ctypes (reference/engine/__init__.py), not a Python
+extension module; setuptools builds it as one so that a wheel or an sdist install compiles it for
+the platform, with the same flags as `make setup` (which runs `setup.py build_ext --inplace`).
+"""
+from setuptools import Extension, setup
+
+ENGINE = Extension(
+    "kbref.engine._kb",
+    sources=["reference/engine/kb.c"],
+    depends=["reference/engine/kb.h"],
+    # -std=c99 keeps GCC from contracting a*b + c into an FMA; no -ffast-math: no reassociation
+    extra_compile_args=["-O3", "-fno-trapping-math", "-std=c99", "-Wall", "-Wextra"],
+    libraries=["m"],
+)
+
+setup(ext_modules=[ENGINE])
