@@ -198,13 +198,14 @@ def image_grid(image_size, nx: int, ny: int | None = None):
     return np.column_stack([u.ravel(), v.ravel()])
 
 
-def grid_rays(image_size, p, theta_max: float, nx: int, ny: int | None = None):
+def grid_rays(image_size, p, theta_max: float, nx: int, ny: int | None = None, backproject_fn=None):
     """The pixels of ``image_grid`` inside the field up to θmax (``pixels_in_field``) and their
-    rays by the exact inverse: (uv (M, 2), X (M, 3) unit rays). NOT IN PAPER."""
+    rays by the exact inverse: (uv (M, 2), X (M, 3) unit rays); ``backproject_fn`` computes the
+    inverse (default ``backproject``, the reference; the callers pass ``compute.backproject``). NOT IN PAPER."""
     p = as_params(p)
     uv = image_grid(image_size, nx, ny)
     uv = uv[pixels_in_field(uv, p, theta_max)]
-    return uv, ray(*backproject(uv, p, theta_max, exact=True))
+    return uv, ray(*(backproject_fn or backproject)(uv, p, theta_max, exact=True))
 
 
 def backward_model_error(p, theta_max: float, image_size, exact: bool = False, chunk: int = 200_000):

@@ -227,7 +227,7 @@ def cmd_uncertainty(a) -> int:
         uv = compute.project(X, cal.camera)
         text = format_csv(("X", "Y", "Z", "u", "v", "std_px"), np.column_stack([X, uv, std]))
     else:
-        uv, X = backward.grid_rays(obs.image_size, cal.camera, cal.theta_max, a.grid)
+        uv, X = backward.grid_rays(obs.image_size, cal.camera, cal.theta_max, a.grid, backproject_fn=compute.backproject)
         std = projection_uncertainty(cal, fitted, X, a.frame, at_infinity=True)        # the pixels' directions
         text = format_csv(("u", "v", "std_px"), np.column_stack([uv, std]))
     write_output(a.out, text)

@@ -92,6 +92,14 @@ def predict(model, v, poses, prob, jacobians: bool = False, engine: str | None =
     return prediction.predict(model, v, poses, prob, jacobians)
 
 
+def model_project(model, Xc, v, jacobians: bool = False, engine: str | None = None):
+    """A registry model's projection (``models.Model.project``) on the selected engine: kb.c for the
+    Kannala–Brandt models, the model's own code for δ8."""
+    if model.generic:
+        return project(Xc, v, jacobians=jacobians, engine=engine)
+    return model.project(Xc, v, jacobians=jacobians)
+
+
 def compiled(model, engine: str | None = None) -> bool:
     """Whether Step 4's optimiser runs on kb.c for this model (``solver.optimise``)."""
     return bool(model.generic) and selected(engine) == "c"

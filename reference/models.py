@@ -71,7 +71,7 @@ def _gauge_none(v, theta_max: float, model: str):
 
 
 def _project_kb(Xc, v, jacobians: bool = False):
-    """Eqs. (7), (10)–(12) (``forward.project``, the numpy reference; ``compute`` runs kb.c instead)."""
+    """Eqs. (7), (10)–(12) (``forward.project``, the numpy reference; ``compute.model_project`` runs kb.c)."""
     return forward.project(Xc, v, jacobians=jacobians)
 
 

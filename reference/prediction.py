@@ -142,22 +142,23 @@ def drotation_factor(w):
     return (np.outer(w, w) + (R.T - np.eye(3)) @ geometry.skew(w)) / a2
 
 
-def jacobian_blocks(model, v, poses, prob: Problem, free):
+def jacobian_blocks(model, v, poses, prob: Problem, free, predict_fn=None):
     """Per view (m̂_j, A_j, B_j): the predictions (N_j, 2), the Jacobian's columns of the free
     parameters ``free`` (indices) as A_j (2N_j, len(free)), and of the view's pose (w, t) as
     B_j (2N_j, 6), rows in the order of the flattened residuals. The block structure of Eq. (18)
-    that the solver, the diagnosis and the uncertainty share. NOT IN PAPER (interface)."""
+    that the solver, the diagnosis and the uncertainty share; ``predict_fn`` computes m̂ (default
+    ``predict``, this module's reference; the callers pass ``compute.predict``). NOT IN PAPER (interface)."""
     out = []
-    for m, dp, dpose in predict(model, v, poses, prob, jacobians=True):
+    for m, dp, dpose in (predict_fn or predict)(model, v, poses, prob, jacobians=True):
         A = dp[..., free].reshape(-1, len(free)) if len(free) else np.zeros((2 * len(dp), 0))
         out.append((m, A, dpose.reshape(-1, 6)))
     return out
 
 
-def stacked_blocks(model, v, poses, prob: Problem, free):
+def stacked_blocks(model, v, poses, prob: Problem, free, predict_fn=None):
     """``jacobian_blocks`` with every view's rows stacked: (r (2N,) = m − m̂ flattened, A (2N,
     len(free)), B (2N, 6), each row's own view's pose columns). NOT IN PAPER (interface)."""
-    bl = jacobian_blocks(model, v, poses, prob, free)
+    bl = jacobian_blocks(model, v, poses, prob, free, predict_fn)
     r = np.concatenate([(meas - pred).ravel() for (pred, _, _), meas in zip(bl, prob.m)])
     return r, np.concatenate([a for _, a, _ in bl]), np.concatenate([b for _, _, b in bl])
 

@@ -149,6 +149,7 @@ def conditioning(obs: Observations, model: str, v, poses, theta_max: float):
     to small generic values first: at i = j = 0 (the zero start) the θ-polynomials' columns
     vanish identically (errata E2), which says nothing about the data.
     """
+    from . import compute
     from .prediction import jacobian_blocks, problem_from
     spec = models.get(model)
     v = np.array(v, float).copy()
@@ -158,7 +159,7 @@ def conditioning(obs: Observations, model: str, v, poses, theta_max: float):
     free = np.flatnonzero(spec.free(fixed))
     names = [spec.names[i] for i in free] + [f"view {vw.id!r} {c}" for vw in obs.views
                                              for c in ("w1", "w2", "w3", "t1", "t2", "t3")]
-    blocks = [(A, B) for _, A, B in jacobian_blocks(spec, v, poses, problem_from(obs, False), free)]
+    blocks = [(A, B) for _, A, B in jacobian_blocks(spec, v, poses, problem_from(obs, False), free, compute.predict)]
     _, s, Vt = np.linalg.svd(_scaled_r_factor(blocks), full_matrices=False)
     weak = Vt[-1] ** 2
     order = np.argsort(weak)[::-1]

@@ -145,7 +145,7 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
     def blocks(x):
         """Every view's rows stacked: A (2N, nv) intrinsic columns, B (2N, 6) its own pose's columns."""
         v, poses = layout.unpack(x, v_base)
-        return stacked_blocks(spec.model, v, poses, prob, layout.free)[1:]
+        return stacked_blocks(spec.model, v, poses, prob, layout.free, compute.predict)[1:]
 
     def normal(x, r):
         """The blocks of the normal equations at x (r: the residuals there)."""

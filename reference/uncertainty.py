@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import geometry, models
+from . import compute, geometry, models
 from .prediction import problem_from, stacked_blocks
 from .solver import normal_equations
 
@@ -35,7 +35,7 @@ def covariance(spec, v, poses, prob, theta_max: float, fixed=None) -> dict:
     free = np.flatnonzero(spec.free(fixed))
     nv, nviews = len(free), len(poses)
     n = nv + 6 * nviews
-    r, A, B = stacked_blocks(spec, v, poses, prob, free)
+    r, A, B = stacked_blocks(spec, v, poses, prob, free, compute.predict)
     U, _, V, W, _ = normal_equations(A, B, r, prob.row_offsets)
     N = np.zeros((n, n))                                      # JᵀJ, block-sparse (Eq. 18's structure)
     N[:nv, :nv] = U
@@ -114,7 +114,7 @@ def projection_std(spec, v, poses, cov: dict, X, frame: str = "boards", at_infin
     free = cov["free"]
     nv = len(free)
     X = np.asarray(X, float)
-    _, dX, dp = spec.project(X, v, jacobians=True)
+    _, dX, dp = compute.model_project(spec, X, v, jacobians=True)
     G = [dp[..., free]]                                        # (N, 2, nv)
     if frame == "boards":
         V = len(poses)

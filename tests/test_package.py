@@ -22,8 +22,13 @@ from tests.conftest import ROOT
 
 #: Numbers printed by the two environments agree to 1e-9 of max(1, |x|): pixels and RMS to 1e-9 px
 #: below 1 px and to 1e-9 relative above (a pixel near 700 to 7e-7 px). Both compute on their own
-#: build of kb.c and on different numpy/LAPACK builds; measured differences are in the test's output.
+#: build of kb.c and on different numpy/LAPACK builds.
 REL = 1e-9
+#: What comes from the covariance (param_std, the projection σ of ``uncertainty``) passes through a
+#: nearly singular normal matrix: 1e-6 relative (issue #28's standard for param_std; measured
+#: between Debian's numpy 1.24 and PyPI's numpy 2: 2.9e-8 on JY left's σ(mu)); correlations are
+#: printed to 6 digits, so one may round the other way (1e-6). Wall times are not compared.
+SIGMA_REL, CORRELATION_ABS = 1e-6, 1.5e-6
 OBS = ROOT / "fixtures" / "observations" / "opencv-jy-left.json"
 MODEL = ROOT / "tests" / "bad_inputs" / "model_ok.json"
 
@@ -53,10 +58,17 @@ def dists(tmp_path_factory):
     return wheel, sdist
 
 
+#: The fresh environments get PyPI's numpy 2, scipy and matplotlib, and the suite's OpenCV (4.10.0.84,
+#: built against numpy 2): the chessboard corners of ``kbref observations images`` are OpenCV's own
+#: sub-pixel detection, which moves by up to 3e-5 px between OpenCV versions (measured: 4.10 against
+#: 5.1), so only the same OpenCV can be held to 1e-9 px.
+SAME_OPENCV = "opencv-contrib-python-headless==4.10.0.84"
+
+
 def _fresh_venv(where: Path, package: Path) -> Path:
     _run(["/usr/bin/python3", "-m", "venv", where])                       # no system site packages
     py = where / "bin" / "python"
-    _run([py, "-m", "pip", "install", "-q", "--disable-pip-version-check", package, "pytest"])
+    _run([py, "-m", "pip", "install", "-q", "--disable-pip-version-check", package, SAME_OPENCV, "pytest"])
     return py
 
 
@@ -90,11 +102,30 @@ def _numbers(text: str) -> np.ndarray:
     return np.array([float(x) for x in re.findall(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?", text)])
 
 
-def _same_numbers(a: str, b: str, what: str):
+def _same_numbers(a: str, b: str, what: str, rel: float = REL):
     x, y = _numbers(a), _numbers(b)
     assert len(x) == len(y) and len(x) > 0, f"{what}: {len(x)} numbers against {len(y)}"
-    bad = np.abs(x - y) > REL * np.maximum(1.0, np.abs(y))
+    bad = np.abs(x - y) > rel * np.maximum(1.0, np.abs(y))
     assert not bad.any(), f"{what}: {bad.sum()} numbers differ, e.g. {x[bad][:3]} against {y[bad][:3]}"
+
+
+def _same_result(a: dict, b: dict, path: str = ""):
+    """Two calibration results field by field, with the tolerances above."""
+    if isinstance(b, dict):
+        assert isinstance(a, dict) and set(a) == set(b), f"{path}: keys {set(a) ^ set(b)}"
+        for k in b:
+            if k != "wall_s":
+                _same_result(a[k], b[k], f"{path}.{k}")
+    elif isinstance(b, list):
+        assert isinstance(a, list) and len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            _same_result(x, y, f"{path}[{i}]")
+    elif isinstance(b, float):
+        tol = (CORRELATION_ABS if "param_correlation" in path else
+               SIGMA_REL * max(1.0, abs(b)) if "param_std" in path else REL * max(1.0, abs(b)))
+        assert abs(a - b) <= tol, f"{path}: {a!r} against {b!r}"
+    else:
+        assert a == b or path.endswith(".observations"), f"{path}: {a!r} against {b!r}"
 
 
 def _commands(d: Path):
@@ -160,7 +191,10 @@ def test_every_command_gives_the_suites_numbers(env, request, suite_outputs, tmp
             _same_numbers(json.dumps([v["image_points"] for v in a["views"]]),
                           json.dumps([v["image_points"] for v in b["views"]]), name)
             continue
-        _same_numbers(_strip_paths(got[name]), _strip_paths(text), name)
+        if name == "calibrate":
+            _same_result(json.loads(got[name]), json.loads(text))
+        else:
+            _same_numbers(_strip_paths(got[name]), _strip_paths(text), name, SIGMA_REL if name == "uncertainty" else REL)
 
 def _strip_paths(text: str) -> str:
     """Paths and dates differ between the two runs; the numbers that matter do not."""
@@ -244,12 +278,14 @@ def test_a_foreign_project_uses_the_api_in_its_own_tests(wheel_env, tmp_path, va
     assert r.returncode == 1, out[-3000:]
     if variant == "swapped":                     # every file with k2 or k3 ≠ 0 fails, both conventions
         assert "2 failed" in out
-    else:                                        # only the paper files whose k1 ≠ 1 (the millimetre fisheyes)
+    else:                                        # the KB4 files pass; of the paper files, exactly those whose k1 ≠ 1
         assert "1 failed, 1 passed" in out
-        failing = set(re.findall(r"(\\w+_p9\\.json)\\s+pixels\\s+FAIL", out))
-        assert failing == {"fisheye180mm_p9.json", "fisheye200mm_p9.json"}, failing
+        failing = set(re.findall(r"(\w+_p9\.json)\s+pixels\s+FAIL", out))
+        k1_not_1 = {f.name for f in (ROOT / "fixtures" / "conformance").glob("*_p9.json")
+                    if json.loads(f.read_text())["params"]["k1"] != 1.0}
+        assert k1_not_1 and failing == k1_not_1, (failing, k1_not_1)
     # the diagnosis kbref check prints: the θ bands, failing rows with their input, and the verdict line
-    assert "by θ band:" in out and "failing rows, largest first" in out and re.search(r"FAIL \\(\\d+ of \\d+ rows", out)
+    assert "by θ band:" in out and "failing rows, largest first" in out and re.search(r"FAIL \(\d+ of \d+ rows", out)
 
 
 EXAMPLE = ROOT / "docs" / "examples" / "test_opencv_with_kbref_oracle.py"

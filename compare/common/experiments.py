@@ -91,7 +91,7 @@ def field_error(project_est, p_true: P.Params, theta_limit: float, image_size, n
     θ_limit (``backward.pixels_in_field``), between a pixel and where the fitted camera
     ``project_est`` (camera-frame points → pixels) projects the ray the true camera ``p_true``
     back-projects from it (exact inverse), after the best rotation between the frames."""
-    uv, rays = backward.grid_rays(image_size, p_true, theta_limit, n)
+    uv, rays = backward.grid_rays(image_size, p_true, theta_limit, n, backproject_fn=compute.backproject)
     return float(np.max(_rotation_fitted_errors(project_est, uv, rays)))
 
 

@@ -26,7 +26,7 @@ from kbref.evaluation import fitted_views
 from kbref.compare.common.plotting import save_figure
 from kbref.compare.common.experiments import CAMERAS, QUICK_CAMERAS
 from kbref.compare.peers.mrcal_models import splined_seed
-from kbref import backward, calibration
+from kbref import backward, calibration, compute
 from kbref.errors import KbrefError
 from kbref.io import atomic_write_text
 from kbref.result import Calibration
@@ -92,7 +92,8 @@ def write(results, log=print, quick=False) -> dict:
         for model in MODELS:
             try:
                 cal = _calibration(results, fixture, model, train)
-                uv, X = backward.grid_rays(obs.image_size, cal.camera, cal.theta_max, GRID, _grid_shape(obs.image_size)[0])
+                uv, X = backward.grid_rays(obs.image_size, cal.camera, cal.theta_max, GRID, _grid_shape(obs.image_size)[0],
+                                           backproject_fn=compute.backproject)
                 std = projection_uncertainty(cal, fitted_views(cal, train), X)
             except KbrefError as e:
                 log(f"  {label} {model}: no map ({e})")

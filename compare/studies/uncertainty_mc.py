@@ -31,7 +31,7 @@ import copy
 import numpy as np
 
 from kbref.compare.common.plotting import save_figure
-from kbref import backward, models, params as P, solver, synthetic, uncertainty, vectors
+from kbref import backward, compute, models, params as P, solver, synthetic, uncertainty, vectors
 from kbref.io import atomic_write_text
 from kbref.observations import Nominal, Observations
 from kbref.prediction import problem_from
@@ -56,7 +56,7 @@ def cameras():
 
 
 def _exact(spec, v, poses, X, size, tm):
-    views = synthetic.observe(lambda Xc: spec.project(Xc, v), poses, X, size, tm)
+    views = synthetic.observe(lambda Xc: compute.model_project(spec, Xc, v), poses, X, size, tm)
     kept = [poses[int(vw.id)] for vw in views]
     return Observations("mc", tuple(size), "chessboard", None, Nominal("equidistance", 1.0, 90.0), views), kept
 
@@ -78,14 +78,14 @@ def run_case(p, tm, poses, X, size, model: str, n: int, seed: int = 0):
     # the prediction from the first draw (what one calibration tells its user)
     v0, poses0, o0 = draws[0]
     cov = uncertainty.covariance(spec, v0, poses0, problem_from(o0, False), tm, fixed)   # the fits' gauge
-    uv, Xd = backward.grid_rays(size, P.Params(v_true), tm, GRID)
+    uv, Xd = backward.grid_rays(size, P.Params(v_true), tm, GRID, backproject_fn=compute.backproject)
     out = {"uv": uv, "sigma_hat": cov["sigma"]}
     for frame in uncertainty.FRAMES:
         pred = uncertainty.projection_std(spec, v0, poses0, cov, Xd, frame)
         if frame == "boards":
-            pix = np.array([spec.project(uncertainty.moved_points(Xd, poses_true, ps, True), vk) for vk, ps, _ in draws])
+            pix = np.array([compute.model_project(spec, uncertainty.moved_points(Xd, poses_true, ps, True), vk) for vk, ps, _ in draws])
         else:
-            pix = np.array([spec.project(Xd, vk) for vk, _, _ in draws])
+            pix = np.array([compute.model_project(spec, Xd, vk) for vk, _, _ in draws])
         emp = np.sqrt(pix[..., 0].var(0, ddof=1) + pix[..., 1].var(0, ddof=1))
         out[frame] = (pred, emp)
     free = cov["free"]
