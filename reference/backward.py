@@ -208,11 +208,15 @@ def grid_rays(image_size, p, theta_max: float, nx: int, ny: int | None = None, b
     return uv, ray(*(backproject_fn or backproject)(uv, p, theta_max, exact=True))
 
 
-def backward_model_error(p, theta_max: float, image_size, exact: bool = False, chunk: int = 200_000):
+def backward_model_error(p, theta_max: float, image_size, exact: bool = False, chunk: int = 200_000,
+                         hull_points=None, step: int = 1):
     """Reprojection error of the backward model over every pixel of an image.
 
     Returns a dict with ``max_px`` (the paper's "maximum displacement"), ``rms_px``,
-    ``n_pixels`` (pixels inside the field of view that were tested) and ``argmax`` (u, v).
+    ``n_pixels`` (pixels inside the field of view that were tested) and ``argmax`` (u, v). With
+    ``hull_points`` (M, 2), the control points' pixels, also ``hull``: the same over the pixels
+    inside their convex hull (where the data constrain the model; NOT IN PAPER). ``step`` tests
+    every step-th pixel in u and v and the last row and column (1: every pixel, the paper's protocol).
 
     Paper: Sections 5.1 and 5.2: "back-projecting each pixel and then reprojecting the rays.
     The maximum displacement in the reprojection was …". For circular-image fisheyes the
@@ -220,21 +224,41 @@ def backward_model_error(p, theta_max: float, image_size, exact: bool = False, c
 
     Deviations from the paper: a pixel counts as inside the field of view by ``inside_field``
     of its undistorted point under the inverse being tested (NOT IN PAPER, which does not
-    define the boundary).
+    define the boundary), and for Eq. (16) also of its distorted point x_d = A⁻¹(m): Eq. (16)
+    evaluates S and its derivatives at F⁻¹(x_d), which is undefined beyond r(θmax) (NOT IN PAPER;
+    ``n_boundary`` counts the pixels this leaves out: on Cosmicar 4 of 437,868, which alone made
+    the maximum 2.3e-3 px, the rest 7.3e-6 px).
     """
     p = as_params(p)
     radial.check_monotonic(p.k, theta_max)
     grid = pixel_grid(image_size)
-    errs, kept = [], []
+    if step > 1:                          # every step-th pixel, and the last row and column (the corners)
+        W, H = int(image_size[0]), int(image_size[1])
+        grid = grid[((grid[:, 0] % step == 0) | (grid[:, 0] == W - 1)) & ((grid[:, 1] % step == 0) | (grid[:, 1] == H - 1))]
+    errs, kept, boundary = [], [], 0
     for a in range(0, len(grid), chunk):
         m = grid[a:a + chunk]
         x = undistort(m, p, theta_max, exact)
         inside = inside_field(x, p.k, theta_max)
+        if not exact:                        # Eq. (16) needs F⁻¹(x_d): the distorted point inside r(θmax) too
+            in_d = inside_field(affine_inverse(m, p), p.k, theta_max)
+            boundary += int(np.sum(inside & ~in_d))
+            inside &= in_d
         th, ph = F_inverse(x[inside], p.k, theta_max)
         back = project_directions(th, ph, p)
         errs.append(np.hypot(*(back - m[inside]).T))
         kept.append(m[inside])
     errs, pts = np.concatenate(errs), np.concatenate(kept)
+    out = _error_summary(errs, pts)
+    out["n_boundary"] = boundary
+    if hull_points is not None:
+        from scipy.spatial import Delaunay
+        inside = Delaunay(np.asarray(hull_points, float)).find_simplex(pts) >= 0
+        out["hull"] = _error_summary(errs[inside], pts[inside])
+    return out
+
+
+def _error_summary(errs, pts) -> dict:
     i = int(np.argmax(errs)) if len(errs) else -1
     return {
         "max_px": float(errs.max()) if len(errs) else float("nan"),

@@ -39,6 +39,7 @@ from .observations import Observations, View
 from .prediction import BOUNDARY_SAMPLES, Problem, problem_from
 from .compute import predict
 from .result import (RAYLEIGH_MEDIAN, Calibration, check_camera, check_in_front, coverage_warnings, determined,
+                     undetermined, undetermined_warning,
                      diagnose, pose_list, theta_range)
 from .solver import EVALUATIONS_PER_UNKNOWN, StageResult, fit_spec, optimise
 
@@ -203,6 +204,8 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
     stages, total_nfev = [], 0
     v = spec.start(obs.nominal.focal_length_px, p0)
     result, candidates = None, None        # p23: every start's result (each refined when refine_last)
+    stage_vectors = []                     # each stage's parameters, for undetermined()'s stage move
+    stage_fit = None                       # the last non-p23 stage's FitSpec (its unknowns give the prior's σ̂)
 
     def record(label, r):
         nonlocal total_nfev
@@ -212,15 +215,24 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
     for stage in (spec.stages if step4 == "staged" else (model,)):
         stage_model = models.get(stage)
         if stage == "p23":
-            tried = _p23_stage(v, poses, prob_fit, tmax, p23_starts, max_nfev, say, record)
-            result = min(tried, key=lambda r: (not r.success, r.rms_px))
+            prior = None
+            if step4 == "staged" and stage_fit is not None:   # the aspect prior, first against the previous stage's σ̂
+                sigma = noise_sigma(result.rms_px, prob_fit.n_points, int(stage_fit.free.sum()) + 6 * len(poses))
+                prior = models.aspect_prior(tmax, sigma)
+            tried = _p23_stage(v, poses, prob_fit, tmax, p23_starts, max_nfev, say, record, prior)
+            result = min(tried, key=lambda r: (not r.success, objective(r, prob_fit)))
             candidates = tried            # refine_last refines each (a start stopped by its budget too)
+            if prior is not None:
+                result, reweighted = reweight_prior(result, prob_fit, tmax, sigma, say, record)
+                candidates = [result] if reweighted else candidates
         else:
             v_g, fixed = stage_model.gauge(v, tmax)
-            result = optimise(fit_spec(stage_model, fixed), v_g, poses, prob_fit, max_nfev=max_nfev)
+            stage_fit = fit_spec(stage_model, fixed)
+            result = optimise(stage_fit, v_g, poses, prob_fit, max_nfev=max_nfev)
             record(stage, result)
             say(f"    stage {stage}: RMS {result.rms_px:.6f} px after {result.nfev} evaluations ({result.message})")
         v, poses = result.v, result.poses
+        stage_vectors.append(np.array(v, float))
         if not result.success:
             break
     if refine_last and result.success:
@@ -229,7 +241,7 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
         refined = []
         for cand in (candidates or [result]):
             vc, fixed = spec.gauge(cand.v, tmax)
-            r = optimise(fit_spec(spec, fixed), vc, cand.poses, prob, max_nfev=max_nfev)
+            r = optimise(fit_spec(spec, fixed, cand.prior), vc, cand.poses, prob, max_nfev=max_nfev)
             record(f"{model} (centroid refinement)", r)
             say(f"    stage {model} (centroid refinement, Eq. 19): RMS {r.rms_px:.6f} px after {r.nfev} "
                 f"evaluations ({r.message})")
@@ -248,7 +260,20 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
         warnings.append(w)
         say(f"    warning: {w}")
     from .uncertainty import parameter_uncertainty
-    unc = parameter_uncertainty(obs, model, v, poses, tmax, bool(centroid_correction))
+    prior = getattr(result, "prior", None)
+    priors = [] if prior is None else [prior.to_json()]
+    unc = parameter_uncertainty(obs, model, v, poses, tmax, bool(centroid_correction), prior=prior)
+    found = undetermined(spec, v, unc["param_std"], unc["param_correlation"],
+                         stage_vectors[-2] if len(stage_vectors) >= 2 else None)
+    backward_error = None
+    if model == "p23":
+        backward_error = backward_errors(P.Params(v), theta_result, obs)
+        say(f"    Eq. (16) backward-model error: max {backward_error['hull']['max_px']:.2e} px inside the control "
+            f"points' hull, {backward_error['field']['max_px']:.2e} px over the field (every "
+            f"{backward_error['step_px']}th pixel)")
+    for w in undetermined_warning(model, found):
+        warnings.append(w)
+        say(f"    warning: {w}")
     return Calibration(model, spec.to_dict(v), theta_result, result.rms_px,
                        len(obs.views), obs.n_points, pose_list([vw.id for vw in obs.views], poses),
                        bool(centroid_correction), total_nfev,
@@ -256,10 +281,65 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
                        result.success, time.perf_counter() - t0, stages, warnings, step4=step4,
                        theta_data_max=theta_range(obs.views, poses), noise_sigma_px=unc["noise_sigma_px"],
                        param_std=unc["param_std"], param_correlation=unc["param_correlation"],
-                       nominal_estimated=estimated)
+                       nominal_estimated=estimated, undetermined=found, backward_error_px=backward_error,
+                       priors=priors,
+                       previous_stage=None if len(stage_vectors) < 2 else
+                       {"model": spec.stages[-2], "params": models.get(spec.stages[-2]).to_dict(stage_vectors[-2])})
 
 
-def _p23_stage(v, poses, prob: Problem, tmax: float, starts, max_nfev, say, record) -> list:
+#: ``backward_errors`` tests every BACKWARD_STEP-th pixel in u and v (a 1280 × 800 image: 64,000 pixels).
+BACKWARD_STEP = 4
+
+
+def backward_errors(p: P.Params, theta_max: float, obs: Observations) -> dict:
+    """Eq. (16)'s backward-model error of a p23 camera (``backward.backward_model_error``): its max
+    and RMS inside the convex hull of the control points' pixels and over the whole field up to
+    θmax, on every ``BACKWARD_STEP``-th pixel. NOT IN PAPER (the paper reports one maximum over
+    every pixel; the hull separates where the data constrain the asymmetric terms)."""
+    from . import backward
+    e = backward.backward_model_error(p, theta_max, obs.image_size, step=BACKWARD_STEP,
+                                      hull_points=np.concatenate([vw.image_points for vw in obs.views]))
+    keep = ("max_px", "rms_px", "n_pixels", "argmax")
+    return {"field": {k: e[k] for k in keep}, "hull": {k: e["hull"][k] for k in keep}, "step_px": BACKWARD_STEP}
+
+
+def noise_sigma(rms_px: float, n_points: int, n_unknown: int) -> float:
+    """σ̂ per image coordinate from a fit's RMS over n_points points: √(2N·RMS² / (2N − n)). NOT IN PAPER."""
+    dof = 2 * n_points - n_unknown
+    return float(rms_px * np.sqrt(2 * n_points / dof)) if dof > 0 else float(rms_px)
+
+
+def objective(r: StageResult, prob: Problem) -> float:
+    """What Step 4 minimised: Σ r² (Eq. 18) plus the prior's row squared, if any. NOT IN PAPER."""
+    return 2 * prob.n_points * r.rms_px ** 2 + (0.0 if r.prior is None else r.prior.residual(r.v) ** 2)
+
+
+#: ``reweight_prior``: at most this many refits, until the prior's weight moves by under PRIOR_REWEIGHT_TOL.
+PRIOR_PASSES, PRIOR_REWEIGHT_TOL = 6, 0.1
+
+
+def reweight_prior(result: StageResult, prob: Problem, tmax: float, sigma: float, say, record):
+    """The aspect prior's weight is σ̂/σ_ε with σ̂ the noise of the p23 fit itself (a MAP estimate
+    against the data's noise, not against p9's model error): refit from the result with the weight
+    from its own σ̂ until that moves by less than PRIOR_REWEIGHT_TOL. Returns (result, refitted?).
+    NOT IN PAPER."""
+    p23 = models.get("p23")
+    n_unknown = int(p23.free(p23.gauge(result.v, tmax)[1]).sum()) + 6 * len(result.poses)
+    refitted = False
+    for _ in range(PRIOR_PASSES):
+        new = noise_sigma(result.rms_px, prob.n_points, n_unknown)
+        if abs(new - sigma) <= PRIOR_REWEIGHT_TOL * sigma:
+            break
+        sigma = new
+        r = optimise_regauged(result.v, result.poses, prob, tmax, None, prior=models.aspect_prior(tmax, sigma))
+        record("p23 (prior reweighted)", r)
+        say(f"    stage p23 (prior reweighted, σ̂ = {sigma:.3g} px): RMS {r.rms_px:.6f} px after {r.nfev} evaluations "
+            f"({r.message})")
+        result, refitted = r, True
+    return result, refitted
+
+
+def _p23_stage(v, poses, prob: Problem, tmax: float, starts, max_nfev, say, record, prior=None) -> list:
     """The p23 stage from the p9 result: each start in turn (the relaxed start first: it usually
     converges in tens of evaluations), within the budgets of ``Budgets``. NOT IN PAPER (the
     paper has one start, i = j = 0). Returns the runs that did not meet non-finite residuals."""
@@ -275,7 +355,7 @@ def _p23_stage(v, poses, prob: Problem, tmax: float, starts, max_nfev, say, reco
             later = max(BUDGETS.later_start_min, BUDGETS.later_start_factor * tried[0].nfev)
             budget = min(max_nfev, later) if max_nfev else later
         try:
-            r = optimise_regauged(make(), poses, prob, tmax, budget)
+            r = optimise_regauged(make(), poses, prob, tmax, budget, prior=prior)
         except DegenerateError:
             continue
         tried.append(r)
@@ -287,18 +367,20 @@ def _p23_stage(v, poses, prob: Problem, tmax: float, starts, max_nfev, say, reco
 
 
 def optimise_regauged(v0, poses, prob: Problem, theta_max: float, budget: int | None,
-                      block: int = BUDGETS.gauge_block) -> StageResult:
+                      block: int = BUDGETS.gauge_block, prior=None) -> StageResult:
     """The p23 stage: LM in blocks of ``block`` evaluations, the gauge re-chosen
     (``models.gauge_kb``) between blocks, until converged with an unchanged gauge or out of
     ``budget`` evaluations. NOT IN PAPER: a fixed gauge whose term stops being the dominant one
-    makes LM crawl (Heikkilä's Cosmicar: 1200 evaluations instead of 143)."""
+    makes LM crawl (Heikkilä's Cosmicar: 1200 evaluations instead of 143). ``prior``
+    (``models.aspect_prior``; the staged Step 4, not ``--step4 paper``) adds the aspect prior's row
+    to every block (the gauges leave it unchanged)."""
     p23 = models.get("p23")
     v, gauge = p23.gauge(v0, theta_max)
     n_state = int(p23.free(gauge).sum()) + 6 * len(poses)
     budget = budget or EVALUATIONS_PER_UNKNOWN * (n_state + 1)
     used = 0
     while True:
-        r = optimise(fit_spec(p23, gauge), v, poses, prob, max_nfev=min(block, budget - used))
+        r = optimise(fit_spec(p23, gauge, prior), v, poses, prob, max_nfev=min(block, budget - used))
         used += r.nfev
         v, poses = r.v, r.poses
         v2, g2 = p23.gauge(v, theta_max)

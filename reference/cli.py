@@ -123,7 +123,7 @@ def cmd_calibrate(a) -> int:
     import json
     from . import calibration, observations
     from .io import check_output, write_output
-    from .evaluation import evaluate
+    from .evaluation import evaluate, heldout_against_previous
     from .io import quote
     check_output(a.out)                         # before minutes of work, not after
     everything = observations.load(a.observations)
@@ -158,6 +158,10 @@ def cmd_calibrate(a) -> int:
     except KbrefError as e:
         raise type(e)(f"{a.observations}: held-out views: {e}") from None
     cal.held_out_views, cal.heldout_rms_px, cal.per_view = list(everything.held_out), ev["heldout_rms_px"], ev["per_view"]
+    try:
+        cal.warnings += heldout_against_previous(cal, everything)
+    except KbrefError as e:
+        raise type(e)(f"{a.observations}: held-out views under the previous stage: {e}") from None
     out = cal.to_json()
     out["observations"] = str(a.observations)
     for w in cal.warnings:
@@ -168,6 +172,11 @@ def cmd_calibrate(a) -> int:
             if cal.heldout_rms_px is not None else "")
     print(f"kbref calibrate: {a.model} on {a.observations}: RMS {cal.rms_px:.6f} px over {cal.n_points} points "
           f"in {cal.n_views} view(s){held}, {status} ({cal.termination}), {cal.wall_s:.2f} s", file=sys.stderr)
+    if cal.backward_error_px:
+        b = cal.backward_error_px
+        print(f"kbref calibrate: Eq. (16) backward-model error: max {b['hull']['max_px']:.2e} px inside the control "
+              f"points' hull, {b['field']['max_px']:.2e} px over the field (every {b['step_px']}th pixel and the "
+              "border; --exact on backproject has none)", file=sys.stderr)
     return EXIT_OK if cal.converged else EXIT_NOT_CONVERGED
 
 

@@ -93,6 +93,32 @@ def evaluate(cal: Calibration, obs: Observations) -> dict:
                          for v in obs.views]}
 
 
+#: ``heldout_against_previous``: p23 may be this much worse held out than its own p9 stage before
+#: kbref warns (issue #26's criterion: the noise of a held-out RMS over a few views is of this order).
+HELDOUT_MARGIN_PX = 0.005
+
+
+def heldout_against_previous(cal: Calibration, obs: Observations) -> list[str]:
+    """A warning when the calibration predicts its held-out views (those of ``obs`` it was not
+    fitted to) worse, by more than ``HELDOUT_MARGIN_PX``, than the previous stage of its staged
+    Step 4 (p9 for p23) does on the same views; records that stage's held-out RMS. NOT IN PAPER."""
+    prev = cal.previous_stage
+    fitted_ids = {d["id"] for d in cal.poses}
+    other = obs.subset([v.id for v in obs.views if v.id not in fitted_ids])
+    if not prev or not other.views or cal.heldout_rms_px is None:
+        return []
+    spec = models.get(prev["model"])
+    held, _, _ = heldout_fit_camera(prev["model"], spec.vector(prev["params"]), other, cal.centroid_correction,
+                                    cal.theta_max)
+    prev["heldout_rms_px"] = held
+    if cal.heldout_rms_px <= held + HELDOUT_MARGIN_PX:
+        return []
+    return [f"model {cal.model} predicts the {len(other.views)} held-out view(s) worse than its own {prev['model']} "
+            f"stage: held-out RMS {cal.heldout_rms_px:.4f} px against {held:.4f} px (+{cal.heldout_rms_px - held:.4f} "
+            f"px, more than {HELDOUT_MARGIN_PX} px): on these views its extra parameters fit noise, not the lens; "
+            f"prefer {prev['model']}, or add views"]
+
+
 def fitted_views(cal, obs: Observations, where: str | None = None) -> Observations:
     """The observations of the views a calibration result was fitted to (matched by id), in the
     order of its poses. Raises InputError naming ``where`` (default: the observations' name) and

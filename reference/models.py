@@ -26,6 +26,17 @@ The gauges (NOT IN PAPER: the paper does not say how they are fixed; docs/errata
 - δ8: none (its eight parameters are determined by generic data).
 
 ``tests/test_models.py`` proves the gauges by the rank of ∂m/∂p over generic data.
+
+A near-gauge of p23, fixed by construction in kbref's staged Step 4 (NOT IN PAPER; errata E7):
+an aspect change mu → mu(1 + ε), mv → mv(1 − ε) moves x_d by ε(x_d, −y_d), radially ε r(θ) cos 2φ
+and tangentially −ε r(θ) sin 2φ; the terms i3 (Δr ∝ l(θ) cos 2φ) and j4 (Δt ∝ m(θ) sin 2φ) make the
+same pattern to first order in θ (δi3 = −ε k1/l1, δj4 = +ε k1/m1), and exactly when l(θ) ∝ m(θ) ∝
+r(θ) (JY right's p23 fit: within 1.1 %, i3 = −j4 = 0.41 and mu/mv = 0.42 at the same RMS as mu/mv =
+1). kbref's staged Step 4 adds a prior (``aspect_prior``): the aspect component ε of the (i3, j4)
+pattern (``AspectComponent``) is a Gaussian N(0, 0.3 %²) against data of the measured noise, so the
+fit cannot slide far along the valley, while a small aspect-like asymmetric distortion the data
+do support stays (a hard constraint ε = 0 was tried and cost held-out accuracy: JY right 0.2976 px
+against 0.2941 untied). ``tests/test_determinedness.py`` derives and checks both statements.
 """
 from __future__ import annotations
 
@@ -77,6 +88,95 @@ def _project_kb(Xc, v, jacobians: bool = False):
 
 def _project_delta8(Xc, v, jacobians: bool = False):
     return delta8.project(Xc, v, jacobians=jacobians)
+
+
+#: The prior on the aspect component of the asymmetric terms (``aspect_prior``): its standard
+#: deviation, as a relative aspect change. NOT IN PAPER; chosen by held-out error on the shipped
+#: fisheyes with held-out views (the comparison's split, p23 held-out RMS in px):
+#:   σ_ε      JY right (mu/mv; p9 0.9980)   JY left    BabelCalib OV
+#:   0.01     0.293947 (0.9872)             0.281243   0.457437
+#:   0.003    0.294043 (0.9939)             0.281249   0.457437
+#:   0.001    0.296102 (0.9973)             0.281235   0.457437
+#:   none     0.295082 (0.47, the valley)   0.281243   0.457437
+#: 0.3 % keeps JY right within 0.0001 px of the best held-out value while its aspect stays within
+#: 1 % of p9's (and Eq. 16 within 7.1e-4 px of exact inside the control points' hull); the shipped
+#: cameras' p9 pixel aspects are all within 0.5 % of 1.
+ASPECT_SIGMA = 0.003
+
+
+@dataclass(frozen=True)
+class AspectComponent:
+    """The aspect component ε of p23's (i3, j4) terms (module docstring): their pattern i3 l cos 2φ u_r
+    + j4 m sin 2φ u_φ projected onto the aspect pattern r (cos 2φ u_r − sin 2φ u_φ), θ weighted
+    uniformly on [0, θmax] and φ averaged:
+
+      ε = (kᵀ G l · i3 − kᵀ G m · j4) / (kᵀ Gr k),   G = ½ ∫ b₅ b₃ᵀ dθ,  Gr = ∫ b₅ b₅ᵀ dθ,
+
+    b₅ = (θ, θ³, …, θ⁹) (r's basis), b₃ = (θ, θ³, θ⁵) (l's and m's); ∫ θ^n dθ = θmax^(n+1)/(n+1).
+    ε is the relative aspect change the terms make (at l = m = r and j4 = −i3, ε = i3 exactly);
+    invariant under the gauges (s·l, i/s), (s·m, j/s) and (s·k, s·i, s·j, mu/s, mv/s). NOT IN PAPER."""
+    G: np.ndarray
+    Gr: np.ndarray
+
+    def amplitude(self, v) -> float:
+        v = np.asarray(v, float)
+        k = v[P.K]
+        num = (k @ self.G @ v[P.L]) * v[P.INDEX["i3"]] - (k @ self.G @ v[P.M]) * v[P.INDEX["j4"]]
+        return float(num / (k @ self.Gr @ k))
+
+    def gradient(self, v) -> np.ndarray:
+        """∂ε/∂v (23,), analytic (quotient rule)."""
+        v = np.asarray(v, float)
+        k, i3, j4 = v[P.K], v[P.INDEX["i3"]], v[P.INDEX["j4"]]
+        ci, cj, den = k @ self.G @ v[P.L], k @ self.G @ v[P.M], k @ self.Gr @ k
+        num = ci * i3 - cj * j4
+        g = np.zeros(P.N_PARAMS)
+        dnum_dk = (self.G @ v[P.L]) * i3 - (self.G @ v[P.M]) * j4
+        g[P.K] = dnum_dk / den - num * (2 * self.Gr @ k) / den ** 2
+        g[P.L] = (self.G.T @ k) * i3 / den
+        g[P.M] = -(self.G.T @ k) * j4 / den
+        g[P.INDEX["i3"]] = ci / den
+        g[P.INDEX["j4"]] = -cj / den
+        return g
+
+
+def aspect_component(theta_max: float) -> AspectComponent:
+    """``AspectComponent`` up to θmax (closed-form integrals). NOT IN PAPER."""
+    e5, e3 = np.array([1, 3, 5, 7, 9]), np.array([1, 3, 5])
+    n, nr = e5[:, None] + e3[None, :], e5[:, None] + e5[None, :]
+    return AspectComponent(0.5 * theta_max ** (n + 1) / (n + 1), theta_max ** (nr + 1) / (nr + 1))
+
+
+@dataclass(frozen=True)
+class Prior:
+    """One prior residual row of Step 4's cost, weight·ε(v) (``solver``; NOT IN PAPER): the aspect
+    component of p23's asymmetric terms with standard deviation ``ASPECT_SIGMA`` (a MAP estimate;
+    ``weight`` = σ̂/σ_ε, σ̂ the data's noise per coordinate, so the row is (ε/σ_ε) in units of σ̂)."""
+    component: AspectComponent
+    weight: float
+    theta_max: float
+
+    def residual(self, v) -> float:
+        return self.weight * self.component.amplitude(v)
+
+    def gradient(self, v) -> np.ndarray:
+        return self.weight * self.component.gradient(v)
+
+    def to_json(self) -> dict:
+        return {"name": "aspect", "parameters": ["i3", "j4"], "sigma": ASPECT_SIGMA, "weight": self.weight,
+                "theta_max": self.theta_max,
+                "why": f"a Gaussian prior (σ = {ASPECT_SIGMA:g}) on the aspect change the asymmetric terms make "
+                       "(models.AspectComponent; NOT IN PAPER)"}
+
+    @classmethod
+    def from_json(cls, d: dict) -> "Prior":
+        return cls(aspect_component(float(d["theta_max"])), float(d["weight"]), float(d["theta_max"]))
+
+
+def aspect_prior(theta_max: float, noise_sigma_px: float) -> Prior:
+    """The aspect prior of the staged p23 stage: ε ~ N(0, ASPECT_SIGMA²) against data of noise σ̂ per
+    coordinate. NOT IN PAPER."""
+    return Prior(aspect_component(theta_max), float(noise_sigma_px) / ASPECT_SIGMA, float(theta_max))
 
 
 def _start_kb(focal_length_px: float, p6: P.Params) -> np.ndarray:

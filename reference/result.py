@@ -69,6 +69,10 @@ class Calibration:
     param_std: dict = field(default_factory=dict)    # paper names → standard deviation (0: held fixed)
     param_correlation: dict = field(default_factory=dict)   # {"names", "matrix"} of the free intrinsics
     nominal_estimated: dict | None = None            # calibration.ensure_nominal's note when no nominal was given
+    undetermined: list = field(default_factory=list)   # [{"parameters", "why"}] the data do not determine (undetermined())
+    backward_error_px: dict | None = None            # p23: Eq. (16)'s error inside the control points' hull and over the field
+    priors: list = field(default_factory=list)       # [models.Prior.to_json()]: the priors Step 4 added to Eq. (18)
+    previous_stage: dict | None = None               # staged Step 4: {"model", "params"[, "heldout_rms_px"]} of the stage before the last
 
     @classmethod
     def from_json(cls, d: dict) -> "Calibration":
@@ -84,7 +88,9 @@ class Calibration:
                    heldout_rms_px=d.get("heldout_rms_px"), per_view=list(d.get("per_view", [])),
                    noise_sigma_px=d.get("noise_sigma_px"), param_std=dict(d.get("param_std", {}) or {}),
                    param_correlation=dict(d.get("param_correlation", {}) or {}),
-                   nominal_estimated=d.get("nominal_estimated"))
+                   nominal_estimated=d.get("nominal_estimated"), undetermined=list(d.get("undetermined", []) or []),
+                   backward_error_px=d.get("backward_error_px"), priors=list(d.get("priors", []) or []),
+                   previous_stage=d.get("previous_stage"))
 
     def to_json(self) -> dict:
         return {"model": self.model, "params": self.params, "theta_max": self.theta_max,
@@ -96,7 +102,9 @@ class Calibration:
                 "theta_data_max": self.theta_data_max, "held_out_views": self.held_out_views,
                 "heldout_rms_px": self.heldout_rms_px, "per_view": self.per_view,
                 "noise_sigma_px": self.noise_sigma_px, "param_std": self.param_std,
-                "param_correlation": self.param_correlation, "nominal_estimated": self.nominal_estimated}
+                "param_correlation": self.param_correlation, "nominal_estimated": self.nominal_estimated,
+                "undetermined": self.undetermined, "backward_error_px": self.backward_error_px,
+                "priors": self.priors, "previous_stage": self.previous_stage}
 
     # -- the camera and poses, read back once here ------------------------------------------
     @property
@@ -205,6 +213,63 @@ def determined(obs: Observations, model: str, v, poses, theta_max: float, when: 
                 f"column-scaled Jacobian {place}, against 26–3,350 on the real fixtures); the weakest direction "
                 f"is mostly {what}"]
     return []
+
+
+#: ``undetermined``: two free intrinsics whose correlation reaches this size trade against each other
+#: at almost no cost (JY right's p23 near-gauge: corr(i3, j4) = −1.0 to six digits, corr(mu, mv) =
+#: −0.9998; no p9 fit of the shipped cameras exceeds 0.9931 (Pulnix's k4, k5)).
+CORR_LIMIT = 0.9995
+#: ... an affine parameter whose σ exceeds this fraction of the focal length in pixels (mu, mv: of
+#: itself; u0, v0: of (mu + mv)/2). The p9 fits of the shipped cameras have σ(mu)/mu ≤ 0.2 % and
+#: σ(u0)/f ≤ 0.4 %; JY right's p23: σ(mv)/mv = 19 %.
+AFFINE_SIGMA_REL = 0.01
+#: ... a principal point that moved by more than this many of its σ from the previous stage's (Pulnix
+#: p23 against p9: 101 px = 7.7 σ).
+STAGE_MOVE_SIGMA = 3.0
+
+
+def undetermined(spec, v, param_std: dict, param_correlation: dict, previous=None) -> list[dict]:
+    """What the data leave undetermined, from the covariance at the optimum: [{"parameters": [names],
+    "why": text}] for (a) pairs of free intrinsics with |correlation| ≥ ``CORR_LIMIT``, (b) an affine
+    parameter (mu, mv, u0, v0) with σ above ``AFFINE_SIGMA_REL`` of the focal length, (c) for p23, a
+    principal point that moved more than ``STAGE_MOVE_SIGMA`` σ from ``previous`` (its p9 stage's: the
+    decentring terms trade against it; p9 against p6 moves it legitimately, the radial model changing). NOT IN PAPER: the paper reports no uncertainty; the thresholds are kbref's, stated
+    with their measurements above."""
+    out = []
+    names = list(param_correlation.get("names", []))
+    M = np.array(param_correlation.get("matrix", []) or np.zeros((0, 0)), dtype=float)
+    pairs = []
+    for a in range(len(names)):
+        for b in range(a + 1, len(names)):
+            if np.isfinite(M[a, b]) and abs(M[a, b]) >= CORR_LIMIT:
+                pairs.append((abs(M[a, b]), names[a], names[b], M[a, b]))
+    for _, na, nb, c in sorted(pairs, reverse=True)[:6]:
+        out.append({"parameters": [na, nb], "why": f"correlation {c:+.6f}: the data trade {na} against {nb}"})
+    if spec.generic:
+        p = dict(zip(spec.names, v))
+        f = 0.5 * (abs(p["mu"]) + abs(p["mv"]))
+        for n, scale in (("mu", abs(p["mu"])), ("mv", abs(p["mv"])), ("u0", f), ("v0", f)):
+            s = param_std.get(n)
+            if s is not None and np.isfinite(s) and s > AFFINE_SIGMA_REL * scale:
+                out.append({"parameters": [n], "why": f"σ({n}) = {s:.3g} px, {100 * s / scale:.1f} % of "
+                                                      f"{'itself' if n in ('mu', 'mv') else 'the focal length'}"})
+        if previous is not None and spec.name == "p23":      # the asymmetric terms absorbing the principal point
+            q = dict(zip(spec.names, previous))
+            for n in ("u0", "v0"):
+                s, d = param_std.get(n), p[n] - q[n]
+                if s and np.isfinite(s) and abs(d) > STAGE_MOVE_SIGMA * s:
+                    out.append({"parameters": [n], "why": f"{n} moved {d:+.3g} px ({abs(d) / s:.1f} σ) from the "
+                                                          "previous stage's"})
+    return out
+
+
+def undetermined_warning(model: str, found: list[dict]) -> list[str]:
+    """The one warning line ``kbref calibrate`` prints for ``undetermined``'s findings. NOT IN PAPER."""
+    if not found:
+        return []
+    names = sorted({n for f in found for n in f["parameters"]}, key=lambda n: P.NAMES.index(n) if n in P.NAMES else 99)
+    return [f"model {model}: the data do not determine {', '.join(names)} (result field undetermined: "
+            + "; ".join(f["why"] for f in found[:4]) + (" …" if len(found) > 4 else "") + ")"]
 
 
 def check_in_front(obs: Observations, model: str, poses, stage: str) -> None:

@@ -40,18 +40,21 @@ LAMBDA_START, LAMBDA_MAX = 1e-3, 1e30
 
 @dataclass(frozen=True)
 class FitSpec:
-    """What one LM run estimates: a registered model and the mask of its free parameters."""
+    """What one LM run estimates: a registered model, the mask of its free parameters, and an
+    optional prior row added to Eq. (18)'s residuals (``models.Prior``; NOT IN PAPER)."""
     model: Model
     free: np.ndarray
+    prior: object = None
 
     @property
     def name(self) -> str:
         return self.model.name
 
 
-def fit_spec(model: Model, fixed=()) -> FitSpec:
-    """The model's own parameters less ``fixed`` (its gauges, usually) are free. NOT IN PAPER."""
-    return FitSpec(model, model.free(fixed))
+def fit_spec(model: Model, fixed=(), prior=None) -> FitSpec:
+    """The model's own parameters less ``fixed`` (its gauges, usually) are free; ``prior`` as in
+    ``FitSpec``. NOT IN PAPER."""
+    return FitSpec(model, model.free(fixed), prior)
 
 
 @dataclass(frozen=True)
@@ -102,6 +105,7 @@ class StageResult:
     status: int
     message: str
     success: bool
+    prior: object = None            # the FitSpec's prior (models.Prior), if any
 
 
 def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = None,
@@ -114,6 +118,7 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
     Raises DegenerateError when there are fewer equations than unknowns.
     """
     layout = StateLayout(np.flatnonzero(spec.free), len(poses0))
+    prior = spec.prior
     nv, nviews = layout.n_intrinsics, layout.n_views
     n_res = 2 * prob.n_points
     if n_res < layout.size:
@@ -135,12 +140,18 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
                                   "(a ray left the model's domain)")
         return r
 
-    def resid(x):
+    def data_resid(x):
         if compiled:                      # the poses straight from the state vector: (w, t) per view
             return finite((E.predict(layout.intrinsics(x, v_base), x[nv:], *inputs) - m_all).ravel())
         v, poses = layout.unpack(x, v_base)
         pred = predict(spec.model, v, poses, prob)
         return finite(np.concatenate([(p - m).ravel() for p, m in zip(pred, prob.m)]))
+
+    def resid(x):
+        r = data_resid(x)
+        if prior is None:
+            return r
+        return np.append(r, prior.residual(layout.intrinsics(x, v_base)))
 
     def blocks(x):
         """Every view's rows stacked: A (2N, nv) intrinsic columns, B (2N, 6) its own pose's columns."""
@@ -148,18 +159,25 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
         return stacked_blocks(spec.model, v, poses, prob, layout.free, compute.predict)[1:]
 
     def normal(x, r):
-        """The blocks of the normal equations at x (r: the residuals there)."""
+        """The blocks of the normal equations at x (r: the residuals there, the prior's row last)."""
         if compiled:
             Xt, first, K, D = inputs
-            return E.normal(layout.intrinsics(x, v_base), x[nv:], Xt, first, m_all, layout.free, K, D)[1:]
-        return normal_equations(*blocks(x), r, offsets)
+            U, ga, V, W, gb = E.normal(layout.intrinsics(x, v_base), x[nv:], Xt, first, m_all, layout.free, K, D)[1:]
+        else:
+            U, ga, V, W, gb = normal_equations(*blocks(x), r[:n_res], offsets)
+        if prior is None:
+            return U, ga, V, W, gb
+        g = prior.gradient(layout.intrinsics(x, v_base))[layout.free]     # the prior row's intrinsic columns
+        return U + np.outer(g, g), ga + g * r[n_res], V, W, gb
 
     x0 = layout.pack(v_base, poses0)
     if solver == "minpack":
         def jac(x):
-            Jm = np.zeros((n_res, layout.size))
+            Jm = np.zeros((n_res + (prior is not None), layout.size))
             A, B = blocks(x)
-            Jm[:, :nv] = A
+            Jm[:n_res, :nv] = A
+            if prior is not None:
+                Jm[n_res, :nv] = prior.gradient(layout.intrinsics(x, v_base))[layout.free]
             for j in range(nviews):
                 rows = slice(offsets[j], offsets[j + 1])
                 Jm[rows, layout.pose(j)] = B[rows]
@@ -174,7 +192,7 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
         raise ValueError(f"unknown solver {solver!r}")
     v, poses = layout.unpack(x, v_base)
     return StageResult(spec.name, v, poses, rms(predict(spec.model, v, poses, prob), prob), nfev, status,
-                       msg, success)
+                       msg, success, spec.prior)
 
 
 def normal_equations(A, B, r, offsets):

@@ -22,13 +22,15 @@ from .prediction import problem_from, stacked_blocks
 from .solver import normal_equations
 
 
-def covariance(spec, v, poses, prob, theta_max: float, fixed=None) -> dict:
+def covariance(spec, v, poses, prob, theta_max: float, fixed=None, prior=None) -> dict:
     """The covariance of every estimated quantity at the optimum (v, poses): the free intrinsics
     (gauges fixed as ``models`` says) and the six pose parameters (w, t) of every view.
 
     Returns {"cov" (n, n) with n = n_free + 6·views, intrinsics first then view by view,
     "free" (indices into v), "sigma" σ̂ (px per image coordinate), "dof"}. ``fixed``: the gauge (the
-    names held fixed), by default the one ``models`` chooses at v. NOT IN PAPER (module docstring).
+    names held fixed), by default the one ``models`` chooses at v. ``prior``: the fit's prior row
+    (``models.Prior``), part of JᵀJ as in Step 4 (the covariance of the MAP estimate). NOT IN PAPER
+    (module docstring).
     """
     if fixed is None:
         _, fixed = spec.gauge(v, theta_max)
@@ -37,6 +39,9 @@ def covariance(spec, v, poses, prob, theta_max: float, fixed=None) -> dict:
     n = nv + 6 * nviews
     r, A, B = stacked_blocks(spec, v, poses, prob, free, compute.predict)
     U, _, V, W, _ = normal_equations(A, B, r, prob.row_offsets)
+    if prior is not None:
+        g = prior.gradient(v)[free]
+        U = U + np.outer(g, g)
     N = np.zeros((n, n))                                      # JᵀJ, block-sparse (Eq. 18's structure)
     N[:nv, :nv] = U
     for j in range(nviews):
@@ -46,13 +51,43 @@ def covariance(spec, v, poses, prob, theta_max: float, fixed=None) -> dict:
     dof = m - n
     sigma = float(np.sqrt(ssr / dof)) if dof > 0 else float("nan")
     try:
-        cov = sigma ** 2 * np.linalg.pinv(N)
-    except np.linalg.LinAlgError:                              # SVD did not converge: no uncertainty to report
+        cov = sigma ** 2 * psd_pinv(N)
+    except np.linalg.LinAlgError:                              # the eigensolver did not converge: no uncertainty
         cov = np.full((n, n), np.nan)
     return {"cov": cov, "free": free, "sigma": sigma, "dof": int(dof)}
 
 
-def parameter_uncertainty(obs, model: str, v, poses, theta_max: float, centroid: bool) -> dict:
+def result_prior(cal):
+    """The prior a calibration result was fitted with (its ``priors``), as ``solver.FitSpec`` takes it.
+    NOT IN PAPER."""
+    for c in getattr(cal, "priors", None) or []:
+        if c.get("name") == "aspect":
+            return models.Prior.from_json(c)
+    return None
+
+
+#: Eigenvalues of the column-scaled normal matrix below this fraction of the largest are a gauge
+#: or a numerical null direction: left out of the inverse (as numpy's pinv cuts singular values).
+PINV_RCOND = 1e-15
+
+
+def psd_pinv(N) -> np.ndarray:
+    """The pseudo-inverse of a symmetric positive semi-definite matrix (JᵀJ), positive
+    semi-definite itself: N is scaled to unit diagonal (its columns span sizes from 1e-3 to 1e3:
+    mu against k5), inverted through its symmetric eigen-decomposition with eigenvalues below
+    ``PINV_RCOND`` of the largest dropped, and scaled back. Correlations from it lie in [−1, 1] up
+    to rounding (Cauchy–Schwarz); numpy's pinv of the unscaled matrix gave corr(k4, k5) = 1.003 on
+    Pulnix's p9. NOT IN PAPER."""
+    N = 0.5 * (N + N.T)
+    d = np.sqrt(np.maximum(np.diag(N), 0.0))
+    s = np.where(d > 0, 1.0 / np.where(d > 0, d, 1.0), 0.0)
+    lam, Q = np.linalg.eigh(N * np.outer(s, s))
+    keep = lam > PINV_RCOND * max(float(lam.max()), 1e-300)
+    inv = (Q[:, keep] / lam[keep]) @ Q[:, keep].T
+    return inv * np.outer(s, s)
+
+
+def parameter_uncertainty(obs, model: str, v, poses, theta_max: float, centroid: bool, prior=None) -> dict:
     """σ̂ (px per image coordinate), the standard deviation of every parameter (by name; 0 for
     fixed ones) and the correlation matrix of the free intrinsics, at the optimum (v, poses).
 
@@ -60,13 +95,13 @@ def parameter_uncertainty(obs, model: str, v, poses, theta_max: float, centroid:
     "dof"}. NOT IN PAPER (module docstring).
     """
     spec = models.get(model)
-    c = covariance(spec, v, poses, problem_from(obs, centroid), theta_max)
+    c = covariance(spec, v, poses, problem_from(obs, centroid), theta_max, prior=prior)
     free = c["free"]
     nv = len(free)
     cov = c["cov"][:nv, :nv]                                  # = σ̂² (Schur complement)⁻¹
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))                 # NaN stays NaN: reported as null
     d = np.where(std > 0, std, 1.0)
-    corr = cov / np.outer(d, d)
+    corr = np.clip(cov / np.outer(d, d), -1.0, 1.0)           # in [−1, 1] up to rounding (psd_pinv): clipped
     names = [spec.names[i] for i in free]
     full = {name: 0.0 for name in spec.names}
     full.update({name: _finite(s) for name, s in zip(names, std)})
@@ -146,7 +181,8 @@ def projection_uncertainty(cal, obs, X, frame: str = "boards", at_infinity: bool
     The Monte Carlo of ``make tables`` (results/uncertainty_montecarlo.csv) measures both.
     """
     spec = cal.spec
-    c = covariance(spec, cal.vector, cal.pose_pairs, problem_from(obs, cal.centroid_correction), cal.theta_max or np.pi)
+    c = covariance(spec, cal.vector, cal.pose_pairs, problem_from(obs, cal.centroid_correction), cal.theta_max or np.pi,
+                   prior=result_prior(cal))
     return projection_std(spec, cal.vector, cal.pose_pairs, c, X, frame, at_infinity)
 
 

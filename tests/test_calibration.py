@@ -62,6 +62,17 @@ def test_conventional_lens_recovers_truth(model):
     assert err < 1e-7
 
 
+def test_the_aspect_prior_vanishes_on_noise_free_data():
+    # the prior's weight is σ̂/σ_ε with σ̂ the p9 stage's noise: on exact data it is negligible, and the
+    # conformance lens (whose random i3, j4 carry an aspect component) is recovered by the staged p23
+    p, tm = vectors.lens_params("conventional", "p23")
+    nom = Nominal("perspective", float(p.mu * p.k[0]), 40.0)
+    obs = synthetic_observations(lambda X: compute.project(X, p), tm, (1280, 1024), nom, n_views=6,
+                                 distance=0.6, seed=5)
+    c = cal.calibrate(obs, "p23")
+    assert c.rms_px < 1e-8 and c.priors and c.priors[0]["weight"] < 1e-5, (c.rms_px, c.priors)
+
+
 def test_delta8_recovers_truth():
     v = np.array([1250.0, 1248.0, 641.3, 509.8, -0.21, 0.08, 1e-3, -5e-4])
     tm = np.radians(35)

@@ -113,6 +113,12 @@ def projection_difference(p23: P.Params, theta_max, project_peer, image_size, fr
     return float(np.nanmax(e)), float(np.sqrt(np.nanmean(e ** 2)))
 
 
+def all_image_points(obs) -> np.ndarray:
+    """Every control point's pixel (N, 2), all views: the points whose convex hull bounds where the
+    data constrain the model (``backward.backward_model_error``'s ``hull_points``)."""
+    return np.concatenate([vw.image_points for vw in obs.views])
+
+
 def _one_engine_thread():
     from kbref import engine
     engine.set_threads(1)

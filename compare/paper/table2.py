@@ -17,7 +17,7 @@ from kbref import backward, calibration, models
 from kbref.io import atomic_write_json, atomic_write_text
 from kbref.result import data_theta_max
 
-from ..common.experiments import load_fixture
+from ..common.experiments import all_image_points, load_fixture
 
 MODELS = models.names()           # δ8, p6, p9, p23: Table 2's columns
 #: Table 2 of the paper (RMS residual, px). Cosmicar is Heikkilä's data3d; Sony is not available.
@@ -79,12 +79,15 @@ def write(results: Path, log=print, quick=False) -> dict:
     for label, (obs, out) in cals.items():
         cal = out.get(("p23", True, "staged")) or out[("p23", False, "staged")]
         tdata = data_theta_max(cal, obs)
-        e = backward.backward_model_error(cal.camera, tdata, obs.image_size)
+        e = backward.backward_model_error(cal.camera, tdata, obs.image_size, hull_points=all_image_points(obs))
         back.append((label.split(" ")[0], e, tdata))
     buf = io.StringIO()
-    buf.write("camera,max_displacement_px,rms_displacement_px,n_pixels,paper_max_displacement_px\n")
+    buf.write("camera,max_displacement_px,rms_displacement_px,n_pixels,hull_max_displacement_px,hull_rms_displacement_px,"
+              "hull_n_pixels,paper_max_displacement_px\n")
     for cam, e, _ in back:
-        buf.write(f"{cam},{e['max_px']:.3e},{e['rms_px']:.3e},{e['n_pixels']},{PAPER_BACKWARD.get(cam, '')}\n")
+        h = e["hull"]
+        buf.write(f"{cam},{e['max_px']:.3e},{e['rms_px']:.3e},{e['n_pixels']},{h['max_px']:.3e},{h['rms_px']:.3e},"
+                  f"{h['n_pixels']},{PAPER_BACKWARD.get(cam, '')}\n")
     atomic_write_text(results / "backward_error_table2.csv", buf.getvalue())
 
     md = ["# Table 2 — RMS residual error (px), conventional lenses", "",
@@ -133,7 +136,11 @@ def write(results: Path, log=print, quick=False) -> dict:
            "Whether the paper used all 512 or these cannot be told from its text."]
     md += ["", "p23 backward-model error (Section 5.1: back-project every pixel with Eq. (16), reproject):", ""]
     md += [f"- {cam}: max {e['max_px']:.2e} px over the {e['n_pixels']} pixels within the data's field of view "
-           f"(θ ≤ {np.degrees(tdata):.1f}°)" + (f" (paper {PAPER_BACKWARD[cam]} px)" if cam in PAPER_BACKWARD else "")
+           f"(θ ≤ {np.degrees(tdata):.1f}°); inside the control points' convex hull, where the data constrain the "
+           f"asymmetric terms (NOT IN PAPER), max {e['hull']['max_px']:.2e} px over {e['hull']['n_pixels']} pixels; "
+           f"{e['n_boundary']} pixels at the field's edge, whose distorted point lies beyond r(θmax) where Eq. (16) "
+           "is undefined, left out (NOT IN PAPER)"
+           + (f" (paper {PAPER_BACKWARD[cam]} px)" if cam in PAPER_BACKWARD else "")
            for cam, e, tdata in back]
     atomic_write_text(results / "table2.md", "\n".join(md) + "\n")
     fig3(results, *cals["Cosmicar"])

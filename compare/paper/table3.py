@@ -19,6 +19,8 @@ from kbref import backward, calibration, forward
 from kbref.io import atomic_write_json, atomic_write_text
 from kbref.result import data_theta_max
 
+from ..common.experiments import all_image_points
+
 
 #: Table 3 of the paper (RMS residual, px): cameras we do not have.
 PAPER_TABLE3 = {"Watec": {"p6": "0.146", "p9": "0.094", "p23": "0.089"},
@@ -86,8 +88,9 @@ def write(results: Path, kb: dict, log=print) -> dict:
     atomic_write_text(results / "table3.csv", buf.getvalue())
 
     # ---- backward-model error of p23, every camera ----------------------------------------
-    bk = ["camera,max_displacement_px,rms_displacement_px,n_pixels,paper_max_displacement_px"]
-    bk += [f"{cam} (paper),,,,{v}" for cam, v in PAPER_BACKWARD.items()]
+    bk = ["camera,max_displacement_px,rms_displacement_px,n_pixels,hull_max_displacement_px,hull_rms_displacement_px,"
+          "hull_n_pixels,paper_max_displacement_px"]
+    bk += [f"{cam} (paper),,,,,,,{v}" for cam, v in PAPER_BACKWARD.items()]
     md3 += ["", "p23 backward-model error (every pixel inside the field of view back-projected by Eq. (16) and "
             "reprojected; paper: Watec 9.7e-6 px, ORIFL 3.4e-3 px):", ""]
     for label in FISHEYES:             # the conventional cameras' errors are Table 2's (Section 5.1)
@@ -96,15 +99,21 @@ def write(results: Path, kb: dict, log=print) -> dict:
         obs, res, rows = kb[label]
         c = res["p23"]
         tdata = data_theta_max(c, obs)
-        e = backward.backward_model_error(c.camera, tdata, obs.image_size)
-        bk.append(f"{label},{e['max_px']:.3e},{e['rms_px']:.3e},{e['n_pixels']},")
+        e = backward.backward_model_error(c.camera, tdata, obs.image_size, hull_points=all_image_points(obs))
+        h = e["hull"]
+        bk.append(f"{label},{e['max_px']:.3e},{e['rms_px']:.3e},{e['n_pixels']},{h['max_px']:.3e},{h['rms_px']:.3e},"
+                  f"{h['n_pixels']},")
         md3.append(f"- {label}: max {e['max_px']:.2e} px over the {e['n_pixels']} pixels within the data's "
                    f"field of view (θ ≤ {np.degrees(tdata):.1f}°), largest at pixel "
-                   f"({e['argmax'][0]:.0f}, {e['argmax'][1]:.0f})")
+                   f"({e['argmax'][0]:.0f}, {e['argmax'][1]:.0f}); inside the control points' convex hull "
+                   f"(NOT IN PAPER) max {h['max_px']:.2e} px over {h['n_pixels']} pixels; {e['n_boundary']} pixels at the "
+                   "field's edge, whose distorted point lies beyond r(θmax) where Eq. (16) is undefined, left out")
         summary[f"backward_{label}"] = e["max_px"]
-    md3 += ["", "A large value means that, at some pixel inside the data's range of θ but away from the "
-            "control points (typically an image corner), the fitted asymmetric terms are large enough for the "
-            "first-order inverse of Eq. (16) to fail; kbref's exact inverse (`--exact`) has no such error."]
+    md3 += ["", "A large value over the field with a small one inside the hull means that, at pixels inside the "
+            "data's range of θ but away from the control points (typically an image corner), the fitted asymmetric "
+            "terms are large enough for the first-order inverse of Eq. (16) to fail. A large value inside the hull "
+            "too is not a limit of Eq. (16) but of the fit: asymmetric terms far larger than the lens has, as in a "
+            "near-gauge (the result's `undetermined` field names it). kbref's exact inverse (`--exact`) has neither."]
     atomic_write_text(results / "backward_error.csv", "\n".join(bk) + "\n")
     atomic_write_text(results / "table3.md", "\n".join(md3) + "\n")
 

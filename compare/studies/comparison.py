@@ -82,7 +82,8 @@ def compare_camera(obs: Observations, held_out_ids=None, wide: bool = False, log
             if kbref_results is not None:
                 kbref_results[model] = c
             return {"rms_px": c.rms_px, "heldout_rms_px": held, "calib_wall_s": c.wall_s,
-                    "status": "ok" if c.converged else f"not converged: {c.termination}"}
+                    "status": "ok" if c.converged else f"not converged: {c.termination}",
+                    "undetermined": sorted({n for f in c.undetermined for n in f["parameters"]})}
         return fn
 
     for model, spec in models.REGISTRY.items():
@@ -182,12 +183,15 @@ def camera_csv(label: str, rows) -> str:
 
 
 def camera_markdown(label: str, rows) -> list[str]:
-    md = [f"## {label}", "", "| model | params | RMS (px) | held-out RMS (px) | wall time (s) | status |",
-          "|---|---|---|---|---|---|"]
+    md = [f"## {label}", "", "| model | params | RMS (px) | held-out RMS (px) | wall time (s) | status | "
+          "undetermined (kbref's covariance) |", "|---|---|---|---|---|---|---|"]
     for r in rows:
+        und = ", ".join(r.get("undetermined") or []) or ("—" if r["model"].startswith("kbref") else "not computed")
         md.append(f"| {r['model']} | {r['n_params']} | {_fmt(r.get('rms_px'))} | {_fmt(r.get('heldout_rms_px'))} | "
-                  f"{r['wall_s']:.1f} | {r['status'][:90]} |")
-    return md + [""]
+                  f"{r['wall_s']:.1f} | {r['status'][:90]} | {und} |")
+    return md + ["", "*undetermined*: the parameters kbref's result names as not determined by these views "
+                 "(correlations of ±0.9995, an affine σ above 1 % of the focal length, a p23 principal point "
+                 "moved over 3σ from its p9 stage's; `kbref.result.undetermined`, NOT IN PAPER).", ""]
 
 
 def run_camera(obs: Observations, wide: bool, log=print, precomputed=None):
