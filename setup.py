@@ -3,6 +3,8 @@
 kb.c is plain C99 with libm, loaded by ctypes (reference/engine/__init__.py), not a Python
 extension module; setuptools builds it as one so that a wheel or an sdist install compiles it for
 the platform, with the same flags as `make setup` (which runs `setup.py build_ext --inplace`).
+Where it cannot be compiled the install goes on without it (``kbref info``: "not built") and kbref
+computes on its numpy reference (``kbref.compute``).
 """
 from setuptools import Extension, setup
 
@@ -13,6 +15,7 @@ ENGINE = Extension(
     # -std=c99 keeps GCC from contracting a*b + c into an FMA; no -ffast-math: no reassociation
     extra_compile_args=["-O3", "-fno-trapping-math", "-std=c99", "-Wall", "-Wextra"],
     libraries=["m"],
+    optional=True,      # no C compiler: kbref installs without the engine and computes on the numpy reference
 )
 
 setup(ext_modules=[ENGINE])

@@ -313,3 +313,37 @@ def test_the_pages_example_file_passes_and_its_quoted_failure_is_what_pytest_pri
     for line in quoted.splitlines():
         if line.strip() != "…":
             assert line.strip() in r.stdout, f"the page quotes {line!r}, pytest printed:\n{r.stdout[-3000:]}"
+
+
+@pytest.mark.slow
+def test_without_a_c_compiler_kbref_installs_and_computes_on_numpy(dists, wheel_env, tmp_path):
+    # setup.py's extension is optional: with a compiler that fails, the wheel has no engine, and the
+    # installed kbref says so and projects with the numpy reference, to the same pixels (1e-9 px)
+    src = dists[1].parent / "src-nocc"
+    import tarfile
+    with tarfile.open(dists[1]) as tf:
+        tf.extractall(src)
+    root, = src.iterdir()
+    fake = tmp_path / "bin"
+    fake.mkdir()
+    for name in ("gcc", "cc"):
+        (fake / name).write_text("#!/bin/sh\nexit 1\n")
+        (fake / name).chmod(0o755)
+    import os
+    env = {**os.environ, "CC": str(fake / "gcc")}
+    out = tmp_path / "w"
+    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", out, root], capture_output=True,
+                       text=True, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    wheel, = out.glob("kbref-*.whl")
+    assert not any("_kb." in n for n in zipfile.ZipFile(wheel).namelist())
+    target = tmp_path / "site"
+    _run([wheel_env, "-m", "pip", "install", "-q", "--no-deps", "--target", target, wheel])
+    env2 = {**os.environ, "PYTHONPATH": str(target)}
+    info = subprocess.run([wheel_env, "-m", "kbref", "info"], capture_output=True, text=True, env=env2, cwd=tmp_path)
+    assert info.returncode == 0 and "engine: numpy (compiled engine not built" in info.stdout, info.stdout + info.stderr
+    got = subprocess.run([wheel_env, "-m", "kbref", "project", MODEL, ROOT / "tests" / "bad_inputs" / "points_ok.csv"],
+                         capture_output=True, text=True, env=env2, cwd=tmp_path)
+    want = _run([sys.executable, "-m", "kbref", "project", MODEL, ROOT / "tests" / "bad_inputs" / "points_ok.csv"])
+    assert got.returncode == 0
+    _same_numbers(got.stdout, want.stdout, "project on the numpy reference")
