@@ -23,7 +23,7 @@ SURVEY_PY   := $(SURVEY_VENV)/bin/python
 SURVEY_REQ  := compare/survey/requirements.txt compare/survey/requirements-nodeps.txt
 SURVEY_STAMP := $(SURVEY_VENV)/.kbref-survey-done
 
-.PHONY: setup test tables bench bench-stream conformance fixtures parity survey docs clean
+.PHONY: setup test tables bench bench-stream conformance fixtures parity survey docs mutants clean
 
 setup: $(STAMP) $(HARNESS) $(ENGINE)
 
@@ -87,6 +87,11 @@ survey: setup $(SURVEY_STAMP)
 	@rm -rf build/survey && mkdir -p build/survey
 	$(SURVEY_PY) compare/survey/drivers.py --out build/survey
 	$(PY) -m kbref.compare.studies.survey build/survey --out results
+
+# The suite's mutation study: realistic bugs applied one at a time in scratch copies, each against
+# the tests that must catch it (tests/suite_mutants.py); prints the score and any survivor.
+mutants: setup
+	$(PY) -m tests.suite_mutants
 
 # The teaching figures of docs/ (docs/figures/fig1b.png, pipeline.png, asymmetric_gallery.png,
 # centroid_bias.png, tutorial_residuals.png; committed).

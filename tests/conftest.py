@@ -54,8 +54,14 @@ def project(request):
 
 
 def pytest_generate_tests(metafunc):
-    if metafunc.module.__name__.rsplit(".", 1)[-1] in BOTH_ENGINES:
-        metafunc.parametrize("kb_engine", ENGINES, indirect=True)
+    # once per engine only where the engine can make a difference: a test that computes through
+    # kbref.compute (the one place the engine is chosen) or the ``project`` fixture; the reference's
+    # own functions (forward, backward, radial, …) are numpy whatever the engine (issue #33: no twin
+    # test that runs the same code)
+    import inspect
+    if metafunc.module.__name__.rsplit(".", 1)[-1] in BOTH_ENGINES and "project" not in metafunc.fixturenames:
+        if "compute." in inspect.getsource(metafunc.function):
+            metafunc.parametrize("kb_engine", ENGINES, indirect=True)
 
 
 @pytest.fixture(autouse=True)

@@ -151,8 +151,11 @@ def _slow_run(tmp_path, sig):
     big.write_text("X,Y,Z\n" + "\n".join(f"{a:.6f},{b:.6f},{c:.6f}" for a, b, c in X) + "\n")
     out = tmp_path / "out.csv"
     out.write_text("an existing result\n")
+    # the child starts with the signal's default disposition, whatever the suite inherited (nohup, a
+    # background job: SIGINT ignored, and a program started so keeps ignoring it, as it should)
     proc = subprocess.Popen([sys.executable, "-m", "kbref", "project", str(MODEL), str(big), "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            preexec_fn=lambda: signal.signal(sig, signal.SIG_DFL))
     deadline = time.time() + 60
     while time.time() < deadline and not list(tmp_path.glob(".kbref-*.tmp")):
         time.sleep(0.02)

@@ -30,6 +30,13 @@ def models(draw):
             vals[name] = draw(st.floats(-1e-3, 1e-3, **FINITE)) * k1
         for name in ("i1", "i2", "i3", "i4", "j1", "j2", "j3", "j4"):
             vals[name] = draw(st.floats(-1, 1, **FINITE))
+        # whole families at zero too (issue #33: a bug that only shows when one family is absent, e.g.
+        # the engine skipping the asymmetric terms when l and i vanish, passed a strategy that drew all)
+        for family in draw(st.sets(st.sampled_from(["radial", "tangential", "decentring", "second harmonic"]))):
+            names = {"radial": ("l1", "l2", "l3", "i1", "i2", "i3", "i4"),
+                     "tangential": ("m1", "m2", "m3", "j1", "j2", "j3", "j4"),
+                     "decentring": ("i1", "i2", "j1", "j2"), "second harmonic": ("i3", "i4", "j3", "j4")}[family]
+            vals.update({n: 0.0 for n in names})
     vals.update(mu=draw(st.floats(200, 600, **FINITE)), mv=draw(st.floats(200, 600, **FINITE)),
                 u0=draw(st.floats(300, 700, **FINITE)), v0=draw(st.floats(200, 500, **FINITE)))
     p = P.Params.from_named(**vals)

@@ -1,0 +1,128 @@
+"""Behaviours the suite did not hold (issue #33: eight realistic bugs that survived it, or were caught
+only by the docs pages' transcripts). Each test names the behaviour and its independent source;
+``make mutants`` (tests/suite_mutants.py) applies each bug and checks that these tests fail."""
+import json
+
+import numpy as np
+import pytest
+
+from kbref import backward, check, compute, engine, fits, io, params as P, radial
+from tests.conftest import ROOT
+
+CONF = ROOT / "fixtures" / "conformance"
+
+
+def test_the_field_edge_is_inside_by_its_margin_not_outside():
+    # backward.inside_field: ideal radius ≤ r(θmax)·(1 − FIELD_EDGE_REL) (its docstring): a point half a
+    # margin inside r(θmax) is already out, one two margins inside is in
+    k = np.array([1.0, -0.05, 0.002, 0.0, 0.0])
+    tm = np.radians(80)
+    rmax = radial.r_of_theta(tm, k)
+    e = backward.FIELD_EDGE_REL
+    x = np.array([[rmax * (1 - 0.5 * e), 0.0], [rmax * (1 - 2 * e), 0.0], [0.0, rmax * (1 + e)]])
+    assert backward.inside_field(x, k, tm).tolist() == [False, True, False]
+
+
+@pytest.mark.skipif(not engine.available(), reason="make setup builds the engine")
+@pytest.mark.parametrize("family", ["radial (l, i) only", "tangential (m, j) only", "decentring only",
+                                    "cos 2φ / sin 2φ only"])
+def test_the_engine_keeps_every_asymmetric_family_on_its_own(family):
+    # the compiled engine against the numpy reference (tests/test_engine.py's standard, 1e-9 px) on p23
+    # cameras with whole families of Eqs. (8)–(9) at zero: kb.c must see the remaining terms
+    d = {"k1": 1.0, "k2": -0.03, "k3": 0.004, "k4": 0.0, "k5": 0.0, "mu": 350.0, "mv": 351.0, "u0": 640.0,
+         "v0": 400.0, "l1": 1.0, "l2": 0.1, "l3": -0.02, "m1": 1.0, "m2": -0.1, "m3": 0.01}
+    i, j = [0.02, -0.01, 0.015, 0.005], [0.01, 0.02, -0.005, 0.01]
+    if family == "radial (l, i) only":
+        j = [0.0] * 4
+    elif family == "tangential (m, j) only":
+        i = [0.0] * 4
+        d.update(l1=0.0, l2=0.0, l3=0.0)
+    elif family == "decentring only":
+        i, j = i[:2] + [0.0, 0.0], j[:2] + [0.0, 0.0]
+    else:
+        i, j = [0.0, 0.0] + i[2:], [0.0, 0.0] + j[2:]
+    d.update({f"i{n + 1}": x for n, x in enumerate(i)}, **{f"j{n + 1}": x for n, x in enumerate(j)})
+    p = P.Params.from_dict(d, "p23")
+    rng = np.random.default_rng(4)
+    th, ph = rng.uniform(0.01, np.radians(85), 2000), rng.uniform(-np.pi, np.pi, 2000)
+    X = np.column_stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
+    c, ref = compute.project(X, p, engine="c"), compute.project(X, p, engine="numpy")
+    assert np.abs(c - compute.project(X, p.restricted("p9"), engine="numpy")).max() > 1e-3   # the terms matter
+    assert np.abs(c - ref).max() <= 1e-9
+
+
+def test_each_chunk_has_its_own_unsupported_mask(tmp_path):
+    # io.iter_csv streams in chunks: a row is unsupported iff one of its cells is the word (its docstring),
+    # whatever chunk it lands in
+    f = tmp_path / "out.csv"
+    rows = ["unsupported,unsupported", "1,2", "3,4", "5,6", "unsupported,1", "7,8", "9,10"]
+    f.write_text("u,v\n" + "\n".join(rows) + "\n")
+    masks = [m for _, _, m in io.iter_csv(f, ("u", "v"), unsupported="unsupported", chunk_rows=2)]
+    assert np.concatenate(masks).tolist() == ["unsupported" in r for r in rows]
+
+
+@pytest.mark.parametrize("projection", ["equisolid", "stereographic", "orthogonal", "equidistance"])
+def test_the_image_circle_gives_the_focal_scale_of_step_1(projection):
+    # Paper, Section 4.1 Step 1: r_max = k1 θmax + k2 θmax³ and mu = a / r_max, mv = b / r_max for an
+    # image circle with half-axes a, b (k1, k2 from fits.initial_k, the cubic fit to the nominal projection)
+    from kbref import initialization
+    from kbref.observations import Nominal, Observations
+    tm = np.radians(80 if projection == "orthogonal" else 95)
+    circle = {"u0": 480.0, "v0": 300.0, "a": 290.0, "b": 288.0}
+    nom = Nominal(projection, 200.0, float(np.degrees(tm)), image_circle=circle)
+    obs = Observations(name="circle", image_size=(960, 600), target_type="chessboard", circle_radius=None,
+                       nominal=nom, views=[])
+    p, _ = initialization.initial_internal(obs)
+    k = fits.initial_k(projection, 1.0, tm)
+    rmax = k[0] * tm + k[1] * tm ** 3
+    assert abs(p.mu - circle["a"] / rmax) < 1e-9 * p.mu and abs(p.mv - circle["b"] / rmax) < 1e-9 * p.mv
+
+
+def test_the_staged_step4_runs_the_registrys_stages():
+    # models.REGISTRY declares p6 → p9 → p23 (two p23 starts); the result's stages list them in order
+    from kbref import calibration, models
+    from kbref.compare.common.experiments import load_fixture
+    obs = load_fixture("opencv-jy-left")
+    p9 = calibration.calibrate(obs, "p9")
+    assert [s["model"] for s in p9.stages] == list(models.get("p9").stages) == ["p6", "p9"]
+    first = [s["model"] for s in calibration.calibrate(obs, "p23").stages][:4]
+    assert first == ["p6", "p9", "p23 (relaxed start)", "p23 (zero start)"]
+
+
+def test_the_pass_tolerance_is_a_thousandth_of_a_pixel():
+    # docs/conformance.md#grades: PASS up to 1e-3 px by default; an output 2e-3 px off fails, 5e-4 px passes
+    v = check.load_vectors(CONF / "conventional_p9.json")
+    exp = np.asarray(v["pixels"], float)
+    lines, unsup = np.arange(len(exp)) + 2, np.zeros(len(exp), bool)
+    for shift, verdict in ((5e-4, "pass"), (2e-3, "fail")):
+        out = exp + [shift, 0.0]
+        assert check.grade(v, out, lines, unsup, "pixels").verdict == verdict, shift
+
+
+def test_csv_numbers_round_trip_to_the_last_bit(tmp_path):
+    # IEEE 754: 17 significant digits identify every double; what kbref writes it reads back unchanged
+    rng = np.random.default_rng(1)
+    data = np.column_stack([rng.normal(0, 1e3, 500), rng.uniform(-1, 1, 500) * 10.0 ** rng.integers(-12, 12, 500)])
+    f = tmp_path / "x.csv"
+    f.write_text(io.format_csv(("u", "v"), data))
+    back = io.read_csv(f, ("u", "v"))
+    assert np.array_equal(back, data)
+
+
+def test_the_noise_estimate_divides_by_the_degrees_of_freedom():
+    # kbref.uncertainty's docstring (standard least squares): σ̂² = Σ r² / (2N − n), n the unknowns (free
+    # intrinsics and 6 per view); the residuals recomputed here from the calibration's own camera
+    from kbref import calibration, models
+    from kbref.compare.common.experiments import load_fixture
+    from kbref.prediction import problem_from
+    from kbref.uncertainty import covariance
+    obs = load_fixture("opencv-jy-left").subset([f"image_{i}" for i in range(6)])
+    c = calibration.calibrate(obs, "p9")
+    spec = models.get("p9")
+    prob = problem_from(obs, False)
+    pred = compute.predict(spec, c.vector, c.pose_pairs, prob)
+    ssr = sum(float(np.sum((p - m) ** 2)) for p, m in zip(pred, prob.m))
+    n = int(spec.free(spec.gauge(c.vector, c.theta_max)[1]).sum()) + 6 * len(obs.views)
+    cov = covariance(spec, c.vector, c.pose_pairs, prob, c.theta_max)
+    assert cov["dof"] == 2 * obs.n_points - n
+    assert abs(cov["sigma"] - np.sqrt(ssr / (2 * obs.n_points - n))) <= 1e-12 * cov["sigma"]
