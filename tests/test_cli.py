@@ -158,7 +158,15 @@ def test_huge_but_valid_values_project(tmp_path):
     r = kbref("project", OK_MODEL, BAD / "points_huge.csv")
     assert r.returncode == 0, r.stderr
     _, uv = _parse(r.stdout)
-    assert np.all(np.isfinite(uv))
+    # the same rays scaled down (mathematics: a central camera sees only the direction) give the same
+    # pixels, computed here without the huge values
+    from kbref import compute
+    from kbref.io import load_model, read_csv
+    X = read_csv(BAD / "points_huge.csv", ("X", "Y", "Z"))
+    scale = np.max(np.abs(X), axis=1, keepdims=True)
+    p, _, _, _ = load_model(OK_MODEL)
+    want = compute.project(X / scale, p)
+    assert np.all(np.isfinite(uv)) and np.abs(uv - want).max() <= 1e-9 * max(1.0, np.abs(want).max())
 
 
 def test_out_file_written_atomically(tmp_path):

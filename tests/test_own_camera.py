@@ -231,10 +231,14 @@ def test_the_own_camera_page_runs_as_written(tmp_path):
         args = [str(ROOT / a) if a.startswith("fixtures/") else a for a in args]
         r = kbref(*args)
         assert r.returncode == 0, (cmd, r.stderr)
-    # the numbers the page quotes (measured; the test recomputes them from the commands' outputs)
+    # the numbers the page quotes are what its commands print: read from the page's text, held to the
+    # results the commands just wrote (the page is the claim, the commands the source)
+    import re
+    quoted = re.search(r"p9 ([0-9.]+) px \(held out ([0-9.]+) px\), p23 ([0-9.]+) px \(([0-9.]+) px\)", page)
+    assert quoted, "docs/own-camera.md no longer quotes p9's and p23's RMS in the form this test reads"
     p9, p23 = (json.loads((tmp_path / "mycam" / f"{m}.json").read_text()) for m in ("p9", "p23"))
-    assert (round(p9["rms_px"], 4), round(p9["heldout_rms_px"], 4)) == (0.4815, 0.4746)
-    assert (round(p23["rms_px"], 4), round(p23["heldout_rms_px"], 4)) == (0.4705, 0.4574)
+    got = [p9["rms_px"], p9["heldout_rms_px"], p23["rms_px"], p23["heldout_rms_px"]]
+    assert [f"{x:.4f}" for x in got] == list(quoted.groups()), (got, quoted.groups())
 
 
 @pytest.mark.slow

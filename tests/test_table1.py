@@ -82,7 +82,10 @@ def test_step1_initial_k_uses_the_same_fit():
     np.testing.assert_allclose(k[:2], fits.table1_fits()["equisolid"]["P3"].params, rtol=1e-12)
 
 
-def test_table1_csv(tmp_path):
+def test_table1_csv(tmp_path, table):
+    # the file carries the numbers the fits give (the ``table`` fixture, held to an independent
+    # recomputation and to the paper above) to its printed precision, the paper's column is the paper's
+    # Table 1 (fits.TABLE1_PAPER), and the figures are images of the size matplotlib was asked for
     from kbref.compare.paper import table1
     table1.write(tmp_path, log=lambda s: None)
     rows = list(csv.DictReader((tmp_path / "table1.csv").open()))
@@ -90,8 +93,14 @@ def test_table1_csv(tmp_path):
     assert len(rows) == 20
     assert {r["projection"] for r in rows} == set(pr.PROJECTIONS)
     assert {r["model"] for r in rows} == {"M1", "M2", "P3", "P9"}
-    assert (tmp_path / "figures" / "fig1a.png").stat().st_size > 10_000
-    assert (tmp_path / "figures" / "fig2.png").stat().st_size > 10_000
+    for r in rows:
+        want = table[r["projection"]][r["model"]].max_error
+        assert abs(float(r["max_error_px"]) - want) <= 5e-6 * max(1.0, abs(want)), r
+        assert r["paper_max_error_px"] == str(fits.TABLE1_PAPER[r["projection"]][r["model"]]), r
+    import matplotlib.image as mpimg
+    for name in ("fig1a.png", "fig2.png"):
+        img = mpimg.imread(tmp_path / "figures" / name)
+        assert img.ndim == 3 and min(img.shape[:2]) >= 300 and img.std() > 0.01, (name, img.shape)
 
 
 PROJ_BY_TOOLBOX_ID = {1: "perspective", 2: "stereographic", 3: "equidistance", 4: "equisolid", 5: "orthogonal"}

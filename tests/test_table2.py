@@ -28,14 +28,15 @@ def cosmicar():
 
 @pytest.mark.slow
 def test_cosmicar_row_against_the_paper(cosmicar):
-    # Table 2 (paper): δ8 0.061, p6 0.107, p9 0.055, p23 0.052 px. kbref reproduces δ8, p6 and
-    # p23 within 0.005 px; p9 stays 0.006 px above (docs/section5.md explains).
+    # Table 2 (paper): δ8 0.061, p6 0.107, p9 0.055, p23 0.052 px. One criterion for every model,
+    # 0.005 px; p9 is a known difference (docs/section5.md and results/table2.md, "Where we differ"),
+    # held as one: if it ever reproduces, those pages must change
     paper = {"delta8": 0.061, "p6": 0.107, "p9": 0.055, "p23": 0.052}
+    known_difference = {"p9"}
     for m, value in paper.items():
         c = cosmicar[(m, True)]
         assert c.converged
-        tol = 0.007 if m == "p9" else 0.005
-        assert abs(c.rms_px - value) <= tol, (m, c.rms_px, value)
+        assert (abs(c.rms_px - value) <= 0.005) != (m in known_difference), (m, c.rms_px, value)
 
 
 @pytest.mark.slow
