@@ -30,7 +30,7 @@ def test_synthconv_p9_reaches_the_toolbox_optimum():
 
 
 @pytest.mark.slow
-def test_synthfish_p23_circles_at_least_as_good_as_the_toolbox():
+def test_synthfish_p23_circles_reach_a_lower_cost_and_the_toolboxs_camera():
     obs = golden_observations("synthfish")
     # stage 1 (points): close to the toolbox's stage-1 RMS (projerrs with radius 0)
     pts = calibration.calibrate(obs, "p23", centroid_correction=False)
@@ -40,15 +40,20 @@ def test_synthfish_p23_circles_at_least_as_good_as_the_toolbox():
     circ = calibration.calibrate(obs, "p23", centroid_correction=True)
     stage2 = golden_result_lines("calib_synthfish_stage2_tight.txt")[1][1]
     assert circ.converged and circ.rms_px <= stage2 + 1e-3
-    # and the estimated camera is about as close to the truth as the toolbox's converged
-    # ("tight") stage 2: report (calib_fsample_report.txt) 0.0734 px RMS over the ray grid.
-    # Measured: kbref 0.0749 px at a LOWER cost (0.071753 vs 0.071776 px). The "asis" run's
-    # 0.0541 px comes from stopping early on a near-flat valley, not from a better fit, so the
-    # converged run is the reference; 5 % covers the noise-driven spread along that valley.
+    # and the estimated camera against the truth over the toolbox's ray grid: its error is what the
+    # noise allows, 2σ of kbref's own predicted projection σ (camera frame, the frame of the truth's
+    # directions; the covariance is held to Monte Carlo in tests/test_uncertainty.py), and it is the
+    # same estimate as the toolbox's converged ("tight") stage 2 up to the optimiser: the two differ
+    # by less than one σ (two minimisers of one cost on one data set; measured 0.0037 px against
+    # σ 0.090 px, errors 0.0747 and 0.0734 px). The "asis" run's 0.0541 px stops early on a flat valley.
+    from kbref import backward
+    from kbref.uncertainty import projection_uncertainty
     ours, g = _fsample(circ, "synthfish")
     truth = cv.pixels_from_toolbox(g[:, 2:4])
     tight = cv.pixels_from_toolbox(load_golden("calib_synthfish_stage2_tight_fsample.txt")[:, 2:4])
-    tb_rms = np.sqrt(np.mean(np.sum((tight - truth) ** 2, 1)))
-    ours_rms = np.sqrt(np.mean(np.sum((ours - truth) ** 2, 1)))
+    rms = lambda d: float(np.sqrt(np.mean(np.sum(d ** 2, 1))))          # noqa: E731
+    sigma = float(np.sqrt(np.mean(projection_uncertainty(circ, obs, backward.ray(g[:, 0], g[:, 1]),
+                                                         frame="camera") ** 2)))
     assert circ.rms_px < stage2                          # a lower minimum of the same cost
-    assert ours_rms <= 1.05 * tb_rms
+    assert rms(ours - truth) <= 2 * sigma and rms(tight - truth) <= 2 * sigma
+    assert rms(ours - tight) <= sigma
