@@ -235,7 +235,6 @@ def grade(vectors: dict, out, lines, unsupported, what: str, vectors_path="", ou
               "ray_angle_rad": None if what == "pixels" or not np.isfinite(angle[i]) else float(angle[i])}
              for i in order]
     e = err[compared]
-    fin = e[np.isfinite(e)]
     uth = np.degrees(theta[unsupported])
     return Report(
         vectors=str(vectors_path), output=str(output_path), what=what, model=vectors["model"],
@@ -384,7 +383,7 @@ def batch_pairs(vectors_dir, outputs_dir):
     """(vectors file, output file, what) for every output in ``outputs_dir`` named
     ``STEM.WHAT.csv`` or ``STEM_WHAT.csv`` (WHAT: pixels, backward_taylor, backward_exact), and
     the conformance stems that have no output. An output whose stem has no conformance file is
-    an error."""
+    an error; one that is not a regular file (a FIFO, a device) is skipped, with a line on stderr."""
     vdir, odir = Path(vectors_dir), Path(outputs_dir)
     for d, what in ((vdir, "conformance folder"), (odir, "outputs folder")):
         if not d.is_dir():
@@ -394,6 +393,9 @@ def batch_pairs(vectors_dir, outputs_dir):
         raise InputError(f"{vdir}: no conformance files (*.json)")
     pairs, seen = [], set()
     for f in sorted(odir.glob("*.csv")):
+        if not f.is_file():                # a FIFO without a writer would block, a device never end: skipped
+            print(f"kbref check: {f}: not a regular file, skipped", file=sys.stderr)
+            continue
         name = f.name[:-4]
         match = next(((name[: -len(w) - 1], w) for w in WHATS
                       if name.endswith(w) and len(name) > len(w) + 1 and name[-len(w) - 1] in "._"), None)

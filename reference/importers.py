@@ -101,6 +101,8 @@ def from_bouguet(mat_path, nominal: dict | None, name: str | None = None) -> dic
     files written 1-based by other MATLAB code)."""
     import scipy.io as sio
     from .errors import InputError
+    from .io import JSON_MAX_BYTES, regular_file
+    regular_file(mat_path, "MATLAB .mat file", JSON_MAX_BYTES)        # not /dev/zero, a FIFO, …: never read forever
     try:
         m = sio.loadmat(str(mat_path))
     except Exception as e:  # noqa: BLE001 - scipy raises several types for a bad file

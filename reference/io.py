@@ -149,22 +149,22 @@ def open_output(path, binary: bool = False, create_parents: bool = False):
     if str(path) == "":
         raise InputError("output file name is empty")
     path = Path(path)
-    target = Path(os.path.realpath(path)) if path.is_symlink() else path
     try:
-        st = os.stat(target)
+        st = os.stat(path)                  # follows links: the file the name stands for
     except FileNotFoundError:
         st = None
     except OSError as e:
         raise _os_error(path, e, "use as output") from None
     if st is not None and stat.S_ISDIR(st.st_mode):
         raise InputError(f"{path}: is a folder; give a file name to write")
-    if st is not None and not stat.S_ISREG(st.st_mode):       # /dev/null, a FIFO, …: write through
-        try:
-            with open(target, "wb" if binary else "w") as f:
+    if st is not None and not stat.S_ISREG(st.st_mode):       # /dev/null, a FIFO, /dev/stdout on a pipe: write through
+        try:                                # by the name itself (/dev/stdout's real path is a "pipe:[…]" label)
+            with open(path, "wb" if binary else "w") as f:
                 yield f
         except OSError as e:
             raise _os_error(path, e) from None
         return
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path     # a regular file: replaced where it is
     parent = target.parent
     if not parent.exists():
         if not create_parents:
@@ -290,9 +290,10 @@ def _parse_int(text: str):
 JSON_MAX_BYTES = 256 * 1024 * 1024
 
 
-def read_text(path, what: str = "file", max_bytes: int | None = None) -> str:
-    """A regular text file's contents, or InputError naming the file ("no such file", "cannot
-    read", "not a regular file", "larger than …"). NOT IN PAPER."""
+def regular_file(path, what: str = "file", max_bytes: int | None = None) -> Path:
+    """``path`` if it is a regular file (of at most ``max_bytes``), else InputError naming it ("no such
+    file", "is a folder", "not a regular file": a FIFO, a device such as /dev/zero, a socket — inputs
+    that could block or never end). NOT IN PAPER."""
     path = Path(path)
     try:
         st = os.stat(path)
@@ -306,6 +307,13 @@ def read_text(path, what: str = "file", max_bytes: int | None = None) -> str:
         raise InputError(f"{path}: not a regular file, expected a {what}")
     if max_bytes is not None and st.st_size > max_bytes:
         raise InputError(f"{path}: {st.st_size} bytes, larger than a {what} can be ({max_bytes} bytes)")
+    return path
+
+
+def read_text(path, what: str = "file", max_bytes: int | None = None) -> str:
+    """A regular text file's contents (``regular_file``), or InputError naming the file ("cannot
+    read", "not UTF-8 text"). NOT IN PAPER."""
+    path = regular_file(path, what, max_bytes)
     try:
         return path.read_text(encoding="utf-8")
     except UnicodeDecodeError as e:

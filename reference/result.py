@@ -369,4 +369,32 @@ def diagnose(obs: Observations, model: str, poses, theta_nominal: float, v=None,
     if len(normals) == len(obs.views) and len(normals) > 1 and min(normals) > np.cos(np.radians(5)):
         warnings.append("every view is fronto-parallel (target plane within 5° of the image plane): the focal "
                         "length is then poorly separated from the distance; tilt the target in some views")
+    if all(planar) and len(obs.views) < MIN_PLANAR_VIEWS:
+        warnings.append(f"only {len(obs.views)} view(s) of a planar target: its distortion terms are then barely "
+                        f"determined (Zhang: each view of a plane gives two constraints on the intrinsics); use at "
+                        f"least {MIN_PLANAR_VIEWS}, at different orientations")
+    warnings += duplicate_views(obs)
     return warnings
+
+
+#: ``diagnose``: fewer views than this of a planar target are warned about (a non-planar target,
+#: Heikkilä's Cosmicar, determines the model from one view). NOT IN PAPER.
+MIN_PLANAR_VIEWS = 3
+
+
+def duplicate_views(obs: Observations) -> list[str]:
+    """A warning naming views whose image points and target points are the same as an earlier
+    view's: a repeated view counts its points twice, and shrinks every σ as if it were new data
+    (six copies: by √6). NOT IN PAPER."""
+    seen, pairs = {}, []
+    for vw in obs.views:
+        key = (np.asarray(vw.image_points, float).tobytes(), np.asarray(vw.object_points, float).tobytes())
+        if key in seen:
+            pairs.append((seen[key], vw.id))
+        else:
+            seen[key] = vw.id
+    if not pairs:
+        return []
+    shown = ", ".join(f"{b!r} repeats {a!r}" for a, b in pairs[:4]) + (" …" if len(pairs) > 4 else "")
+    return [f"{len(pairs)} view(s) repeat an earlier view exactly ({shown}): a repeated view is no new data, "
+            "yet counts as such in the fit and its uncertainty; remove the copies"]

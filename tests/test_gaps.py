@@ -126,3 +126,52 @@ def test_the_noise_estimate_divides_by_the_degrees_of_freedom():
     cov = covariance(spec, c.vector, c.pose_pairs, prob, c.theta_max)
     assert cov["dof"] == 2 * obs.n_points - n
     assert abs(cov["sigma"] - np.sqrt(ssr / (2 * obs.n_points - n))) <= 1e-12 * cov["sigma"]
+
+
+def test_special_files_are_refused_not_read_forever(tmp_path):
+    # issue #31: a .mat that is /dev/zero was read forever; `check --batch` blocked on a FIFO without a writer
+    import os
+    import subprocess
+    import sys
+    from kbref.errors import InputError
+    from kbref.importers import from_bouguet
+    with pytest.raises(InputError, match="not a regular file"):
+        from_bouguet("/dev/zero", None)
+    out = tmp_path / "outs"
+    out.mkdir()
+    case = json.loads((CONF / "fisheye190_p9.json").read_text())
+    (out / "fisheye190_p9.pixels.csv").write_text("u,v\n" + "".join(f"{u!r},{v!r}\n" for u, v in case["pixels"]))
+    os.mkfifo(out / "wideangle_p9.pixels.csv")
+    r = subprocess.run([sys.executable, "-m", "kbref", "check", "--batch", CONF, out], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "wideangle_p9.pixels.csv: not a regular file, skipped" in r.stderr and "1 outputs: 1 exact" in r.stdout
+
+
+def test_few_views_of_a_plane_and_repeated_views_are_warned():
+    # issue #31/#27: one view of a planar board "converged" without a word; six copies of a view counted as
+    # six views. Heikkilä's one view of a 3-D target is no such case (a non-planar target determines it)
+    import dataclasses
+    from kbref import calibration
+    from kbref.compare.common.experiments import load_fixture
+    jy = load_fixture("opencv-jy-left")
+    one = calibration.calibrate(jy.subset(["image_0"]), "p6")
+    assert any("only 1 view(s) of a planar target" in w for w in one.warnings)
+    copies = dataclasses.replace(jy, views=jy.views[:4] + [dataclasses.replace(jy.views[3], id=f"copy{k}")
+                                                           for k in range(2)])
+    dup = calibration.calibrate(copies, "p6")
+    assert any("2 view(s) repeat an earlier view exactly" in w and "'copy0' repeats 'image_3'" in w for w in dup.warnings)
+    cos = calibration.calibrate(load_fixture("heikkila-cosmicar"), "p6")
+    assert not any("planar target" in w or "repeat an earlier view" in w for w in cos.warnings)
+
+
+def test_out_dev_stdout_on_a_pipe_is_written_through():
+    # issue #31: `--out /dev/stdout` with stdout a pipe failed ("No such file or directory": the link was
+    # resolved to the pipe's "pipe:[…]" label); the rows reach the pipe, as `--out -` writes them
+    import subprocess
+    import sys
+    args = [sys.executable, "-m", "kbref", "project", ROOT / "tests" / "bad_inputs" / "model_ok.json",
+            ROOT / "tests" / "bad_inputs" / "points_ok.csv"]
+    a = subprocess.run(args + ["--out", "/dev/stdout"], capture_output=True, text=True)
+    b = subprocess.run(args, capture_output=True, text=True)
+    assert a.returncode == 0 and a.stdout == b.stdout and a.stdout.startswith("u,v\n"), a.stderr
