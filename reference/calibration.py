@@ -217,7 +217,7 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
         if stage == "p23":
             prior = None
             if step4 == "staged" and stage_fit is not None:   # the aspect prior, first against the previous stage's σ̂
-                sigma = noise_sigma(result.rms_px, prob_fit.n_points, int(stage_fit.free.sum()) + 6 * len(poses))
+                sigma = fit_noise_sigma(result.rms_px, prob_fit.n_points, int(stage_fit.free.sum()) + 6 * len(poses))
                 prior = models.aspect_prior(tmax, sigma)
             tried = _p23_stage(v, poses, prob_fit, tmax, p23_starts, max_nfev, say, record, prior)
             result = min(tried, key=lambda r: (not r.success, objective(r, prob_fit)))
@@ -303,10 +303,12 @@ def backward_errors(p: P.Params, theta_max: float, obs: Observations) -> dict:
     return {"field": {k: e[k] for k in keep}, "hull": {k: e["hull"][k] for k in keep}, "step_px": BACKWARD_STEP}
 
 
-def noise_sigma(rms_px: float, n_points: int, n_unknown: int) -> float:
-    """σ̂ per image coordinate from a fit's RMS over n_points points: √(2N·RMS² / (2N − n)). NOT IN PAPER."""
-    dof = 2 * n_points - n_unknown
-    return float(rms_px * np.sqrt(2 * n_points / dof)) if dof > 0 else float(rms_px)
+def fit_noise_sigma(rms_px: float, n_points: int, n_unknown: int) -> float:
+    """σ̂ per image coordinate of a fit with this RMS per point (RMS² is Σ r² over 2N coordinates, per
+    point): ``uncertainty.noise_sigma``, or the RMS itself without degrees of freedom. NOT IN PAPER."""
+    from .uncertainty import noise_sigma
+    s = noise_sigma(2 * n_points * rms_px ** 2, 2 * n_points, n_unknown)
+    return s if np.isfinite(s) else float(rms_px)
 
 
 def objective(r: StageResult, prob: Problem) -> float:
@@ -327,7 +329,7 @@ def reweight_prior(result: StageResult, prob: Problem, tmax: float, sigma: float
     n_unknown = int(p23.free(p23.gauge(result.v, tmax)[1]).sum()) + 6 * len(result.poses)
     refitted = False
     for _ in range(PRIOR_PASSES):
-        new = noise_sigma(result.rms_px, prob.n_points, n_unknown)
+        new = fit_noise_sigma(result.rms_px, prob.n_points, n_unknown)
         if abs(new - sigma) <= PRIOR_REWEIGHT_TOL * sigma:
             break
         sigma = new

@@ -241,8 +241,9 @@ def cmd_uncertainty(a) -> int:
         text = format_csv(("u", "v", "std_px"), np.column_stack([uv, std]))
     write_output(a.out, text)
     print(f"kbref uncertainty: {len(std)} directions, σ of the projection {std.min():.3g} … {std.max():.3g} px "
-          f"(noise σ̂ {cal.noise_sigma_px if cal.noise_sigma_px is not None else float('nan'):.3g} px per coordinate)",
-          file=sys.stderr)
+          f"(noise σ̂ {cal.noise_sigma_px if cal.noise_sigma_px is not None else float('nan'):.3g} px per coordinate"
+          + "".join(f"; with the result's {pr['name']} prior, σ {pr['sigma']:g}: the posterior of the MAP fit, not the "
+                    "data alone" for pr in cal.priors) + "; noise only, not model error)", file=sys.stderr)
     return EXIT_OK
 
 

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import check
+from . import check, forward
 from .errors import InputError
 
 BACKWARD = ("backward_exact", "backward_taylor")
@@ -85,10 +85,15 @@ def _call(fn, params: dict, inputs: np.ndarray, name: str, path: Path, cols: int
         out = np.asarray(fn(dict(params), inputs.copy()), dtype=float)
     except Exception as e:  # noqa: BLE001 - the implementation's own failure is reported, as a verdict would be
         raise AssertionError(f"{path.name}: {name} raised {type(e).__name__}: {e}") from e
-    if out.shape == (len(inputs), 3) and cols == 2:       # rays → (θ, φ)
-        with np.errstate(all="ignore"):
-            rho = np.hypot(out[:, 0], out[:, 1])
-            out = np.column_stack([np.arctan2(rho, out[:, 2]), np.arctan2(out[:, 1], out[:, 0])])
+    if out.shape == (len(inputs), 3) and cols == 2:       # rays → (θ, φ) by forward.directions
+        tp = np.full((len(out), 2), np.nan)                # NaN rows stay unsupported
+        finite = np.all(np.isfinite(out), axis=1)
+        zero = finite & np.all(out == 0, axis=1)
+        tp[zero] = np.inf                                  # a zero "ray" has no direction: a failure, not the axis
+        ok = finite & ~zero
+        if ok.any():
+            tp[ok] = np.column_stack(forward.directions(out[ok]))
+        out = tp
     if out.shape != (len(inputs), cols):
         raise AssertionError(f"{path.name}: {name} returned shape {out.shape}, expected ({len(inputs)}, {cols})"
                              + (" or rays (N, 3)" if cols == 2 and name == "unproject" else ""))

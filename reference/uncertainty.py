@@ -49,7 +49,7 @@ def covariance(spec, v, poses, prob, theta_max: float, fixed=None, prior=None) -
         N[:nv, sl], N[sl, :nv], N[sl, sl] = W[j], W[j].T, V[j]
     ssr, m = float(r @ r), len(r)
     dof = m - n
-    sigma = float(np.sqrt(ssr / dof)) if dof > 0 else float("nan")
+    sigma = noise_sigma(ssr, m, n)
     try:
         cov = sigma ** 2 * psd_pinv(N)
     except np.linalg.LinAlgError:                              # the eigensolver did not converge: no uncertainty
@@ -64,6 +64,13 @@ def result_prior(cal):
         if c.get("name") == "aspect":
             return models.Prior.from_json(c)
     return None
+
+
+def noise_sigma(ssr: float, n_residuals: int, n_unknowns: int) -> float:
+    """σ̂ per image coordinate, √(Σ r² / (m − n)) over m residuals and n unknowns (module docstring);
+    NaN without degrees of freedom. NOT IN PAPER (standard least squares)."""
+    dof = n_residuals - n_unknowns
+    return float(np.sqrt(ssr / dof)) if dof > 0 else float("nan")
 
 
 #: Eigenvalues of the column-scaled normal matrix below this fraction of the largest are a gauge

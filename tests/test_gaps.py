@@ -175,3 +175,19 @@ def test_out_dev_stdout_on_a_pipe_is_written_through():
     a = subprocess.run(args + ["--out", "/dev/stdout"], capture_output=True, text=True)
     b = subprocess.run(args, capture_output=True, text=True)
     assert a.returncode == 0 and a.stdout == b.stdout and a.stdout.startswith("u,v\n"), a.stderr
+
+
+def test_the_oracle_reads_rays_and_fails_a_zero_ray():
+    # kbref.oracle accepts rays (N, 3) for backward outputs, their direction by forward.directions; a NaN
+    # row is unsupported, a zero "ray" (no direction) a failure, never the optical axis
+    from kbref import oracle
+    v = check.load_vectors(CONF / "fisheye180_p9.json")
+    exp = np.asarray(v["backward_exact"], float)
+    rays = backward.ray(exp[:, 0], exp[:, 1])
+    ok = oracle.check_implementation(unproject=lambda p, uv: rays, vectors=[CONF / "fisheye180_p9.json"])
+    assert ok.ok and ok.reports[0].verdict == "exact"
+    bad = rays.copy()
+    bad[0] = 0.0
+    bad[1] = np.nan
+    r = oracle.check_implementation(unproject=lambda p, uv: bad, vectors=[CONF / "fisheye180_p9.json"]).reports[0]
+    assert r.verdict == "fail" and r.unsupported == 1 and r.nonfinite == 1

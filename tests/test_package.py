@@ -58,17 +58,18 @@ def dists(tmp_path_factory):
     return wheel, sdist
 
 
-#: The fresh environments get PyPI's numpy 2, scipy and matplotlib, and the suite's OpenCV (4.10.0.84,
-#: built against numpy 2): the chessboard corners of ``kbref observations images`` are OpenCV's own
-#: sub-pixel detection, which moves by up to 3e-5 px between OpenCV versions (measured: 4.10 against
-#: 5.1), so only the same OpenCV can be held to 1e-9 px.
+#: The wheel's environment gets whatever pip resolves from PyPI (what `pip install kbref` gives a user:
+#: measured 2026-12-17, numpy 2.4.6, scipy 1.17.1, matplotlib 3.11.2, OpenCV 4.14.0.94, all of whose
+#: numbers equal the suite's); the sdist's pins the suite's OpenCV (4.10.0.84, built against numpy 2).
+#: The chessboard corners of ``kbref observations images`` are OpenCV's own sub-pixel detection: 4.10
+#: and 4.14 agree to 1e-9 px, 5.1 moved them by up to 3e-5 px (hence opencv < 5 in pyproject.toml).
 SAME_OPENCV = "opencv-contrib-python-headless==4.10.0.84"
 
 
-def _fresh_venv(where: Path, package: Path) -> Path:
+def _fresh_venv(where: Path, package: Path, *pins) -> Path:
     _run(["/usr/bin/python3", "-m", "venv", where])                       # no system site packages
     py = where / "bin" / "python"
-    _run([py, "-m", "pip", "install", "-q", "--disable-pip-version-check", package, SAME_OPENCV, "pytest"])
+    _run([py, "-m", "pip", "install", "-q", "--disable-pip-version-check", package, *pins, "pytest"])
     return py
 
 
@@ -79,7 +80,7 @@ def wheel_env(dists, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def sdist_env(dists, tmp_path_factory):
-    return _fresh_venv(tmp_path_factory.mktemp("venv-sdist"), dists[1])
+    return _fresh_venv(tmp_path_factory.mktemp("venv-sdist"), dists[1], SAME_OPENCV)
 
 
 @pytest.mark.slow
