@@ -46,7 +46,7 @@ MUTANTS = [
      'f"{v:.17g}" for v in row', 'f"{v:.15g}" for v in row',
      ["tests/test_gaps.py", "-k", "round_trip"]),
     ("σ̂² = SSR/(2N) instead of SSR/dof", "reference/uncertainty.py",
-     "sigma = float(np.sqrt(ssr / dof)) if dof > 0", "sigma = float(np.sqrt(ssr / m)) if dof > 0",
+     "return float(np.sqrt(ssr / dof)) if dof > 0", "return float(np.sqrt(ssr / n_residuals)) if dof > 0",
      ["tests/test_gaps.py", "-k", "degrees_of_freedom"]),
     ("aspect component with the tangential term's sign flipped", "reference/models.py",
      'num = (k @ self.G @ v[P.L]) * v[P.INDEX["i3"]] - (k @ self.G @ v[P.M]) * v[P.INDEX["j4"]]',
