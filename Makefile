@@ -54,9 +54,9 @@ $(HARNESS): compare/peers/cpp/fisheye_harness.cpp $(STAMP)
 	@mkdir -p build
 	@g++ -O2 -std=c++17 -o $@ $< $$(pkg-config --cflags --libs opencv4)
 
-# kbref's compiled engine (reference/engine/kb.c, C99, libm only), a shared library for ctypes, built
+# kbref's compiled engine (reference/engine/kb.c and csvio.c, C99, libm only), a shared library for ctypes, built
 # by the build backend (setup.py: the flags a wheel is built with) into the source tree.
-$(ENGINE): reference/engine/kb.c reference/engine/kb.h setup.py $(STAMP)
+$(ENGINE): reference/engine/kb.c reference/engine/kb.h reference/engine/csvio.c reference/engine/csvio.h setup.py $(STAMP)
 	@echo "== kbref setup: the compiled engine (gcc, C99, via setup.py build_ext)"
 	@$(PY) -W ignore setup.py -q build_ext --inplace >/dev/null
 
@@ -66,8 +66,12 @@ test: setup
 tables: setup
 	$(PY) -m kbref.compare.tables --quick $(QUICK)
 
+# Speed against the peers in one process, calibration time against views (10 ... 1000; QUICK=1: 10, 50,
+# 200) and the command line on 10^6 and 10^7 rows (QUICK=1: 10^6) beside a naive numpy + cv2 script
 bench: setup
 	$(PY) -m kbref.compare.studies.bench
+	$(PY) -m kbref.compare.studies.scaling --quick "$(QUICK)"
+	$(PY) -m kbref.compare.studies.stream_bench $(if $(filter-out 0,$(QUICK)),--rows 1000000)
 
 # kbref project/backproject on 10^6 and 10^7 rows under /usr/bin/time -v (time, peak memory)
 bench-stream: setup

@@ -109,7 +109,9 @@ def read_outputs(vectors: dict, output_path, what: str, nan_unsupported: bool = 
     src = INPUTS[what]
     vals, lines, unsup = [], [], []
     n = 0
-    for ln, v, u in iter_csv(output_path, cols, unsupported="unsupported", nonfinite=True):   # streamed
+    from . import compute
+    rows = iter_csv(output_path, cols, unsupported="unsupported", nonfinite=True, fast=compute.csv_rows())
+    for ln, v, u in rows:                                                                     # streamed
         if n + len(v) > n_expected:
             raise InputError(f"{output_path}: line {ln[n_expected - n]}: more than {n_expected} rows "
                              f"(one per entry of '{src}' in the conformance file)")

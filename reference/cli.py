@@ -49,7 +49,8 @@ def cmd_project(a) -> int:
     p, tm, _, _ = load_model(a.model)
     n = 0
     with open_output(a.out) as out:
-        chunks = iter_csv(a.points, ("X", "Y", "Z"))
+        fast = compute.csv_rows()
+        chunks = iter_csv(a.points, ("X", "Y", "Z"), fast=fast)
         for lines, X in chunks:
             n += len(X)
             zero = np.flatnonzero(np.all(X == 0, axis=1))
@@ -60,9 +61,9 @@ def cmd_project(a) -> int:
             bad = np.flatnonzero(theta > tm * (1 + 1e-15))
             if bad.size:
                 _beyond_theta_max(a.points, tm, lines, theta, bad, chunks)
-            uv = compute.project(X, p, theta_max=tm)
+            uv = compute.project(X, p)                     # θ ≤ θmax checked above, r monotonic by load_model
             _finite_rows(uv, lines, a.points, "pixel")
-            out.write(format_csv(("u", "v"), uv, header=n == len(X)))
+            out.write(format_csv(("u", "v"), uv, header=n == len(X), fast=fast))
         if n == 0:
             raise KbrefError(f"{a.points}: no points (expected at least one row after the header)")
     return EXIT_OK
@@ -92,7 +93,8 @@ def cmd_backproject(a) -> int:
     p, tm, _, size = load_model(a.model)
     n = 0
     with open_output(a.out) as out:
-        for lines, uv in iter_csv(a.pixels, ("u", "v")):
+        fast = compute.csv_rows()
+        for lines, uv in iter_csv(a.pixels, ("u", "v"), fast=fast):
             n += len(uv)
             if size is not None:
                 outside = np.flatnonzero(forward.outside_image(uv, size))
@@ -113,7 +115,7 @@ def cmd_backproject(a) -> int:
             rays = backward.ray(theta, phi)
             res = np.column_stack([theta, phi, rays])
             _finite_rows(res, lines, a.pixels, "ray")
-            out.write(format_csv(("theta", "phi", "x", "y", "z"), res, header=n == len(uv)))
+            out.write(format_csv(("theta", "phi", "x", "y", "z"), res, header=n == len(uv), fast=fast))
         if n == 0:
             raise KbrefError(f"{a.pixels}: no pixels (expected at least one row after the header)")
     return EXIT_OK
@@ -229,7 +231,7 @@ def cmd_uncertainty(a) -> int:
     obs = observations.load(a.observations)
     fitted = fitted_views(cal, obs, a.observations)
     if a.points is not None:
-        X = read_csv(a.points, ("X", "Y", "Z"))
+        X = read_csv(a.points, ("X", "Y", "Z"), fast=compute.csv_rows())
         if len(X) == 0 or np.any(np.all(X == 0, axis=1)):
             raise KbrefError(f"{a.points}: expected rows of non-zero camera-frame points")
         std = projection_uncertainty(cal, fitted, X, a.frame, at_infinity=False)       # points at their range

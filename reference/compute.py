@@ -103,3 +103,10 @@ def model_project(model, Xc, v, jacobians: bool = False, engine: str | None = No
 def compiled(model, engine: str | None = None) -> bool:
     """Whether Step 4's optimiser runs on kb.c for this model (``solver.optimise``)."""
     return bool(model.generic) and selected(engine) == "c"
+
+
+def csv_rows(engine: str | None = None):
+    """The compiled reader and writer of kbref's CSV rows (``engine.csv_parse``, ``engine.csv_format``)
+    on the "c" engine, or None: ``kbref.io`` then reads and writes every row in Python. Both give the
+    same values, lines, messages and characters (tests/test_csv_fast.py)."""
+    return (E.csv_parse, E.csv_format) if selected(engine) == "c" else None

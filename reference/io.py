@@ -382,31 +382,70 @@ def _row_pattern(n: int):
     return re.compile(",".join([cell] * n))
 
 
-def _lines(path):
-    """(line number, text) of a file's lines, split on \\n (a trailing \\r removed) and nothing
-    else, as ASCII; a leading UTF-8 byte-order mark is dropped."""
-    try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except OSError as e:
-        raise _os_error(path, e, "read") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise InputError(f"{path}: is a folder, expected a CSV file")
-    try:
-        f = open(path, "rb")
-    except OSError as e:
-        raise _os_error(path, e, "read") from None
-    with f:
-        for n, raw in enumerate(f, 1):
-            if n == 1 and raw.startswith(b"\xef\xbb\xbf"):
-                raw = raw[3:]
-            raw = raw[:-2] if raw.endswith(b"\r\n") else raw[:-1] if raw.endswith(b"\n") else raw
-            try:
-                yield n, raw.decode("ascii")
-            except UnicodeDecodeError as e:
-                raise InputError(f"{path}: line {n}: byte {raw[e.start]:#04x} at column {e.start + 1} is not "
-                                 "ASCII (kbref's CSV files hold plain ASCII numbers)") from None
+#: The CSV reader takes its input in blocks of this many bytes (its memory does not grow with the file).
+READ_BLOCK = 1 << 22
+
+
+class _Lines:
+    """A file's lines, split on \\n (a trailing \\r removed) and nothing else, read in blocks of
+    ``READ_BLOCK`` bytes; a leading UTF-8 byte-order mark is dropped. ``next()`` → (line number, ASCII
+    text) or None at the end; ``buf``/``pos``/``line``/``eof`` let the compiled row reader take whole
+    rows from the same buffer (``iter_csv``). NOT IN PAPER."""
+
+    def __init__(self, path):
+        try:
+            st = os.stat(path)
+        except FileNotFoundError:
+            raise InputError(f"{path}: no such file") from None
+        except OSError as e:
+            raise _os_error(path, e, "read") from None
+        if stat.S_ISDIR(st.st_mode):
+            raise InputError(f"{path}: is a folder, expected a CSV file")
+        try:
+            self.f = open(path, "rb", buffering=0)
+        except OSError as e:
+            raise _os_error(path, e, "read") from None
+        self.path, self.buf, self.pos, self.line, self.eof = path, b"", 0, 1, False
+
+    def close(self):
+        self.f.close()
+
+    def more(self) -> bool:
+        """Append the next block to what is left of the buffer; False at the end of the file."""
+        if self.eof:
+            return False
+        try:
+            block = self.f.read(READ_BLOCK)
+        except OSError as e:
+            raise _os_error(self.path, e, "read") from None
+        if not block:
+            self.eof = True
+            return False
+        self.buf = self.buf[self.pos:] + block
+        self.pos = 0
+        return True
+
+    def next(self):
+        while True:
+            nl = self.buf.find(b"\n", self.pos)
+            if nl >= 0 or not self.more():
+                break
+        if nl < 0:
+            if self.pos >= len(self.buf):
+                return None
+            nl = len(self.buf)
+        raw = self.buf[self.pos:nl + 1]
+        self.pos = nl + 1
+        n = self.line
+        self.line += 1
+        if n == 1 and raw.startswith(b"\xef\xbb\xbf"):
+            raw = raw[3:]
+        raw = raw[:-2] if raw.endswith(b"\r\n") else raw[:-1] if raw.endswith(b"\n") else raw
+        try:
+            return n, raw.decode("ascii")
+        except UnicodeDecodeError as e:
+            raise InputError(f"{self.path}: line {n}: byte {raw[e.start]:#04x} at column {e.start + 1} is not "
+                             "ASCII (kbref's CSV files hold plain ASCII numbers)") from None
 
 
 #: Non-finite words ``iter_csv`` reads when asked (``nonfinite=True``): what C's printf and
@@ -414,8 +453,38 @@ def _lines(path):
 _NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
 
 
+def _csv_row(path, n: int, text: str, columns, row, unsupported, nonfinite):
+    """One line of a CSV body → None (blank), or (values, unsupported?) under ``iter_csv``'s grammar,
+    else the InputError naming the line and column."""
+    m = row.fullmatch(text)
+    if m is not None:
+        vals = [float(x) for x in m.groups()]
+        if not nonfinite:
+            for c, val in zip(columns, vals):
+                if not math.isfinite(val):
+                    raise InputError(f"{path}: line {n}, column {c}: {quote(m.group(columns.index(c) + 1))} "
+                                     "is not finite")
+        return vals, False
+    if not text.strip(" \t"):
+        return None
+    cells = [c.strip(" \t") for c in text.split(",")]
+    if len(cells) != len(columns):
+        raise InputError(f"{path}: line {n}: {len(cells)} columns, expected {len(columns)} ({','.join(columns)})")
+    if unsupported is not None and unsupported in cells:
+        return [math.nan] * len(columns), True
+    vals = []
+    for c, cell in zip(columns, cells):
+        if _NUMBER.fullmatch(cell) or (nonfinite and _NONFINITE.fullmatch(cell)):
+            vals.append(float(cell))
+        else:
+            raise InputError(f"{path}: line {n}, column {c}: {quote(cell)} is not a number "
+                             "(plain decimal or scientific notation, e.g. 0.25 or -1.5e-3"
+                             + (", or nan/inf" if nonfinite else "") + ")")
+    return vals, False
+
+
 def iter_csv(path, columns: tuple[str, ...], unsupported: str | None = None, chunk_rows: int = CHUNK_ROWS,
-             nonfinite: bool = False):
+             nonfinite: bool = False, fast=None):
     """Stream a CSV whose header line names exactly ``columns``: yields (line numbers (n,),
     values (n, len(columns))) for up to ``chunk_rows`` rows at a time. NOT IN PAPER.
 
@@ -425,13 +494,25 @@ def iter_csv(path, columns: tuple[str, ...], unsupported: str | None = None, chu
     values come back as NaN, and each chunk is (lines, values, unsupported mask (n,)) (``kbref
     check``: inputs the other implementation cannot represent). Errors name the line and
     column and quote at most ``QUOTE_MAX`` characters of the cell.
+
+    ``fast``: the compiled rows (``compute.csv_rows()``, chosen by the caller): csvio.c then reads
+    the rows that are plainly right and hands every other line to the Python reader here, which
+    reads or refuses it — the same values, chunks and messages either way. The input is read in
+    blocks of ``READ_BLOCK`` bytes (bounded memory).
     """
     path = Path(path)
-    lines = _lines(path)
+    src = _Lines(path)
+    try:
+        yield from _iter_rows(src, path, columns, unsupported, chunk_rows, nonfinite, fast)
+    finally:
+        src.close()
+
+
+def _iter_rows(src, path, columns, unsupported, chunk_rows, nonfinite, fast):
     header_line = None
-    for n, text in lines:
-        if text.strip(" \t"):
-            header_line = (n, text)
+    while (rec := src.next()) is not None:
+        if rec[1].strip(" \t"):
+            header_line = rec
             break
     if header_line is None:
         raise InputError(f"{path}: empty file, expected a header line {','.join(columns)}")
@@ -440,67 +521,67 @@ def iter_csv(path, columns: tuple[str, ...], unsupported: str | None = None, chu
     if header != list(columns):
         raise InputError(f"{path}: line {n}: header is {quote(','.join(header))}, expected {','.join(columns)!r}")
     row = _row_pattern(len(columns))
-    nums, where, unsup = [], [], []
+    width = len(columns)
+
+    def fresh():
+        return np.empty((chunk_rows, width)), np.empty(chunk_rows, np.int_), np.zeros(chunk_rows, bool)
+
+    vals, where, unsup = fresh()
+    k = 0
 
     def chunk():
-        out = (np.array(where, np.int64), np.array(nums, float).reshape(-1, len(columns)))
-        return out + (np.array(unsup, bool),) if unsupported is not None else out
+        out = (where[:k].astype(np.int64), vals[:k])
+        return out + (unsup[:k],) if unsupported is not None else out
 
-    for n, text in lines:
-        m = row.fullmatch(text)
-        if m is None:
-            if not text.strip(" \t"):
+    while True:
+        if fast is not None:
+            view = np.frombuffer(src.buf, np.uint8)
+            got, used, src.line, stop = fast[0](view, src.pos, src.eof, src.line, vals, where, k)
+            src.pos += used
+            k += got
+            if stop == 2:                               # a full chunk
+                yield chunk()
+                vals, where, unsup = fresh()
+                k = 0
                 continue
-            cells = [c.strip(" \t") for c in text.split(",")]
-            if len(cells) != len(columns):
-                raise InputError(f"{path}: line {n}: {len(cells)} columns, expected {len(columns)} ({','.join(columns)})")
-            if unsupported is not None and unsupported in cells:
-                nums.extend([math.nan] * len(columns))
-                where.append(n)
-                unsup.append(True)
-            else:
-                vals = []
-                for c, cell in zip(columns, cells):
-                    if _NUMBER.fullmatch(cell):
-                        vals.append(float(cell))
-                    elif nonfinite and _NONFINITE.fullmatch(cell):
-                        vals.append(float(cell))
-                    else:
-                        raise InputError(f"{path}: line {n}, column {c}: {quote(cell)} is not a number "
-                                         "(plain decimal or scientific notation, e.g. 0.25 or -1.5e-3"
-                                         + (", or nan/inf" if nonfinite else "") + ")")
-                nums.extend(vals)
-                where.append(n)
-                unsup.append(False)
-        else:
-            vals = [float(x) for x in m.groups()]
-            if not nonfinite:
-                for c, val in zip(columns, vals):
-                    if not math.isfinite(val):
-                        raise InputError(f"{path}: line {n}, column {c}: {quote(m.group(columns.index(c) + 1))} "
-                                         "is not finite")
-            nums.extend(vals)
-            where.append(n)
-            unsup.append(False)
-        if len(where) >= chunk_rows:
+            if stop == 1:                               # a partial line: the next block
+                if src.more():
+                    continue
+                # the end of the file: the last line (without \n) is read below
+            elif stop == 0:
+                break
+        rec = src.next()
+        if rec is None:
+            break
+        got = _csv_row(path, rec[0], rec[1], columns, row, unsupported, nonfinite)
+        if got is None:
+            continue
+        vals[k], where[k], unsup[k] = got[0], rec[0], got[1]
+        k += 1
+        if k >= chunk_rows:
             yield chunk()
-            nums, where, unsup = [], [], []
-    if where:
+            vals, where, unsup = fresh()
+            k = 0
+    if k:
         yield chunk()
 
 
-def read_csv(path, columns: tuple[str, ...], unsupported: str | None = None, with_lines: bool = False):
+def read_csv(path, columns: tuple[str, ...], unsupported: str | None = None, with_lines: bool = False, fast=None):
     """The whole CSV at once (``iter_csv``): (N, len(columns)) values, and with ``with_lines`` also
     the line number of each row. NOT IN PAPER."""
-    parts = list(iter_csv(path, columns, unsupported))
+    parts = list(iter_csv(path, columns, unsupported, fast=fast))
     lines = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, np.int64)
     vals = np.concatenate([p[1] for p in parts]) if parts else np.zeros((0, len(columns)))
     return (vals, lines) if with_lines else vals
 
 
-def format_csv(columns, data, header: bool = True) -> str:
+def format_csv(columns, data, header: bool = True, fast=None) -> str:
     """CSV text (with a header line unless ``header=False``); numbers with 17 significant
-    digits (exact doubles). NOT IN PAPER."""
+    digits (exact doubles), as f"{x:.17g}" writes them — by csvio.c with ``fast`` (the caller's
+    ``compute.csv_rows()``), the same characters. NOT IN PAPER."""
+    data = np.asarray(data)
+    if fast is not None and data.ndim == 2 and data.dtype == np.float64 and len(data):
+        return (",".join(columns) + "\n" if header else "") + fast[1](data)
     lines = [",".join(columns)] if header else []
     lines += [",".join(f"{v:.17g}" for v in row) for row in np.asarray(data)]
     return "\n".join(lines) + "\n" if lines else ""

@@ -13,6 +13,7 @@ import numpy as np
 from . import forward, geometry, models, params as P
 from .errors import DegenerateError, InputError
 from .observations import Observations
+from .reduced import ReducedFactor
 
 #: The data cannot determine the model when the column-scaled Jacobian of Eq. (18) — at the
 #: start of Step 4, or at its solution — has a condition number above COND_REFUSE (numerically
@@ -152,7 +153,8 @@ def conditioning(obs: Observations, model: str, v, poses, theta_max: float):
     (v, poses), and the names of the unknowns that dominate its weakest direction.
 
     Returns (condition number, [(name, weight)] of the weakest direction, largest first).
-    NOT IN PAPER. Evaluated with projected points (circle centres): the centroid correction
+    NOT IN PAPER. From the triangular factor of the reduced camera system (``reduced``), in time
+    and memory linear in the views. Evaluated with projected points (circle centres): the centroid correction
     does not change which parameters the data determine. For p23 the Fourier factors are set
     to small generic values first: at i = j = 0 (the zero start) the θ-polynomials' columns
     vanish identically (errata E2), which says nothing about the data.
@@ -168,29 +170,16 @@ def conditioning(obs: Observations, model: str, v, poses, theta_max: float):
     names = [spec.names[i] for i in free] + [f"view {vw.id!r} {c}" for vw in obs.views
                                              for c in ("w1", "w2", "w3", "t1", "t2", "t3")]
     blocks = [(A, B) for _, A, B in jacobian_blocks(spec, v, poses, problem_from(obs, False), free, compute.predict)]
-    _, s, Vt = np.linalg.svd(_scaled_r_factor(blocks), full_matrices=False)
-    weak = Vt[-1] ** 2
+    s_max, s_min, v_min = ReducedFactor(blocks, ridge=CONDITIONING_RIDGE).extreme_singular_values()
+    weak = v_min ** 2
     order = np.argsort(weak)[::-1]
-    return float(s[0] / s[-1]) if s[-1] > 0 else float("inf"), [(names[i], float(weak[i])) for i in order[:4]]
+    return float(s_max / s_min), [(names[i], float(weak[i])) for i in order[:4]]
 
 
-def _scaled_r_factor(blocks) -> np.ndarray:
-    """A matrix with the singular values and right singular vectors of J D⁻¹, J the Jacobian of
-    Eq. (18) with columns (intrinsics, then each view's pose) and D its column norms, from the
-    views' blocks [(A_j, B_j)]: per view the QR factor of [A_j  B_j] D_j⁻¹ (view j's rows touch only
-    the intrinsic columns and its own pose's), stacked — an orthogonal transformation of J's
-    rows, so JᵀJ = RᵀR. NOT IN PAPER: the SVD of this (Σ_j min(2N_j, n_a + 6)) × (n_a + 6 J) matrix
-    instead of J's own (2N × …), 34 views of 48 points: 510 rows instead of 3264."""
-    na, nviews = blocks[0][0].shape[1], len(blocks)
-    norm_a = np.sqrt(sum(np.sum(A ** 2, axis=0) for A, _ in blocks))
-    rows = []
-    for j, (A, B) in enumerate(blocks):
-        Rj = np.linalg.qr(np.hstack([A / np.maximum(norm_a, 1e-300),
-                                     B / np.maximum(np.linalg.norm(B, axis=0), 1e-300)]), mode="r")
-        full = np.zeros((len(Rj), na + 6 * nviews))
-        full[:, :na], full[:, na + 6 * j:na + 6 * j + 6] = Rj[:, :na], Rj[:, na:]
-        rows.append(full)
-    return np.vstack(rows)
+#: ``conditioning`` works with [J D⁻¹; ε I] (singular values √(s² + ε²), columns of unit norm so
+#: s_max ≥ 1): an exactly rank-deficient J gets a condition number near 1e13·s_max, above
+#: ``COND_REFUSE``, and a defined weakest direction; any s ≥ 1e-10 moves by less than 1e-6 relative.
+CONDITIONING_RIDGE = 1e-13
 
 
 def determined(obs: Observations, model: str, v, poses, theta_max: float, when: str) -> list[str]:

@@ -9,7 +9,9 @@ at the optimum x̂ with Jacobian J (every unknown of Eq. 18: the free intrinsics
   σ̂² = Σ r² / (2N − n),     Cov(x̂) ≈ σ̂² (JᵀJ)⁻¹,
 
 N the number of points, n the number of unknowns. The intrinsics' block is the inverse of the
-Schur complement of the poses, the structure Step 4's solver already uses. Parameters held fixed
+Schur complement of the poses, the structure Step 4's solver already uses; every product with
+(JᵀJ)⁻¹ goes through the triangular factor of that reduced system (``reduced``), so the cost
+grows linearly with the views. Parameters held fixed
 (the gauges, the entries outside the model) have standard deviation 0 by construction: their
 values are a choice, not an estimate. Validated by Monte Carlo in tests/test_uncertainty.py.
 """
@@ -18,17 +20,20 @@ from __future__ import annotations
 import numpy as np
 
 from . import compute, geometry, models
-from .prediction import problem_from, stacked_blocks
-from .solver import normal_equations
+from .prediction import jacobian_blocks, problem_from
+from .reduced import ReducedFactor
 
 
 def covariance(spec, v, poses, prob, theta_max: float, fixed=None, prior=None) -> dict:
     """The covariance of every estimated quantity at the optimum (v, poses): the free intrinsics
-    (gauges fixed as ``models`` says) and the six pose parameters (w, t) of every view.
+    (gauges fixed as ``models`` says) and the six pose parameters (w, t) of every view, held as
+    the triangular factor of the reduced camera system (``reduced.ReducedFactor``): time and
+    memory linear in the views, no matrix over every pose.
 
-    Returns {"cov" (n, n) with n = n_free + 6·views, intrinsics first then view by view,
-    "free" (indices into v), "sigma" σ̂ (px per image coordinate), "dof"}. ``fixed``: the gauge (the
-    names held fixed), by default the one ``models`` chooses at v. ``prior``: the fit's prior row
+    Returns {"intrinsics" (n_free, n_free) the intrinsics' block σ̂² S⁻¹ (S the Schur complement of
+    the poses), "factor" the ReducedFactor (``propagate`` uses it for the poses' share), "free"
+    (indices into v), "sigma" σ̂ (px per image coordinate), "dof"}. ``fixed``: the gauge (the names
+    held fixed), by default the one ``models`` chooses at v. ``prior``: the fit's prior row
     (``models.Prior``), part of JᵀJ as in Step 4 (the covariance of the MAP estimate). NOT IN PAPER
     (module docstring).
     """
@@ -37,24 +42,27 @@ def covariance(spec, v, poses, prob, theta_max: float, fixed=None, prior=None) -
     free = np.flatnonzero(spec.free(fixed))
     nv, nviews = len(free), len(poses)
     n = nv + 6 * nviews
-    r, A, B = stacked_blocks(spec, v, poses, prob, free, compute.predict)
-    U, _, V, W, _ = normal_equations(A, B, r, prob.row_offsets)
-    if prior is not None:
-        g = prior.gradient(v)[free]
-        U = U + np.outer(g, g)
-    N = np.zeros((n, n))                                      # JᵀJ, block-sparse (Eq. 18's structure)
-    N[:nv, :nv] = U
-    for j in range(nviews):
-        sl = slice(nv + 6 * j, nv + 6 * j + 6)
-        N[:nv, sl], N[sl, :nv], N[sl, sl] = W[j], W[j].T, V[j]
-    ssr, m = float(r @ r), len(r)
-    dof = m - n
+    bl = jacobian_blocks(spec, v, poses, prob, free, compute.predict)
+    ssr = sum(float(np.sum((meas - pred) ** 2)) for (pred, _, _), meas in zip(bl, prob.m))
+    m = 2 * sum(len(meas) for meas in prob.m)
     sigma = noise_sigma(ssr, m, n)
+    factor = ReducedFactor([(A, B) for _, A, B in bl], None if prior is None else prior.gradient(v)[free])
     try:
-        cov = sigma ** 2 * psd_pinv(N)
-    except np.linalg.LinAlgError:                              # the eigensolver did not converge: no uncertainty
-        cov = np.full((n, n), np.nan)
-    return {"cov": cov, "free": free, "sigma": sigma, "dof": int(dof)}
+        intrinsics = sigma ** 2 * factor.intrinsics_inverse()
+    except np.linalg.LinAlgError:                              # the SVD did not converge: no uncertainty
+        intrinsics = np.full((nv, nv), np.nan)
+    return {"intrinsics": intrinsics, "factor": factor, "free": free, "sigma": sigma, "dof": int(m - n)}
+
+
+def propagate(cov: dict, G) -> np.ndarray:
+    """First-order propagation of ``covariance``'s result to k quantities with gradients G (m, k, n)
+    over its unknowns (intrinsics first, then view by view) → (m, k, k) covariances, σ̂² G (JᵀJ)⁻¹ Gᵀ,
+    by back-substitution through the reduced factor (O(m·k·views)). NaN where a view's pose is
+    undetermined. NOT IN PAPER."""
+    try:
+        return cov["sigma"] ** 2 * cov["factor"].quadratic(G)
+    except np.linalg.LinAlgError:
+        return np.full(np.shape(G)[:2] + (np.shape(G)[1],), np.nan)
 
 
 def result_prior(cal):
@@ -73,27 +81,6 @@ def noise_sigma(ssr: float, n_residuals: int, n_unknowns: int) -> float:
     return float(np.sqrt(ssr / dof)) if dof > 0 else float("nan")
 
 
-#: Eigenvalues of the column-scaled normal matrix below this fraction of the largest are a gauge
-#: or a numerical null direction: left out of the inverse (as numpy's pinv cuts singular values).
-PINV_RCOND = 1e-15
-
-
-def psd_pinv(N) -> np.ndarray:
-    """The pseudo-inverse of a symmetric positive semi-definite matrix (JᵀJ), positive
-    semi-definite itself: N is scaled to unit diagonal (its columns span sizes from 1e-3 to 1e3:
-    mu against k5), inverted through its symmetric eigen-decomposition with eigenvalues below
-    ``PINV_RCOND`` of the largest dropped, and scaled back. Correlations from it lie in [−1, 1] up
-    to rounding (Cauchy–Schwarz); numpy's pinv of the unscaled matrix gave corr(k4, k5) = 1.003 on
-    Pulnix's p9. NOT IN PAPER."""
-    N = 0.5 * (N + N.T)
-    d = np.sqrt(np.maximum(np.diag(N), 0.0))
-    s = np.where(d > 0, 1.0 / np.where(d > 0, d, 1.0), 0.0)
-    lam, Q = np.linalg.eigh(N * np.outer(s, s))
-    keep = lam > PINV_RCOND * max(float(lam.max()), 1e-300)
-    inv = (Q[:, keep] / lam[keep]) @ Q[:, keep].T
-    return inv * np.outer(s, s)
-
-
 def parameter_uncertainty(obs, model: str, v, poses, theta_max: float, centroid: bool, prior=None) -> dict:
     """σ̂ (px per image coordinate), the standard deviation of every parameter (by name; 0 for
     fixed ones) and the correlation matrix of the free intrinsics, at the optimum (v, poses).
@@ -105,10 +92,10 @@ def parameter_uncertainty(obs, model: str, v, poses, theta_max: float, centroid:
     c = covariance(spec, v, poses, problem_from(obs, centroid), theta_max, prior=prior)
     free = c["free"]
     nv = len(free)
-    cov = c["cov"][:nv, :nv]                                  # = σ̂² (Schur complement)⁻¹
+    cov = c["intrinsics"]                                      # = σ̂² (Schur complement)⁻¹
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))                 # NaN stays NaN: reported as null
     d = np.where(std > 0, std, 1.0)
-    corr = np.clip(cov / np.outer(d, d), -1.0, 1.0)           # in [−1, 1] up to rounding (psd_pinv): clipped
+    corr = np.clip(cov / np.outer(d, d), -1.0, 1.0)           # in [−1, 1] up to rounding (a Gram matrix): clipped
     names = [spec.names[i] for i in free]
     full = {name: 0.0 for name in spec.names}
     full.update({name: _finite(s) for name, s in zip(names, std)})
@@ -153,26 +140,33 @@ def projection_std(spec, v, poses, cov: dict, X, frame: str = "boards", at_infin
     ``at_infinity`` treats X as a direction (translations drop out); otherwise X is a point at
     its range.
     """
-    free = cov["free"]
-    nv = len(free)
-    X = np.asarray(X, float)
-    _, dX, dp = compute.model_project(spec, X, v, jacobians=True)
-    G = [dp[..., free]]                                        # (N, 2, nv)
-    if frame == "boards":
-        V = len(poses)
-        for w, t in poses:
-            Y = X @ geometry.rotation_matrix(w) if at_infinity else (X - t) @ geometry.rotation_matrix(w)
-            dXw = geometry.drotated_dw(w, Y) / V               # ∂X'/∂w_j (N, 3, 3)
-            dXt = np.zeros((len(X), 3, 3)) if at_infinity else np.broadcast_to(np.eye(3) / V, (len(X), 3, 3))
-            G.append(dX @ np.concatenate([dXw, dXt], -1))
-        C = cov["cov"]
-    elif frame == "camera":
-        C = cov["cov"][:nv, :nv]
-    else:
+    if frame not in FRAMES:
         raise ValueError(f"frame {frame!r}: expected one of {FRAMES}")
-    G = np.concatenate(G, -1)
-    cov_m = np.einsum("nik,kl,njl->nij", G, C, G)
-    return np.sqrt(np.maximum(cov_m[:, 0, 0] + cov_m[:, 1, 1], 0.0))
+    free = cov["free"]
+    X = np.asarray(X, float)
+    out = np.empty(len(X))
+    step = max(1, PROPAGATE_CHUNK // (12 * len(poses) + len(free)))      # bounded memory over many points
+    for a in range(0, len(X), step):
+        Xa = X[a:a + step]
+        _, dX, dp = compute.model_project(spec, Xa, v, jacobians=True)
+        if frame == "camera":
+            G = dp[..., free]                                  # (N, 2, nv)
+            cov_m = np.einsum("nik,kl,njl->nij", G, cov["intrinsics"], G)
+        else:
+            G = [dp[..., free]]
+            V = len(poses)
+            for w, t in poses:
+                Y = Xa @ geometry.rotation_matrix(w) if at_infinity else (Xa - t) @ geometry.rotation_matrix(w)
+                dXw = geometry.drotated_dw(w, Y) / V           # ∂X'/∂w_j (N, 3, 3)
+                dXt = np.zeros((len(Xa), 3, 3)) if at_infinity else np.broadcast_to(np.eye(3) / V, (len(Xa), 3, 3))
+                G.append(dX @ np.concatenate([dXw, dXt], -1))
+            cov_m = propagate(cov, np.concatenate(G, -1))
+        out[a:a + step] = np.sqrt(np.maximum(cov_m[:, 0, 0] + cov_m[:, 1, 1], 0.0))
+    return out
+
+
+#: ``projection_std`` works through its points in slices whose gradients hold about this many numbers.
+PROPAGATE_CHUNK = 2_000_000
 
 
 def projection_uncertainty(cal, obs, X, frame: str = "boards", at_infinity: bool = True) -> np.ndarray:

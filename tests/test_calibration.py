@@ -299,9 +299,9 @@ def test_paper_step3_sign_rule_fails_when_the_target_origin_is_behind_the_camera
     np.testing.assert_allclose(tk, t, atol=1e-9)
 
 
-def test_conditioning_from_the_views_qr_factors_is_the_jacobians():
-    # result.conditioning takes the SVD of the stacked per-view QR factors (an orthogonal
-    # transformation of the rows: mathematics); the expected values are the SVD of the dense,
+def test_conditioning_from_the_reduced_factor_is_the_jacobians():
+    # result.conditioning takes the extreme singular values of the reduced camera system's
+    # triangular factor (an orthogonal transformation of the rows: mathematics); the expected values are the SVD of the dense,
     # column-scaled Jacobian of Eq. (18) built here from the same blocks
     from kbref.compare.common.experiments import load_fixture
     from kbref import result
@@ -320,7 +320,5 @@ def test_conditioning_from_the_views_qr_factors_is_the_jacobians():
         row += len(A)
     J /= np.linalg.norm(J, axis=0)
     s_dense = np.linalg.svd(J, compute_uv=False)
-    s_qr = np.linalg.svd(result._scaled_r_factor(bl), compute_uv=False)
-    assert np.abs(s_qr - s_dense).max() <= 1e-12 * s_dense[0]
     cond, _ = result.conditioning(obs, "p9", p6.vector, poses, tm)
     assert abs(cond / (s_dense[0] / s_dense[-1]) - 1) < 1e-9

@@ -8,7 +8,6 @@ import pytest
 
 from kbref import backward, compute, geometry, observations, params as P
 from kbref.result import CORR_LIMIT, Calibration, undetermined
-from kbref.uncertainty import psd_pinv
 from tests.conftest import ROOT
 
 OBS = ROOT / "fixtures" / "observations"
@@ -78,21 +77,6 @@ def test_with_l_and_m_equal_to_r_the_aspect_gauge_is_exact():
         q = P.Params.from_dict({**base, "mu": 400.0 / (1 + i3), "mv": 400.0 / (1 - i3), "u0": 600.0, "v0": 400.0,
                                 "i3": i3, "j4": -i3}, "p23")
         assert np.abs(compute.project(X, q) - ref).max() < 1e-9
-
-
-def test_psd_pinv_inverts_and_stays_positive_semidefinite():
-    # mathematics: for a full-rank SPD matrix with columns of very different sizes, psd_pinv is its
-    # inverse; for a rank-deficient one (a gauge), a PSD Moore–Penrose inverse (N P N = N)
-    rng = np.random.default_rng(3)
-    scale = np.logspace(-3, 3, 8)
-    J = rng.normal(size=(40, 8)) * scale
-    N = J.T @ J
-    assert np.abs(psd_pinv(N) @ N - np.eye(8)).max() < 1e-8
-    J[:, 7] = J[:, 6] * 2.5                               # an exact gauge between the last two columns
-    N = J.T @ J
-    Pn = psd_pinv(N)
-    assert np.linalg.eigvalsh(0.5 * (Pn + Pn.T)).min() >= -1e-12 * np.abs(Pn).max()
-    assert np.abs(N @ Pn @ N - N).max() <= 1e-8 * np.abs(N).max()
 
 
 def _fit(fixture, model):

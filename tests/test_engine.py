@@ -173,3 +173,41 @@ def test_the_engines_normal_equations_are_the_references(fixture, circles):
     assert np.abs(r.ravel() + rn).max() <= 1e-11
     for got, want in zip(blocks, ref):
         assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max()
+
+
+def test_many_views_are_split_in_fixed_groups_the_same_bits_on_any_number_of_threads(monkeypatch):
+    # issue #28: a call over ≥ PARALLEL_MIN points is cut into VIEW_GROUPS groups of whole views
+    # whatever threads() says: kb_normal's sums then add the same partial sums in the same order
+    # (1 thread and 2 give identical bits), and equal the reference's normal equations (mathematics)
+    from kbref import calibration, models, prediction, solver, vectors
+    from kbref.observations import Nominal
+    from kbref.synthetic import synthetic_observations
+    p, tm = vectors.lens_params("fisheye180", "p9")
+    obs = synthetic_observations(lambda X: compute.project(X, p), tm * 0.9, (1280, 960),
+                                 Nominal("equidistance", float(p.mu * p.k[0]), 90.0), n_views=120, seed=3)
+    prob = prediction.problem_from(obs, False)
+    monkeypatch.setattr(engine, "PARALLEL_MIN", 10_000)             # 16,776 points: a large call here
+    assert prob.row_offsets[-1] // 2 >= engine.PARALLEL_MIN
+    poses = calibration.initial_parameters(obs)[2]
+    spec = models.get("p9")
+    free = np.flatnonzero(spec.free(("k1",)))
+    Xt, first, K, D = prediction.engine_inputs(prob)
+    real = engine._split_views
+    out = {}
+    for k in (1, 2):
+        engine.set_threads(k)
+        try:
+            out[k] = engine.normal(p.vector, poses, Xt, first, np.concatenate(prob.m), free, K, D)
+            out[k, "m"] = engine.predict(p.vector, poses, Xt, first, K, D)
+        finally:
+            engine.set_threads(None)
+    for a, b in zip(out[1], out[2]):
+        assert np.array_equal(a, b)
+    assert np.array_equal(out[1, "m"], out[2, "m"])
+    _, groups = real(first, lambda a, b, f: (0, -1))
+    assert len(groups) == engine.VIEW_GROUPS
+    with compute.using("numpy"):
+        rn, A, B = prediction.stacked_blocks(spec, p.vector, poses, prob, free)
+    ref = solver.normal_equations(A, B, -rn, prob.row_offsets)
+    for got, want in zip(out[1][1:], ref):
+        assert np.abs(got - want).max() <= 1e-11 * np.abs(want).max()

@@ -91,26 +91,6 @@ def backward_ray(theta, phi):
     return backward.ray(theta, phi)
 
 
-def test_boards_and_camera_definitions_agree_where_no_pose_is_uncertain():
-    # mathematics: with the poses' covariance removed, the "boards" propagation equals the
-    # "camera" one (the extra columns multiply zero); with it, "boards" adds the poses' share
-    from kbref import uncertainty, models
-    from kbref.prediction import problem_from
-    obs = noisy_views()()
-    cal = calibration.calibrate(obs, "p9")
-    spec = models.get("p9")
-    c = uncertainty.covariance(spec, cal.vector, cal.pose_pairs, problem_from(obs, False), cal.theta_max)
-    X = backward_ray(np.radians([10.0, 40.0, 70.0]), np.radians([0.0, 90.0, 200.0]))
-    nv = len(c["free"])
-    c0 = dict(c, cov=np.zeros_like(c["cov"]))
-    c0["cov"][:nv, :nv] = c["cov"][:nv, :nv]
-    a = uncertainty.projection_std(spec, cal.vector, cal.pose_pairs, c0, X, "boards")
-    b = uncertainty.projection_std(spec, cal.vector, cal.pose_pairs, c, X, "camera")
-    np.testing.assert_allclose(a, b, rtol=1e-12)
-    # and moved_points is the identity when the poses do not change
-    np.testing.assert_allclose(uncertainty.moved_points(X, cal.pose_pairs, cal.pose_pairs, True), X, atol=1e-15)
-
-
 @pytest.mark.slow
 def test_uncertainty_maps_of_a_real_camera_beside_mrcal(tmp_path):
     # OpenCV's JY left (one planar 8 × 6 board: mrcal's board form applies) and Heikkilä's Cosmicar

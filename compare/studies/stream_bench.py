@@ -1,5 +1,6 @@
-"""``make bench-stream``: time and peak memory of ``kbref project`` / ``backproject`` / ``check``
-on large CSVs, measured with ``/usr/bin/time -v`` (GNU time) in a child process.
+"""``make bench`` (the command line): time and peak memory of ``kbref project`` / ``backproject`` on
+large CSVs (p9 and p23 models) beside a naive numpy + OpenCV script on the same file (``NAIVE``),
+measured with ``/usr/bin/time -v`` (GNU time) in a child process.
 
 NOT A TEST (timings are noisy on a 2-core machine). For each size (default 10⁶ and 10⁷ rows)
 it writes a points CSV (and a pixels CSV) into a scratch folder, runs the command with
@@ -36,8 +37,29 @@ def _write_points(path: Path, n: int, seed: int = 0, block: int = 1_000_000) -> 
             np.savetxt(f, X, fmt="%.9g", delimiter=",")
 
 
-def _timed(args) -> dict:
-    r = subprocess.run(["/usr/bin/time", "-v", sys.executable, "-m", "kbref", *map(str, args)],
+#: The naive script of issue #28, the CLI's yardstick: numpy's text reader, OpenCV's fisheye projection
+#: (the p9 lens of MODEL as KB4) and numpy's text writer, on the same file.
+NAIVE = """
+import sys, numpy as np, cv2
+X = np.loadtxt(sys.argv[1], delimiter=",", skiprows=1)
+K = np.array([[330.0, 0, 640.5], [0, 331.5, 480.25], [0, 0, 1]])
+D = np.array([-0.02, 0.003, -0.0004, 2e-05])
+uv, _ = cv2.fisheye.projectPoints(X.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, D)
+np.savetxt(sys.argv[2], uv.reshape(-1, 2), fmt="%.17g", delimiter=",", header="u,v", comments="")
+"""
+
+
+def _p23_model(path: Path) -> Path:
+    """The fisheye180 lens of the conformance files as a p23 model file (its asymmetric terms on)."""
+    import json
+    from kbref import vectors
+    p, tm = vectors.lens_params("fisheye180", "p23")
+    path.write_text(json.dumps({"model": "p23", "params": p.to_dict(), "theta_max": float(tm)}))
+    return path
+
+
+def _timed(args, python_args=("-m", "kbref")) -> dict:
+    r = subprocess.run(["/usr/bin/time", "-v", sys.executable, *python_args, *map(str, args)],
                        capture_output=True, text=True, cwd=ROOT)
     if r.returncode != 0:
         raise RuntimeError(f"{' '.join(map(str, args[:1]))} failed: {r.stderr.strip().splitlines()[-1:]}")
@@ -60,18 +82,29 @@ def main(argv=None) -> int:
     scratch = Path(a.scratch or tempfile.mkdtemp(prefix="kbref-stream-"))
     rows = []
     try:
+        p23 = _p23_model(scratch / "model_p23.json")
         for n in a.rows:
             pts = scratch / f"points_{n}.csv"
             _write_points(pts, n)
-            uv = scratch / f"uv_{n}.csv"
-            for op, inp, out in (("project", pts, uv), ("backproject", None, scratch / f"rays_{n}.csv")):
-                src = inp if inp is not None else uv
-                t = _timed([op, MODEL, src, "--out", out])
+            uv9, uv23 = scratch / f"uv9_{n}.csv", scratch / f"uv23_{n}.csv"
+            runs = [("project p9", ["project", MODEL, pts, "--out", uv9], pts),
+                    ("project p23", ["project", p23, pts, "--out", uv23], pts),
+                    ("backproject p9", ["backproject", MODEL, uv9, "--out", scratch / f"rays_{n}.csv"], uv9),
+                    ("backproject p23", ["backproject", p23, uv23, "--out", scratch / f"rays_{n}.csv"], uv23),
+                    ("naive numpy + cv2.fisheye.projectPoints", None, pts)]
+            for op, args, src in runs:
+                if args is None:
+                    t = _timed([pts, scratch / f"naive_{n}.csv"], ("-c", NAIVE))
+                else:
+                    t = _timed(args)
                 rows.append({"operation": op, "rows": n, "input_mb": round(src.stat().st_size / 2 ** 20, 1),
                              "wall_s": round(t["wall_s"], 2), "us_per_row": round(1e6 * t["wall_s"] / n, 3),
                              "max_rss_mb": round(t["max_rss_mb"], 1)})
-                print(f"  {op:<12} {n:>10} rows ({rows[-1]['input_mb']:7.1f} MB): {t['wall_s']:7.1f} s, "
+                print(f"  {op:<40} {n:>10} rows ({rows[-1]['input_mb']:7.1f} MB): {t['wall_s']:7.1f} s, "
                       f"{rows[-1]['us_per_row']:.2f} µs/row, peak memory {t['max_rss_mb']:.0f} MB", flush=True)
+            wall = {r["operation"]: r["wall_s"] for r in rows if r["rows"] == n}
+            print(f"  kbref project p23 / naive script speed: "
+                  f"{wall['naive numpy + cv2.fisheye.projectPoints'] / wall['project p23']:.1f}×", flush=True)
             for f in scratch.glob(f"*_{n}.csv"):
                 f.unlink()
     finally:

@@ -94,7 +94,7 @@ def run_case(p, tm, poses, X, size, model: str, n: int, seed: int = 0):
     # (1.4826 × median absolute deviation: the spread of the bulk when a few draws run along a
     # near-gauge valley)
     mad = 1.4826 * np.median(np.abs(est - np.median(est, 0)), 0)
-    out["params"] = [(spec.names[i], float(np.sqrt(cov["cov"][j, j])), float(est[:, j].std(ddof=1)), float(mad[j]))
+    out["params"] = [(spec.names[i], float(np.sqrt(cov["intrinsics"][j, j])), float(est[:, j].std(ddof=1)), float(mad[j]))
                      for j, i in enumerate(free)]
     return out
 

@@ -36,7 +36,7 @@ def _library_path() -> Path:
 
 
 LIBRARY = _library_path()
-SOURCES = (Path(__file__).with_name("kb.c"), Path(__file__).with_name("kb.h"))
+SOURCES = tuple(Path(__file__).with_name(f) for f in ("kb.c", "kb.h", "csvio.c", "csvio.h"))
 _lib = None
 _D = ctypes.POINTER(ctypes.c_double)
 _L = ctypes.POINTER(ctypes.c_long)
@@ -64,6 +64,14 @@ def _load():
         lib.kb_normal.argtypes = [_D, ctypes.c_long, _L, _D, _D, ctypes.c_long, _D, _D, ctypes.c_long, _L,
                                   _D, _D, _D, _D, _D, _D, _L]
         lib.kb_normal.restype = ctypes.c_int
+        lib.kbcsv_init.restype = ctypes.c_int
+        lib.kbcsv_parse.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_int, ctypes.c_long, ctypes.c_long,
+                                    ctypes.c_long, _D, _L, _L, _L, ctypes.POINTER(ctypes.c_int)]
+        lib.kbcsv_parse.restype = ctypes.c_long
+        lib.kbcsv_format.argtypes = [_D, ctypes.c_long, ctypes.c_long, ctypes.c_void_p]
+        lib.kbcsv_format.restype = ctypes.c_long
+        if lib.kbcsv_init() != 0:
+            raise MemoryError("csvio.c: no C locale")
         _lib = lib
     return _lib
 
@@ -133,6 +141,43 @@ def _split(n: int, call) -> tuple[int, int]:
         if status:
             return status, int(edges[a]) + bad
     return 0, -1
+
+
+#: A call over many views is cut into this many groups of whole views (balanced by points), always
+#: the same groups whatever ``threads()`` says, so that the sums of ``normal`` (U, ga) add the same
+#: partial sums in the same order on every machine: the same bits with 1 thread or 8.
+VIEW_GROUPS = 8
+
+
+def _split_views(first, call):
+    """Run call(a, b, first_ab) → (status, bad) for groups of views [a, b) (``VIEW_GROUPS`` of them
+    when the views hold ≥ PARALLEL_MIN points, else one), first_ab their own start offsets from 0,
+    on ``threads()`` threads; → the first failing group's (status, bad counted over all points), or
+    (0, -1), and the groups [(a, b)]."""
+    nviews, n = len(first) - 1, int(first[-1])
+    if n < PARALLEL_MIN or nviews < 2:
+        groups = [(0, nviews)]
+    else:
+        cut = np.searchsorted(first, np.linspace(0, n, VIEW_GROUPS + 1)[1:-1])
+        edges = np.unique(np.concatenate([[0], np.clip(cut, 1, nviews - 1), [nviews]]))
+        groups = list(zip(edges[:-1].tolist(), edges[1:].tolist()))
+
+    def run(g):
+        a, b = g
+        return call(a, b, np.ascontiguousarray(first[a:b + 1] - first[a], dtype=np.int_))
+    k = min(threads(), len(groups))
+    if k == 1:
+        results = [run(g) for g in groups]
+    else:
+        global _pool
+        from concurrent.futures import ThreadPoolExecutor
+        if _pool is None or _pool._max_workers != k:
+            _pool = ThreadPoolExecutor(max_workers=k, thread_name_prefix="kbref-engine")
+        results = list(_pool.map(run, groups))
+    for (a, _), (status, bad) in zip(groups, results):
+        if status:
+            return (status, int(first[a]) + bad), groups
+    return (0, -1), groups
 
 
 def _vec(p) -> np.ndarray:
@@ -238,9 +283,14 @@ def predict(v, poses, Xt, first, K: int = 1, D=None, jacobians: bool = False):
     dp = np.empty((n, 2, P.N_PARAMS)) if jacobians else None
     dpose = np.empty((n, 2, 6)) if jacobians else None
     Dc = np.ascontiguousarray(D, dtype=np.float64) if K > 1 else None
-    bad = ctypes.c_long(-1)
-    _status(lib.kb_predict(_ptr(v), len(P_), first.ctypes.data_as(_L), _ptr(P_), _ptr(Xt), int(K), _ptr(Dc),
-                           _ptr(m), _ptr(dp), _ptr(dpose), ctypes.byref(bad)))
+
+    def call(a, b, fab):
+        bad = ctypes.c_long(-1)
+        o = int(first[a])
+        return lib.kb_predict(_ptr(v), b - a, fab.ctypes.data_as(_L), _ptr(P_, a), _ptr(Xt, o * K), int(K), _ptr(Dc),
+                              _ptr(m, o), _ptr(dp, o), _ptr(dpose, o), ctypes.byref(bad)), bad.value
+    (status, _), _ = _split_views(first, call)
+    _status(status)
     return (m, dp, dpose) if jacobians else m
 
 
@@ -256,11 +306,50 @@ def normal(v, poses, Xt, first, m_meas, free, K: int = 1, D=None):
     free = np.ascontiguousarray(free, dtype=np.int_)
     mm = np.ascontiguousarray(m_meas, dtype=np.float64)
     n, nf, nv = int(first[-1]), len(free), len(P_)
-    r, U, ga = np.empty((n, 2)), np.empty((nf, nf)), np.empty(nf)
+    r = np.empty((n, 2))
     V, W, gb = np.empty((nv, 6, 6)), np.empty((nv, nf, 6)), np.empty((nv, 6))
     Dc = np.ascontiguousarray(D, dtype=np.float64) if K > 1 else None
-    bad = ctypes.c_long(-1)
-    _status(lib.kb_normal(_ptr(v), nv, first.ctypes.data_as(_L), _ptr(P_), _ptr(Xt), int(K), _ptr(Dc), _ptr(mm), nf,
-                          free.ctypes.data_as(_L), _ptr(r), _ptr(U), _ptr(ga), _ptr(V), _ptr(W), _ptr(gb),
-                          ctypes.byref(bad)))
+    parts = {}
+
+    def call(a, b, fab):
+        bad = ctypes.c_long(-1)
+        o = int(first[a])
+        Ua, gaa = np.empty((nf, nf)), np.empty(nf)
+        parts[a] = (Ua, gaa)
+        return lib.kb_normal(_ptr(v), b - a, fab.ctypes.data_as(_L), _ptr(P_, a), _ptr(Xt, o * K), int(K), _ptr(Dc),
+                             _ptr(mm, o), nf, free.ctypes.data_as(_L), _ptr(r, o), _ptr(Ua), _ptr(gaa), _ptr(V, a),
+                             _ptr(W, a), _ptr(gb, a), ctypes.byref(bad)), bad.value
+    (status, _), groups = _split_views(first, call)
+    _status(status)
+    U, ga = parts[groups[0][0]]
+    for a, _ in groups[1:]:                       # the groups' partial sums, always in the same order
+        U, ga = U + parts[a][0], ga + parts[a][1]
     return r, U, ga, V, W, gb
+
+
+#: ``csv_parse``'s reasons for stopping (csvio.h).
+CSV_END, CSV_NEED_MORE, CSV_FULL, CSV_SLOW_LINE = 0, 1, 2, 3
+
+
+def csv_parse(buf: np.ndarray, start: int, final: bool, line: int, vals: np.ndarray, lines: np.ndarray, row: int):
+    """kbref.io's CSV rows read by csvio.c from the bytes buf[start:] (a uint8 array) whose first
+    line is number ``line``, into vals[row:] (rows, ncols) and lines[row:] (np.int_), as many as fit
+    → (rows read, bytes used, the next line's number, why it stopped: CSV_*). NOT IN PAPER."""
+    lib = _load()
+    used, nxt, stop = ctypes.c_long(0), ctypes.c_long(0), ctypes.c_int(0)
+    ncols = vals.shape[1]
+    k = lib.kbcsv_parse(buf.ctypes.data + start, len(buf) - start, int(final), ncols, line, len(vals) - row,
+                        _ptr(vals, row), ctypes.cast(lines.ctypes.data + row * lines.strides[0], _L),
+                        ctypes.byref(used), ctypes.byref(nxt), ctypes.byref(stop))
+    return int(k), int(used.value), int(nxt.value), int(stop.value)
+
+
+def csv_format(vals: np.ndarray) -> str:
+    """Rows of vals (rows, ncols) as CSV lines, each number as f"{x:.17g}" writes it, by csvio.c.
+    NOT IN PAPER."""
+    lib = _load()
+    vals = np.ascontiguousarray(vals, dtype=np.float64)
+    rows, ncols = vals.shape
+    out = np.empty(rows * (ncols * 26 + 1) + 1, np.uint8)
+    n = lib.kbcsv_format(_ptr(vals), rows, ncols, out.ctypes.data)
+    return out[:n].tobytes().decode("ascii")
