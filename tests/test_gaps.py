@@ -51,13 +51,18 @@ def test_the_engine_keeps_every_asymmetric_family_on_its_own(family):
     assert np.abs(c - ref).max() <= 1e-9
 
 
-def test_each_chunk_has_its_own_unsupported_mask(tmp_path):
+@pytest.mark.parametrize("engine", ["numpy", "c"])
+def test_each_chunk_has_its_own_unsupported_mask(tmp_path, engine):
     # io.iter_csv streams in chunks: a row is unsupported iff one of its cells is the word (its docstring),
-    # whatever chunk it lands in
+    # whatever chunk it lands in, and whichever reader (Python, or csvio.c for the plain rows) reads it
+    from kbref import compute
+    if engine == "c" and compute.csv_rows() is None:
+        pytest.skip("the compiled engine is not built")
     f = tmp_path / "out.csv"
     rows = ["unsupported,unsupported", "1,2", "3,4", "5,6", "unsupported,1", "7,8", "9,10"]
     f.write_text("u,v\n" + "\n".join(rows) + "\n")
-    masks = [m for _, _, m in io.iter_csv(f, ("u", "v"), unsupported="unsupported", chunk_rows=2)]
+    masks = [m for _, _, m in io.iter_csv(f, ("u", "v"), unsupported="unsupported", chunk_rows=2,
+                                          fast=compute.csv_rows(engine))]
     assert np.concatenate(masks).tolist() == ["unsupported" in r for r in rows]
 
 
