@@ -53,14 +53,13 @@ def cmd_project(a) -> int:
         chunks = iter_csv(a.points, ("X", "Y", "Z"), fast=fast)
         for lines, X in chunks:
             n += len(X)
-            zero = np.flatnonzero(np.all(X == 0, axis=1))
+            zero = np.flatnonzero(~np.any(X != 0, axis=1))
             if zero.size:
                 raise KbrefError(f"{a.points}: line {lines[zero[0]]}: the point (0,0,0) is the camera centre "
                                  "and has no direction")
-            theta, _ = forward.directions(X)
-            bad = np.flatnonzero(theta > tm * (1 + 1e-15))
+            bad, theta = forward.beyond_theta_max(X, tm)
             if bad.size:
-                _beyond_theta_max(a.points, tm, lines, theta, bad, chunks)
+                _beyond_theta_max(a.points, tm, lines, bad, theta, chunks)
             uv = compute.project(X, p)                     # θ ≤ θmax checked above, r monotonic by load_model
             _finite_rows(uv, lines, a.points, "pixel")
             out.write(format_csv(("u", "v"), uv, header=n == len(X), fast=fast))
@@ -69,18 +68,18 @@ def cmd_project(a) -> int:
     return EXIT_OK
 
 
-def _beyond_theta_max(path, tm, lines, theta, bad, rest):
-    """The error for points beyond θmax: the first offending row with its own θ, then the count
-    and the worst over the whole file (the rest of it read for θ only)."""
+def _beyond_theta_max(path, tm, lines, bad, theta, rest):
+    """The error for points beyond θmax (rows ``bad`` of the chunk, at θ ``theta``): the first
+    offending row with its own θ, then the count and the worst over the whole file (the rest of it
+    read for θ only)."""
     from . import forward
-    first_line, first_theta = lines[bad[0]], theta[bad[0]]
-    count, worst_theta, worst_line = bad.size, theta[bad].max(), lines[bad[np.argmax(theta[bad])]]
+    first_line, first_theta = lines[bad[0]], theta[0]
+    count, worst_theta, worst_line = bad.size, theta.max(), lines[bad[np.argmax(theta)]]
     for more_lines, X in rest:
-        th, _ = forward.directions(X)
-        b = np.flatnonzero(th > tm * (1 + 1e-15))
+        b, th = forward.beyond_theta_max(X, tm)
         count += b.size
-        if b.size and th[b].max() > worst_theta:
-            worst_theta, worst_line = th[b].max(), more_lines[b[np.argmax(th[b])]]
+        if b.size and th.max() > worst_theta:
+            worst_theta, worst_line = th.max(), more_lines[b[np.argmax(th)]]
     more = (f" ({count} rows beyond θmax; the largest, θ = {np.degrees(worst_theta):.6g}°, at line {worst_line})"
             if count > 1 else "")
     raise KbrefError(f"{path}: line {first_line}: the point lies at θ = {np.degrees(first_theta):.6g}°, "

@@ -175,6 +175,27 @@ def project_directions(theta, phi, p):
     return affine(distorted(theta, phi, p), p)
 
 
+#: A direction is beyond θmax when θ > θmax·(1 + THETA_MAX_TOLERANCE): the rounding of θ itself
+#: (atan2 of rounded coordinates) is no reason to refuse a point. NOT IN PAPER.
+THETA_MAX_TOLERANCE = 1e-15
+
+
+def beyond_theta_max(X, theta_max: float):
+    """The rows of X (N, 3) (none at the origin) whose θ exceeds θmax (``THETA_MAX_TOLERANCE``) →
+    (indices, their θ). NOT IN PAPER (a check, not an equation). A screen first, cos θ = Z/|X|: a row
+    can only be beyond when Z ≤ (cos θmax + 1e-9)·|X| (a margin far above the rounding of either
+    side); θ itself (``directions``) is computed for those rows only, and for any row whose |X| lies
+    outside 1e-150 … 1e150 (where the squares lose precision), so the answer is ``directions``' own."""
+    X = np.asarray(X, float)
+    r = np.sqrt(np.einsum("ij,ij->i", X, X))
+    cand = np.flatnonzero(~((r > 1e-150) & (r < 1e150)) | (X[:, 2] <= (np.cos(theta_max) + 1e-9) * r))
+    if not cand.size:
+        return cand, np.zeros(0)
+    theta, _ = directions(X[cand])
+    out = theta > theta_max * (1 + THETA_MAX_TOLERANCE)
+    return cand[out], theta[out]
+
+
 def check_in_model(theta, k, theta_max: float | None) -> None:
     """The domain of ``project`` with a ``theta_max``: r(θ) increasing on [0, θmax] (else
     NonMonotonicError: a θmax past r's turning point is no model, Section 2.1) and every θ within
@@ -184,7 +205,7 @@ def check_in_model(theta, k, theta_max: float | None) -> None:
         return
     radial.check_monotonic(k, theta_max)
     theta = np.asarray(theta, float)
-    if np.any(theta > theta_max * (1 + 1e-15)):
+    if np.any(theta > theta_max * (1 + THETA_MAX_TOLERANCE)):
         raise DomainError(f"a point lies at θ = {np.degrees(np.max(theta)):.6g}°, beyond the model's "
                           f"θmax = {np.degrees(theta_max):.6g}°")
 

@@ -1,6 +1,7 @@
 """``make bench`` (the command line): time and peak memory of ``kbref project`` / ``backproject`` on
 large CSVs (p9 and p23 models) beside a naive numpy + OpenCV script on the same file (``NAIVE``),
-measured with ``/usr/bin/time -v`` (GNU time) in a child process.
+measured with ``/usr/bin/time -v`` (GNU time) in a child process, the best of three runs up to 10⁶
+rows (one run of 10⁷).
 
 NOT A TEST (timings are noisy on a 2-core machine). For each size (default 10⁶ and 10⁷ rows)
 it writes a points CSV (and a pixels CSV) into a scratch folder, runs the command with
@@ -92,11 +93,11 @@ def main(argv=None) -> int:
                     ("backproject p9", ["backproject", MODEL, uv9, "--out", scratch / f"rays_{n}.csv"], uv9),
                     ("backproject p23", ["backproject", p23, uv23, "--out", scratch / f"rays_{n}.csv"], uv23),
                     ("naive numpy + cv2.fisheye.projectPoints", None, pts)]
+            repeat = 3 if n <= 1_000_000 else 1             # best of three where a run takes about a second
             for op, args, src in runs:
-                if args is None:
-                    t = _timed([pts, scratch / f"naive_{n}.csv"], ("-c", NAIVE))
-                else:
-                    t = _timed(args)
+                ts = [_timed([pts, scratch / f"naive_{n}.csv"], ("-c", NAIVE)) if args is None else _timed(args)
+                      for _ in range(repeat)]
+                t = min(ts, key=lambda x: x["wall_s"])
                 rows.append({"operation": op, "rows": n, "input_mb": round(src.stat().st_size / 2 ** 20, 1),
                              "wall_s": round(t["wall_s"], 2), "us_per_row": round(1e6 * t["wall_s"] / n, 3),
                              "max_rss_mb": round(t["max_rss_mb"], 1)})

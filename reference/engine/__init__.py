@@ -125,18 +125,23 @@ def threads() -> int:
     return max(1, min(8, os.cpu_count() or 1))
 
 
+def _thread_pool(k: int):
+    """The engine's pool of ``k`` threads (made again when k changes, and in a forked child)."""
+    global _pool
+    from concurrent.futures import ThreadPoolExecutor
+    if _pool is None or _pool._max_workers != k:
+        _pool = ThreadPoolExecutor(max_workers=k, thread_name_prefix="kbref-engine")
+    return _pool
+
+
 def _split(n: int, call) -> tuple[int, int]:
     """Run call(start, count) → (status, bad) over [0, n), in threads() parts when n ≥ PARALLEL_MIN;
     → the first failing part's (status, bad), bad counted from 0, or (0, -1)."""
     k = threads() if n >= PARALLEL_MIN else 1
     if k == 1:
         return call(0, n)
-    global _pool
-    from concurrent.futures import ThreadPoolExecutor
-    if _pool is None or _pool._max_workers != k:
-        _pool = ThreadPoolExecutor(max_workers=k, thread_name_prefix="kbref-engine")
     edges = np.linspace(0, n, k + 1).astype(int)
-    results = list(_pool.map(lambda a: call(int(edges[a]), int(edges[a + 1] - edges[a])), range(k)))
+    results = list(_thread_pool(k).map(lambda a: call(int(edges[a]), int(edges[a + 1] - edges[a])), range(k)))
     for a, (status, bad) in enumerate(results):
         if status:
             return status, int(edges[a]) + bad
@@ -169,11 +174,7 @@ def _split_views(first, call):
     if k == 1:
         results = [run(g) for g in groups]
     else:
-        global _pool
-        from concurrent.futures import ThreadPoolExecutor
-        if _pool is None or _pool._max_workers != k:
-            _pool = ThreadPoolExecutor(max_workers=k, thread_name_prefix="kbref-engine")
-        results = list(_pool.map(run, groups))
+        results = list(_thread_pool(k).map(run, groups))
     for (a, _), (status, bad) in zip(groups, results):
         if status:
             return (status, int(first[a]) + bad), groups
@@ -345,11 +346,22 @@ def csv_parse(buf: np.ndarray, start: int, final: bool, line: int, vals: np.ndar
 
 
 def csv_format(vals: np.ndarray) -> str:
-    """Rows of vals (rows, ncols) as CSV lines, each number as f"{x:.17g}" writes it, by csvio.c.
-    NOT IN PAPER."""
+    """Rows of vals (rows, ncols) as CSV lines, each number as f"{x:.17g}" writes it, by csvio.c;
+    ≥ PARALLEL_MIN rows are cut into ``threads()`` parts formatted side by side (the text does not
+    depend on the cut). NOT IN PAPER."""
     lib = _load()
     vals = np.ascontiguousarray(vals, dtype=np.float64)
     rows, ncols = vals.shape
     out = np.empty(rows * (ncols * 26 + 1) + 1, np.uint8)
-    n = lib.kbcsv_format(_ptr(vals), rows, ncols, out.ctypes.data)
-    return out[:n].tobytes().decode("ascii")
+    k = threads() if rows >= PARALLEL_MIN else 1
+    edges = np.linspace(0, rows, k + 1).astype(int)
+    starts = edges[:-1] * (ncols * 26 + 1)                      # each part's own stretch of the buffer
+
+    def part(a):
+        return lib.kbcsv_format(_ptr(vals, int(edges[a])), int(edges[a + 1] - edges[a]), ncols,
+                                out.ctypes.data + int(starts[a]))
+    if k == 1:
+        lengths = [part(0)]
+    else:
+        lengths = list(_thread_pool(k).map(part, range(k)))
+    return "".join(out[s:s + n].tobytes().decode("ascii") for s, n in zip(starts, lengths))
