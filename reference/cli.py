@@ -695,7 +695,89 @@ def add_info(sub) -> None:
     v.set_defaults(func=cmd_vectors)
 
 
-PRODUCT_COMMANDS = (add_interchange, add_compare, add_observations, add_residuals, add_info)
+def _diff_outputs(res, out, a_label, b_label) -> None:
+    """DIR/diff.csv and DIR/diff.png of ``diff.difference``'s result (each written atomically)."""
+    from .diff import plot_difference
+    from .io import format_csv, write_output
+    q = res["q"].reshape(-1, 2)
+    sig = res["sigma_px"].ravel() if res["sigma_px"] is not None else np.full(len(q), np.nan)
+    cols = np.column_stack([q, res["theta_deg"].ravel(), res["diff_px"].ravel(), sig, res["in_region"].ravel()])
+    text = format_csv(("u", "v", "theta_deg", "diff_px", "sigma_px", "in_region"), cols.astype(float))
+    out.mkdir(exist_ok=True)
+    write_output(out / "diff.csv", text)
+    plot_difference(res, out / "diff.png", f"{b_label} against {a_label}")
+
+
+def _diff_out_folder(text):
+    out = Path(text)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: exists and is not a folder; --out names a folder for diff.csv and diff.png")
+    if not out.parent.is_dir():
+        raise InputError(f"{out}: the folder {out.parent} does not exist")
+    return out
+
+
+def cmd_diff(a) -> int:
+    """The projection difference of two calibrations (kbref.diff), with its predicted σ and a verdict."""
+    from . import cameras, diff
+    out = _diff_out_folder(a.out) if a.out else None
+    obs = list(a.observations or []) + [None, None]
+    A = cameras.read_camera(a.a, obs[0])
+    B = cameras.read_camera(a.b, obs[1])
+    res = diff.difference(A, B, region=a.region, focus_deg=a.focus, columns=a.gridn, focus_radius_px=a.focus_radius)
+    if out is not None:
+        _diff_outputs(res, out, A.label, B.label)
+    print(f"kbref diff: {diff.summary(res, f'{A.label} ({A.kind})', f'{B.label} ({B.kind})')}"
+          + (f"; wrote {out}/diff.csv, diff.png" if out is not None else ""), file=sys.stderr)
+    return EXIT_OK
+
+
+def cmd_crossvalidate(a) -> int:
+    """Calibrate on disjoint view sets, difference them (kbref.diff.crossvalidate)."""
+    from . import diff, observations
+    out = _diff_out_folder(a.out) if a.out else None
+    obs = observations.load(a.observations)
+    results = diff.crossvalidate(obs, a.model, a.split, centroid=None if not a.no_centroid_correction else False)
+    for k, r in enumerate(results):
+        if out is not None:
+            _diff_outputs(r["diff"], out / (f"split{k}" if len(results) > 1 else "."), r["labels"][0], r["labels"][1])
+        print(f"kbref crossvalidate: {a.model}, split {r['split']}: {diff.summary(r['diff'], r['labels'][0], r['labels'][1])}",
+              file=sys.stderr)
+    print(diff.crossvalidate_verdict(a.model, results), file=sys.stderr)
+    return EXIT_OK
+
+
+def add_diff(sub) -> None:
+    d = sub.add_parser("diff", help="are two calibrations the same camera? their projection difference over the "
+                                    "image (after the rotation their frames imply), its predicted σ and a verdict")
+    d.add_argument("a", metavar="A", help="a camera file: kbref result or model JSON, OpenCV FileStorage, mrcal "
+                                         ".cameramodel, Kalibr camchain, COLMAP cameras.txt")
+    d.add_argument("b", metavar="B", help="another, of any of those formats")
+    d.add_argument("--observations", action="append", metavar="OBS.json",
+                   help="the observations a kbref result was fitted to, when its own 'observations' field does not "
+                        "name them (give it once for A, twice for A then B)")
+    g = d.add_mutually_exclusive_group()
+    g.add_argument("--region", choices=("data", "image"), default="data",
+                   help="where the rotation is fitted and the summary taken: data (default; the field A's, else B's, "
+                        "calibration data reach) or image (every pixel both cameras cover)")
+    g.add_argument("--focus", type=positive_float, metavar="THETA_DEG", help="within this incidence angle of A's axis")
+    g.add_argument("--focus-radius", type=positive_float, metavar="PX",
+                   help="within this many pixels of the image centre (mrcal's focus_radius)")
+    d.add_argument("--gridn", type=positive_int, default=60, help="grid columns (mrcal's default 60)")
+    d.add_argument("--out", help="a folder for diff.csv (u, v, theta_deg, diff_px, sigma_px, in_region) and diff.png")
+    d.set_defaults(func=cmd_diff)
+    c = sub.add_parser("crossvalidate", help="calibrate on disjoint view sets and difference them: model error "
+                                             "against sampling error")
+    c.add_argument("observations", help="OBS.json (kbref-observations-1)")
+    c.add_argument("--model", required=True, choices=("p6", "p9", "p23"))
+    c.add_argument("--split", default="odd-even", help="halves (first and second half of the views), odd-even "
+                                                       "(default) or K (K seeded random halvings)")
+    c.add_argument("--no-centroid-correction", action="store_true")
+    c.add_argument("--out", help="a folder for diff.csv and diff.png (split<k>/ for K > 1)")
+    c.set_defaults(func=cmd_crossvalidate)
+
+
+PRODUCT_COMMANDS = (add_interchange, add_compare, add_observations, add_residuals, add_info, add_diff)
 
 
 def main(argv=None) -> int:

@@ -1,5 +1,5 @@
 """The teaching pages run as written: every console command of docs/tutorial.md,
-docs/from-opencv.md and docs/from-mrcal.md, and every line they show printed
+docs/from-opencv.md, docs/from-mrcal.md and docs/model-error.md, and every line they show printed
 (tests/doc_transcripts.py: one source for the page and the test). The teaching figures are
 made by `make docs` (compare/docs_figures.py) and are in docs/figures."""
 import pytest
@@ -8,7 +8,7 @@ from kbref.compare import docs_figures
 from tests.conftest import ROOT
 from tests.doc_transcripts import check_page
 
-PAGES = ("tutorial.md", "from-opencv.md", "from-mrcal.md")
+PAGES = ("tutorial.md", "from-opencv.md", "from-mrcal.md", "model-error.md")
 
 
 @pytest.mark.slow

@@ -95,24 +95,6 @@ def field_error(project_est, p_true: P.Params, theta_limit: float, image_size, n
     return float(np.max(_rotation_fitted_errors(project_est, uv, rays)))
 
 
-def projection_difference(p23: P.Params, theta_max, project_peer, image_size, front_only: bool, step=16):
-    """Max and RMS pixel distance between kbref's p23 and a peer's camera (``project_peer``)
-    over a ``step``-pixel grid of the image in the field up to ``theta_max`` (the data's): each
-    pixel back-projected by p23 (exact inverse), rotated by the best rotation between the two
-    frames, projected by the peer. ``front_only`` keeps rays with z > 1e-3 (a pinhole peer)."""
-    W, H = image_size
-    uu, vv = np.meshgrid(np.arange(0, W, step, dtype=float), np.arange(0, H, step, dtype=float))
-    uv = np.stack([uu.ravel(), vv.ravel()], -1)
-    uv = uv[backward.pixels_in_field(uv, p23, theta_max)]
-    th, ph = compute.backproject(uv, p23, theta_max, exact=True)
-    rays = backward.ray(th, ph)
-    if front_only:
-        front = rays[:, 2] > 1e-3
-        rays, uv = rays[front], uv[front]
-    e = _rotation_fitted_errors(project_peer, uv, rays)
-    return float(np.nanmax(e)), float(np.sqrt(np.nanmean(e ** 2)))
-
-
 def all_image_points(obs) -> np.ndarray:
     """Every control point's pixel (N, 2), all views: the points whose convex hull bounds where the
     data constrain the model (``backward.backward_model_error``'s ``hull_points``)."""

@@ -31,9 +31,9 @@ import numpy as np
 from kbref import calibration, delta8, forward, models
 from kbref.io import atomic_write_json, atomic_write_text
 from kbref.observations import Observations
-from kbref.result import Calibration, data_theta_max
+from kbref.result import Calibration
 
-from ..common.experiments import CAMERAS, QUICK_CAMERAS, heldout_rms, load_fixture, projection_difference, split_views
+from ..common.experiments import CAMERAS, QUICK_CAMERAS, heldout_rms, load_fixture, split_views
 from ..peers.mrcal_models import splined_seed
 
 #: Every real camera of the comparison: (label, fixture, wide lens).
@@ -166,9 +166,11 @@ INTRO = ("RMS residual on the calibration views and on held-out views (intrinsic
          "(none for Heikkilä's sets). Circle targets use the centroid correction in kbref's models only "
          "(the peers have none). Wall time: kbref's calibration as its result reports it; a peer's call "
          "including its held-out fit.")
-DIFF_INTRO = ("Each pixel of a 16-px grid within the data's field of view is back-projected by kbref p23, "
-              "rotated by the best rotation between the two calibrations' camera frames, and projected "
-              "by the mrcal model.")
+DIFF_INTRO = ("`kbref diff` on each pair (kbref.diff): each pixel of mrcal's 60-column grid within the data's "
+              "field of view is back-projected by kbref p23, rotated by the rotation between the two "
+              "calibrations' camera frames fitted over that field (least squares in pixels), and projected by the "
+              "other model. The σ beside each line is kbref's predicted projection σ over the same pixels "
+              "(noise only, never model error).")
 
 
 def camera_csv(label: str, rows) -> str:
@@ -230,7 +232,7 @@ def write(results: Path, log=print, quick=False) -> dict:
         md += camera_markdown(label, rows)
     diff = p23_against_mrcal(out)
     if diff:
-        md += ["## kbref p23 against mrcal's best model, across the image", "", DIFF_INTRO, ""] + diff
+        md += ["## kbref p23 against kbref p9 and mrcal's best model, across the image", "", DIFF_INTRO, ""] + diff
     atomic_write_text(results / "comparison.md", "\n".join(md) + "\n")
     return out
 
@@ -258,7 +260,7 @@ def write_user_camera(obs: Observations, out_dir: Path, label: str, wide: bool, 
     md = [f"# kbref compare: {label}", "", INTRO, ""] + camera_markdown(label, rows)
     diff = p23_against_mrcal({label: (train, res, rows)})
     if diff:
-        md += ["## kbref p23 against mrcal's best model, across the image", "", DIFF_INTRO, ""] + diff + [""]
+        md += ["## kbref p23 against kbref p9 and mrcal's best model, across the image", "", DIFF_INTRO, ""] + diff + [""]
     md += ["Per-view RMS of kbref's models: `per_view.csv`; residual plots: `figures/`; the calibrations: "
            "`calibrations/`."]
     write_output(out_dir / "comparison.md", "\n".join(md) + "\n")
@@ -266,22 +268,42 @@ def write_user_camera(obs: Observations, out_dir: Path, label: str, wide: bool, 
 
 
 def p23_against_mrcal(cameras: dict) -> list[str]:
-    """One line per camera: kbref p23 against the mrcal row with the lowest RMS, over the image."""
-    import mrcal
+    """Per camera: kbref p9 against kbref p23, and kbref p23 against mrcal's best model (the lowest
+    held-out RMS where every mrcal row has one, else the lowest fit RMS, said in the line), over the
+    data's field (``kbref.diff.difference``, region "data", mrcal's 60-column grid), each beside the
+    predicted σ of the kbref calibrations (noise only; ``kbref.cameras.Camera.projection_std``)."""
+    from kbref import cameras as cams, diff
     lines = []
     for label, (obs, res, rows) in cameras.items():
-        best = [r for r in rows if r["model"].startswith("mrcal") and r["status"] == "ok" and "intrinsics" in r]
-        if "p23" not in res or not best:
+        if "p23" not in res:
             continue
-        r = min(best, key=lambda r: r["rms_px"])
-        c = res["p23"]
-        lens = "LENSMODEL_" + r["model"].replace("mrcal ", "")
-        try:
-            tdata = data_theta_max(c, obs)
-            mx, rms = projection_difference(c.camera, tdata, lambda X: mrcal.project(X, lens, np.asarray(r["intrinsics"], float)),
-                                            obs.image_size, front_only="SPLINED" not in lens)
-            lines.append(f"- {label}: kbref p23 vs {r['model']}: max {mx:.3f} px, RMS {rms:.3f} px "
-                         f"over a 16-px grid within θ ≤ {np.degrees(tdata):.1f}°")
-        except Exception as e:  # noqa: BLE001 - reported in the table, not hidden
-            lines.append(f"- {label}: kbref p23 vs {r['model']}: could not compare ({e})")
+        c23 = cams.from_calibration("kbref p23", res["p23"], obs)
+        pairs = []
+        if "p9" in res:
+            pairs.append(("kbref p9", cams.from_calibration("kbref p9", res["p9"], obs), "the same views"))
+        best = [r for r in rows if r["model"].startswith("mrcal") and r["status"] == "ok" and "intrinsics" in r]
+        if best:
+            by_held = all(np.isfinite(r.get("heldout_rms_px", np.nan)) for r in best)
+            r = min(best, key=lambda r: r["heldout_rms_px"] if by_held else r["rms_px"])
+            lens = "LENSMODEL_" + r["model"].replace("mrcal ", "")
+            why = "lowest held-out RMS of the mrcal rows" if by_held else "lowest fit RMS of the mrcal rows (no held-out views)"
+            pairs.append((r["model"], cams.mrcal_camera(r["model"], lens, r["intrinsics"], obs.image_size), why))
+        s23 = None
+        for name, cam, why in pairs:
+            try:
+                d = diff.difference(c23, cam, "data", with_sigma=False)
+                rays = c23.unproject(d["q"].reshape(-1, 2)[d["in_region"].ravel()])
+                if s23 is None:
+                    s23 = float(np.sqrt(np.nanmean(c23.projection_std(rays) ** 2)))
+                sig = f"predicted σ (noise only) RMS {s23:.3f} px for kbref p23"
+                if cam.calibration is not None:
+                    s_other = float(np.sqrt(np.nanmean(cam.projection_std(rays) ** 2)))
+                    sig += (f", {s_other:.3f} px for {name}; both fitted to the same views, so noise moves them "
+                            "together: a difference above these σ is a difference of the models")
+                else:
+                    sig += f"; none for {name} (a peer's fit has no kbref covariance)"
+                lines.append(f"- {label}: kbref p23 vs {name} ({why}): median {d['median_px']:.3f} px, 95th percentile "
+                             f"{d['p95_px']:.3f} px, max {d['max_px']:.3f} px over {d['region']}; {sig}")
+            except Exception as e:  # noqa: BLE001 - reported in the table, not hidden
+                lines.append(f"- {label}: kbref p23 vs {name}: could not compare ({' '.join(str(e).split())[:160]})")
     return lines
