@@ -7,9 +7,12 @@ docs/formats.md documents the formats, docs/exit-status.md the command line's pr
 The writer (``open_output``, ``write_output``) is the only code that creates output files, for
 results, CSVs, exports and figures alike:
 - a regular file is written atomically — a temporary file in the same folder (a short name:
-  ``.kbref-<pid>-<n>.tmp``), renamed over the target only when complete, with the mode the target
-  had (a new file: 0666 minus the umask); a failure or a signal (SIGINT, SIGTERM: see
-  ``install_signal_handlers``) leaves the target untouched and removes the temporary file;
+  ``.kbref-<pid>-<n>.tmp``), renamed over the target only when complete, with the mode, owner and
+  group the target had (a new file: 0666 minus the umask, the user's); a failure or a signal
+  (SIGINT and every one of ``TERMINATING_SIGNALS``: ``install_signal_handlers``) leaves the target
+  untouched and removes the temporary file;
+- an existing file is replaced only as ``cp`` would overwrite it: not when it is not writable for
+  the user, nor (unless the user is root) when it belongs to another user (``_replaceable``);
 - a symbolic link is followed: its target is replaced, the link stays;
 - a special file (character device such as /dev/null, a FIFO, a socket) is written through,
   never replaced by a regular file;
@@ -46,7 +49,7 @@ _COUNTER = itertools.count()
 
 
 class Interrupted(BaseException):
-    """A termination signal arrived (SIGTERM, SIGHUP); ``signum`` says which. Like
+    """A termination signal arrived (any of ``TERMINATING_SIGNALS``); ``signum`` says which. Like
     KeyboardInterrupt it unwinds through every ``open_output``, which removes its temporary file."""
 
     def __init__(self, signum: int):
@@ -58,11 +61,32 @@ def _raise_interrupted(signum, frame):
     raise Interrupted(signum)
 
 
+#: Every signal whose default action ends the process and that can be caught, but for the faults
+#: of the process itself (SIGSEGV, SIGBUS, SIGILL, SIGFPE, SIGABRT, SIGSYS, SIGTRAP) and SIGPIPE
+#: (Python ignores it; a closed reader is a BrokenPipeError). SIGKILL cannot be caught: after it a
+#: ``.kbref-*.tmp`` file may remain (never the output half-written).
+TERMINATING_SIGNALS = tuple(getattr(signal, n) for n in (
+    "SIGTERM", "SIGHUP", "SIGQUIT", "SIGALRM", "SIGUSR1", "SIGUSR2", "SIGVTALRM", "SIGPROF", "SIGXCPU",
+    "SIGXFSZ", "SIGIO", "SIGPWR", "SIGSTKFLT") if hasattr(signal, n))
+
+
 def install_signal_handlers() -> None:
-    """SIGTERM and SIGHUP raise ``Interrupted`` (SIGINT raises KeyboardInterrupt already), so that
-    temporary files are removed and the command line can exit with 128 + the signal number."""
-    for sig in (signal.SIGTERM, signal.SIGHUP):
+    """Every ``TERMINATING_SIGNALS`` raises ``Interrupted`` (SIGINT raises KeyboardInterrupt already),
+    so that temporary files are removed and the command line can exit with 128 + the signal number."""
+    for sig in TERMINATING_SIGNALS:
         signal.signal(sig, _raise_interrupted)
+
+
+@contextlib.contextmanager
+def signals_held():
+    """Hold SIGINT and every ``TERMINATING_SIGNALS`` for the block (delivered after it): a few renames
+    that must happen all together or not at all. NOT IN PAPER."""
+    held = {signal.SIGINT, *TERMINATING_SIGNALS}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def quote(text, limit: int = QUOTE_MAX) -> str:
@@ -175,6 +199,8 @@ def open_output(path, binary: bool = False, create_parents: bool = False):
             raise _os_error(parent, e, "create the folder") from None
     elif not parent.is_dir():
         raise InputError(f"{path}: {parent} is not a folder")
+    if st is not None:
+        _replaceable(path, target, st)
     mode = stat.S_IMODE(st.st_mode) if st is not None else 0o666 & ~_umask()
     tmp = parent / f".kbref-{os.getpid()}-{next(_COUNTER)}.tmp"
     try:
@@ -186,6 +212,12 @@ def open_output(path, binary: bool = False, create_parents: bool = False):
         with os.fdopen(fd, "wb" if binary else "w") as f:
             yield f
             f.flush()
+            if st is not None and (st.st_uid, st.st_gid) != (os.geteuid(), os.getegid()):
+                try:                                   # the replaced file's owner and group, as cp keeps them
+                    os.fchown(f.fileno(), st.st_uid, st.st_gid)
+                except PermissionError:
+                    raise InputError(f"{path}: its group ({st.st_gid}) is not one of yours: kbref would replace "
+                                     "it with a file of your group; remove it first, or write elsewhere") from None
             os.fchmod(f.fileno(), mode)
         os.replace(tmp, target)
     except OSError as e:
@@ -196,6 +228,17 @@ def open_output(path, binary: bool = False, create_parents: bool = False):
         raise
     finally:
         _TEMPORARIES.discard(tmp)
+
+
+def _replaceable(path, target: Path, st) -> None:
+    """Refuse to replace a regular file the user could not overwrite with ``cp``: one without write
+    permission for them, or another user's (the new file would be theirs). Root may, and keeps the
+    file's owner and group (``open_output``). NOT IN PAPER."""
+    if not os.access(target, os.W_OK):
+        raise InputError(f"{path}: cannot write: permission denied (the file is not writable for you)")
+    if os.geteuid() != 0 and st.st_uid != os.geteuid():
+        raise InputError(f"{path}: belongs to another user (uid {st.st_uid}): kbref would replace it with a file "
+                         "of yours; remove it first, or write elsewhere")
 
 
 def check_output(path) -> None:
@@ -211,6 +254,8 @@ def check_output(path) -> None:
         raise InputError(f"{path}: is a folder; give a file name to write")
     if target.exists() and not target.is_file():
         return                                             # a special file: written through
+    if target.is_file():
+        _replaceable(path, target, os.stat(target))
     if not target.parent.exists():
         raise InputError(f"{path}: the folder {target.parent} does not exist")
     if not target.parent.is_dir():

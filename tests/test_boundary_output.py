@@ -153,7 +153,8 @@ def _slow_run(tmp_path, sig):
     out.write_text("an existing result\n")
     # the child starts with the signal's default disposition, whatever the suite inherited (nohup, a
     # background job: SIGINT ignored, and a program started so keeps ignoring it, as it should)
-    proc = subprocess.Popen([sys.executable, "-m", "kbref", "project", str(MODEL), str(big), "--out", str(out)],
+    # the numpy engine's reader: slow enough that the signal lands mid-write
+    proc = subprocess.Popen([sys.executable, "-m", "kbref", "--engine", "numpy", "project", str(MODEL), str(big), "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                             preexec_fn=lambda: signal.signal(sig, signal.SIG_DFL))
     deadline = time.time() + 60
@@ -166,13 +167,70 @@ def _slow_run(tmp_path, sig):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig,status,says", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "signal 15")])
+@pytest.mark.parametrize("sig,status,says", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "signal 15")]
+                         + [(s, 128 + s, f"signal {int(s)}") for s in (signal.SIGHUP, signal.SIGQUIT, signal.SIGALRM,
+                                                                       signal.SIGUSR1, signal.SIGUSR2)])
 def test_signals_remove_the_temporary_and_keep_the_target(tmp_path, sig, status, says):
+    # issue #31: SIGUSR1, SIGALRM and SIGQUIT left a 52 MB .kbref-*.tmp; every terminating signal now cleans up
     code, err, out = _slow_run(tmp_path, sig)
     assert code == status and says in err and "Traceback" not in err, (code, err)
     assert len(err.strip().splitlines()) == 1
     assert out.read_text() == "an existing result\n"
     assert not list(tmp_path.glob(".kbref-*"))
+
+
+def _as_nobody():
+    os.setgid(65534)
+    os.setgroups([])
+    os.setuid(65534)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="needs root to run a command as another user and to own files of two")
+def test_a_file_the_user_could_not_overwrite_is_refused_and_owners_are_kept():
+    # issue #31: an unprivileged user replaced a 0444 file and another user's 0644 file; root made
+    # another user's file root's. Now: as cp would (refused, refused; owner and group kept)
+    import shutil
+    import tempfile
+    tmp_path = Path(tempfile.mkdtemp(dir="/tmp", prefix="kbref-owner-"))       # pytest's folders are 0700
+    try:
+        _owners(tmp_path)
+    finally:
+        shutil.rmtree(tmp_path, ignore_errors=True)
+
+
+def _owners(tmp_path):
+    model = tmp_path / "m.json"
+    model.write_text(MODEL.read_text())
+    pts = tmp_path / "p.csv"
+    pts.write_text("X,Y,Z\n0.1,0.2,1\n")
+    tmp_path.chmod(0o777)
+    for f in (model, pts):
+        f.chmod(0o644)
+    mine_ro, theirs = tmp_path / "ro.csv", tmp_path / "theirs.csv"
+    for f in (mine_ro, theirs):
+        f.write_text("keep\n")
+    os.chown(mine_ro, 65534, 65534)
+    mine_ro.chmod(0o444)
+    theirs.chmod(0o644)                                             # root's, 0644
+    for target, says in ((mine_ro, "not writable for you"), (theirs, "not writable for you")):
+        r = subprocess.run([sys.executable, "-m", "kbref", "project", str(model), str(pts), "--out", str(target)],
+                           capture_output=True, text=True, cwd=ROOT, preexec_fn=_as_nobody,
+                           env=dict(os.environ, HOME=str(tmp_path)))
+        assert r.returncode == 2 and says in r.stderr and r.stderr.count("\n") == 1, r.stderr
+        assert target.read_text() == "keep\n"
+    theirs.chmod(0o666)                                             # writable, but another user's
+    r = subprocess.run([sys.executable, "-m", "kbref", "project", str(model), str(pts), "--out", str(theirs)],
+                       capture_output=True, text=True, cwd=ROOT, preexec_fn=_as_nobody, env=dict(os.environ, HOME=str(tmp_path)))
+    assert r.returncode == 2 and "belongs to another user" in r.stderr, r.stderr
+    # root replacing nobody's file keeps nobody as its owner, and its mode
+    other = tmp_path / "other.csv"
+    other.write_text("old\n")
+    os.chown(other, 65534, 65534)
+    other.chmod(0o640)
+    r = kbref("project", model, pts, "--out", other)
+    assert r.returncode == 0, r.stderr
+    st = other.stat()
+    assert (st.st_uid, st.st_gid, st.st_mode & 0o777) == (65534, 65534, 0o640) and other.read_text().startswith("u,v")
 
 
 def test_mrcal_export_does_not_consume_a_file_named_out_tmp(tmp_path):
