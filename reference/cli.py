@@ -482,17 +482,17 @@ def cmd_compare(a) -> int:
     from pathlib import Path
     from . import observations
     from .compare.studies.comparison import write_user_camera
+    from .io import check_folder, staged_folder
     out = Path(a.out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: exists and is not a folder; --out names a folder to write the comparison into")
-    if not out.parent.exists():
-        raise InputError(f"{out}: the folder {out.parent} does not exist")
+    check_folder(out, {"comparison.csv": "file", "comparison.md": "file", "per_view.csv": "file",
+                       "calibrations": "folder", "figures": "folder"})
     from .calibration import ensure_nominal
     obs = observations.load(a.observations)
     obs, _ = ensure_nominal(obs)                # the peers' seeds need a focal length too
     wide = {"yes": True, "no": False}.get(a.wide, obs.nominal.theta_max_deg > 60)
     log = (lambda s: print(s, file=sys.stderr)) if a.verbose else (lambda s: None)
-    rows = write_user_camera(obs, out, a.label or obs.name, wide, log)
+    with staged_folder(out) as stage:               # the folder appears whole, or stays as it was
+        rows = write_user_camera(obs, stage, a.label or obs.name, wide, log)
     ok = sum(r["status"] == "ok" for r in rows)
     print(f"kbref compare: {len(rows)} models on {a.observations} ({ok} ok, {len(rows) - ok} with a status); "
           f"wrote {out}/comparison.csv, comparison.md, per_view.csv, calibrations/, figures/", file=sys.stderr)
@@ -708,25 +708,25 @@ def _diff_outputs(res, out, a_label, b_label) -> None:
     plot_difference(res, out / "diff.png", f"{b_label} against {a_label}")
 
 
-def _diff_out_folder(text):
+def _diff_out_folder(text, entries):
+    from .io import check_folder
     out = Path(text)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: exists and is not a folder; --out names a folder for diff.csv and diff.png")
-    if not out.parent.is_dir():
-        raise InputError(f"{out}: the folder {out.parent} does not exist")
+    check_folder(out, entries)
     return out
 
 
 def cmd_diff(a) -> int:
     """The projection difference of two calibrations (kbref.diff), with its predicted σ and a verdict."""
     from . import cameras, diff
-    out = _diff_out_folder(a.out) if a.out else None
+    out = _diff_out_folder(a.out, {"diff.csv": "file", "diff.png": "file"}) if a.out else None
     obs = list(a.observations or []) + [None, None]
     A = cameras.read_camera(a.a, obs[0])
     B = cameras.read_camera(a.b, obs[1])
     res = diff.difference(A, B, region=a.region, focus_deg=a.focus, columns=a.gridn, focus_radius_px=a.focus_radius)
     if out is not None:
-        _diff_outputs(res, out, A.label, B.label)
+        from .io import staged_folder
+        with staged_folder(out) as stage:
+            _diff_outputs(res, stage, A.label, B.label)
     print(f"kbref diff: {diff.summary(res, f'{A.label} ({A.kind})', f'{B.label} ({B.kind})')}"
           + (f"; wrote {out}/diff.csv, diff.png" if out is not None else ""), file=sys.stderr)
     return EXIT_OK
@@ -735,12 +735,15 @@ def cmd_diff(a) -> int:
 def cmd_crossvalidate(a) -> int:
     """Calibrate on disjoint view sets, difference them (kbref.diff.crossvalidate)."""
     from . import diff, observations
-    out = _diff_out_folder(a.out) if a.out else None
+    out = _diff_out_folder(a.out, {"diff.csv": "file", "diff.png": "file"}) if a.out else None
     obs = observations.load(a.observations)
     results = diff.crossvalidate(obs, a.model, a.split, centroid=None if not a.no_centroid_correction else False)
+    if out is not None:
+        from .io import staged_folder
+        with staged_folder(out) as stage:
+            for k, r in enumerate(results):
+                _diff_outputs(r["diff"], stage / (f"split{k}" if len(results) > 1 else "."), r["labels"][0], r["labels"][1])
     for k, r in enumerate(results):
-        if out is not None:
-            _diff_outputs(r["diff"], out / (f"split{k}" if len(results) > 1 else "."), r["labels"][0], r["labels"][1])
         print(f"kbref crossvalidate: {a.model}, split {r['split']}: {diff.summary(r['diff'], r['labels'][0], r['labels'][1])}",
               file=sys.stderr)
     print(diff.crossvalidate_verdict(a.model, results), file=sys.stderr)

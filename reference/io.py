@@ -264,6 +264,67 @@ def check_output(path) -> None:
         raise InputError(f"{path}: cannot write in the folder {target.parent} (permission denied)")
 
 
+def check_folder(out, entries: dict) -> None:
+    """Refuse, before any work, an output folder ``staged_folder`` could not fill: ``out`` itself not
+    a folder or its parent missing, or one of ``entries`` ({name: "file" or "folder"}) there already
+    as the other kind, or a file the user could not overwrite (``_replaceable``). NOT IN PAPER."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: exists and is not a folder; --out names a folder to write into")
+    if not out.parent.is_dir():
+        raise InputError(f"{out}: the folder {out.parent} does not exist")
+    if not os.access(out.parent, os.W_OK | os.X_OK):
+        raise InputError(f"{out}: cannot write in the folder {out.parent} (permission denied)")
+    for name, kind in entries.items():
+        t = out / name
+        if t.exists() or t.is_symlink():
+            if (kind == "folder") != t.is_dir():
+                raise InputError(f"{t}: exists and is not a {kind}; kbref writes its {name} there (move it away)")
+            if kind == "file":
+                _replaceable(t, t, os.stat(t))
+
+
+@contextlib.contextmanager
+def staged_folder(out):
+    """A folder of outputs written whole or not at all (NOT IN PAPER): yields a new staging folder
+    beside ``out`` to write into; when the block ends normally, the staged entries replace ``out``'s
+    entries of the same names all together, with signals held (``signals_held``: a signal waits
+    until the renames are done), and ``out``'s other entries are left alone. On any error or
+    signal the staging folder is removed and ``out`` stays as it was. A folder entry is replaced
+    whole (its old files do not mix with the new ones)."""
+    import shutil
+    out = Path(out)
+    staging = out.parent / f".{out.name}.kbref-{os.getpid()}-{next(_COUNTER)}"
+    try:
+        staging.mkdir()
+    except OSError as e:
+        raise _os_error(out, e, "create a staging folder for") from None
+    try:
+        yield staging
+        with signals_held():
+            if not out.exists():
+                os.rename(staging, out)
+                staging = None
+            else:
+                old = staging / ".replaced"
+                old.mkdir()
+                for e in sorted(staging.iterdir()):
+                    if e == old:
+                        continue
+                    t = out / e.name
+                    if e.is_dir():
+                        if t.exists():
+                            os.rename(t, old / e.name)
+                        os.rename(e, t)
+                    else:
+                        os.replace(e, t)
+    except OSError as e:
+        raise _os_error(out, e) from None
+    finally:
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
+
+
 def _discard(tmp: Path) -> None:
     try:
         os.unlink(tmp)

@@ -242,3 +242,58 @@ def test_mrcal_export_does_not_consume_a_file_named_out_tmp(tmp_path):
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "cam.cameramodel.tmp").read_text() == "somebody's file\n"
     assert (tmp_path / "cam.cameramodel").read_text().lstrip().startswith("#")
+
+
+def _snapshot(folder: Path) -> dict:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.slow
+def test_compare_killed_while_it_writes_leaves_the_old_folder_or_the_new_one(tmp_path):
+    # issue #31: SIGINT during kbref compare's write phase left the folder half new, half old. Killed
+    # at several moments, the folder is now exactly the old one, or the whole new one; a file of the
+    # user's in it is never touched; no staging folder remains
+    import json
+    from kbref import observations
+    obs = observations.load(ROOT / "fixtures" / "observations" / "opencv-jy-left.json")
+    small = tmp_path / "small.json"
+    small.write_text(json.dumps(obs.subset([v.id for v in obs.views[:8]]).to_json()))
+    out = tmp_path / "out"
+    r = kbref("compare", small, "--out", out, "--label", "first")
+    assert r.returncode == 0, r.stderr
+    (out / "notes.txt").write_text("the user's own\n")
+    old = _snapshot(out)
+    names = {n.split("/")[0] for n in old}
+    assert {"comparison.csv", "comparison.md", "per_view.csv", "calibrations", "figures"} <= names
+    outcomes = []
+    for k, delay in enumerate((0.5, 1.5, 3.0, 4.5, 6.0, 8.0)):
+        sig = (signal.SIGTERM, signal.SIGINT, signal.SIGUSR1)[k % 3]
+        proc = subprocess.Popen([sys.executable, "-m", "kbref", "compare", str(small), "--out", str(out), "--label", f"run{k}"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT,
+                                preexec_fn=lambda: signal.signal(sig, signal.SIG_DFL))
+        time.sleep(delay)
+        proc.send_signal(sig)
+        proc.communicate(timeout=120)
+        now = _snapshot(out)
+        if now == old:
+            outcomes.append("old")
+        else:
+            assert {n.split("/")[0] for n in now} == names, f"killed after {delay} s: entries {sorted(now)}"
+            assert f"run{k}".encode() in now["comparison.md"] and now["notes.txt"] == old["notes.txt"]
+            assert sorted(n for n in now if n.startswith("calibrations/")) == sorted(n for n in old if n.startswith("calibrations/"))
+            outcomes.append("new")
+            old = now
+        assert not list(tmp_path.glob(".out.kbref-*")), "a staging folder remains"
+    assert "old" in outcomes, outcomes                     # at least one kill landed before the commit
+
+
+def test_an_output_folder_entry_of_the_wrong_kind_is_refused_before_any_work(tmp_path):
+    # issue #31: with DIR/figures an existing file, kbref compare exited after replacing comparison.csv
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "comparison.csv").write_text("old\n")
+    (out / "figures").write_text("a file where kbref writes a folder\n")
+    r = kbref("compare", ROOT / "fixtures" / "observations" / "opencv-jy-left.json", "--out", out)
+    assert r.returncode == 2 and "figures: exists and is not a folder" in r.stderr and r.stderr.count("\n") == 1, r.stderr
+    assert (out / "comparison.csv").read_text() == "old\n" and sorted(p.name for p in out.iterdir()) == ["comparison.csv", "figures"]
+    assert not list(tmp_path.glob(".out.kbref-*"))
