@@ -230,9 +230,15 @@ def cmd_uncertainty(a) -> int:
     obs = observations.load(a.observations)
     fitted = fitted_views(cal, obs, a.observations)
     if a.points is not None:
-        X = read_csv(a.points, ("X", "Y", "Z"), fast=compute.csv_rows())
+        from . import forward
+        X, lines = read_csv(a.points, ("X", "Y", "Z"), fast=compute.csv_rows(), with_lines=True)
         if len(X) == 0 or np.any(np.all(X == 0, axis=1)):
             raise KbrefError(f"{a.points}: expected rows of non-zero camera-frame points")
+        bad, theta = forward.beyond_theta_max(X, cal.theta_max if cal.theta_max is not None else np.pi)
+        if bad.size:                                # σ is of the model's projection: within its field only
+            raise KbrefError(f"{a.points}: line {lines[bad[0]]}: the point lies at θ = {np.degrees(theta[0]):.6g}°, "
+                             f"beyond the result's θmax = {np.degrees(cal.theta_max or np.pi):.6g}°"
+                             + (f" ({bad.size} such rows)" if bad.size > 1 else ""))
         std = projection_uncertainty(cal, fitted, X, a.frame, at_infinity=False)       # points at their range
         uv = compute.project(X, cal.camera)
         text = format_csv(("X", "Y", "Z", "u", "v", "std_px"), np.column_stack([X, uv, std]))

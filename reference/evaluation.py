@@ -79,6 +79,7 @@ def evaluate(cal: Calibration, obs: Observations) -> dict:
     rows = {}
     rms_fit = None
     if fitted.views:
+        check_fitted_poses(cal, fitted, obs.name)
         by_id = cal.poses_by_id()
         per = view_rms(cal, fitted, [by_id[v.id] for v in fitted.views])
         rows.update({v.id: (len(v.image_points), r, False) for v, r in zip(fitted.views, per)})
@@ -129,4 +130,40 @@ def fitted_views(cal, obs: Observations, where: str | None = None) -> Observatio
         raise InputError(f"{where or obs.name}: the views the result was fitted to are needed; missing {missing[:3]}")
     out = obs.subset(ids)
     out.views.sort(key=lambda v: ids.index(v.id))
+    check_fitted_poses(cal, out, where or obs.name)
+    if cal.spec.generic and cal.rms_px is not None:
+        per = np.array(view_rms(cal, out, cal.pose_pairs))
+        n = np.array([len(v.image_points) for v in out.views])
+        rms = float(np.sqrt(np.sum(n * per ** 2) / n.sum()))
+        if not rms <= FOREIGN_RMS_FACTOR * cal.rms_px + FOREIGN_RMS_PX:
+            raise InputError(f"{where or obs.name}: not the observations the result was fitted to: under its "
+                             f"parameters and poses their views give RMS {rms:.4g} px, the result says "
+                             f"{cal.rms_px:.4g} px")
     return out
+
+
+#: ``fitted_views``: observations whose views' RMS under the result exceeds this multiple of the
+#: result's own RMS plus ``FOREIGN_RMS_PX`` are not the ones it was fitted to (issue #31: foreign
+#: observations gave σ of 291–1510 px). Loose on purpose: a fit with outliers rejected has a lower
+#: RMS than its views with them.
+FOREIGN_RMS_FACTOR, FOREIGN_RMS_PX = 2.0, 0.5
+
+
+def check_fitted_poses(cal, obs: Observations, where: str) -> None:
+    """Refuse a result whose own pose of a view puts that view's target points behind the camera or
+    beyond its θmax (a result edited, or not this camera's). NOT IN PAPER."""
+    from . import forward, geometry
+    if not cal.spec.generic:
+        return
+    tm = cal.theta_max if cal.theta_max is not None else np.pi
+    by_id = cal.poses_by_id()
+    for v in obs.views:
+        w, t = by_id[v.id]
+        Xc = v.object_points @ geometry.rotation_matrix(w).T + t
+        zero = ~np.any(Xc != 0, axis=1)
+        bad, theta = forward.beyond_theta_max(Xc[~zero], tm)
+        if zero.any() or bad.size:
+            what = (f"puts {bad.size} of its {len(Xc)} points beyond θmax = {np.degrees(tm):.4g}° (the farthest at "
+                    f"θ = {np.degrees(theta.max()):.4g}°)" if bad.size else "puts a point at the camera centre")
+            raise InputError(f"{where}: view {v.id!r}: the result's pose {what}: this pose cannot have been fitted "
+                             "to these observations")

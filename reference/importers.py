@@ -34,10 +34,23 @@ def observations_dict(name, size, target, radius, nominal: dict | None, views):
 
 
 def _opencv_xml(path, cols):
+    """{"image_N": (n, cols) array} of an OpenCV point-list XML; every matrix must hold plain numbers,
+    a whole number of rows of ``cols``. NOT IN PAPER."""
     import re
-    text = Path(path).read_text()
-    return {k: np.array(body.split(), float).reshape(-1, cols)
-            for k, body in re.findall(r"<(image_\d+)>(.*?)</\1>", text, re.S)}
+    from .errors import InputError
+    from .io import read_text
+    text = read_text(path, "OpenCV XML file")
+    out = {}
+    for k, body in re.findall(r"<(image_\d+)>(.*?)</\1>", text, re.S):
+        try:
+            vals = np.array(body.split(), float)
+        except ValueError:
+            raise InputError(f"{path}: <{k}>: expected numbers only, got {body.strip()[:40]!r}") from None
+        if vals.size == 0 or vals.size % cols or not np.all(np.isfinite(vals)):
+            raise InputError(f"{path}: <{k}>: {vals.size} numbers, expected a positive multiple of {cols} "
+                             f"finite ones ({cols} per point)")
+        out[k] = vals.reshape(-1, cols)
+    return out
 
 
 def from_opencv_xml(object_xml, image_xml, image_size, nominal: dict, name: str) -> dict:
@@ -67,15 +80,30 @@ def from_babelcalib(base, image_size, nominal: dict, name: str, scale: float = 1
     dsc = sorted(base.glob("*.dsc"))
     if len(dsc) != 1:
         raise InputError(f"{base}: expected one BabelCalib .dsc file, found {len(dsc)}")
+    from .io import read_text
     nodes = {}
-    lines = dsc[0].read_text().splitlines()
+    lines = read_text(dsc[0], "BabelCalib .dsc file").splitlines()
+
+    def numbers(text, path, line, at_least):
+        try:
+            vals = [float(x) for x in text.split(",")]
+        except ValueError:
+            raise InputError(f"{path}: line {line}: expected comma-separated numbers, got {text[:40]!r}") from None
+        if len(vals) < at_least or not np.all(np.isfinite(vals)):
+            raise InputError(f"{path}: line {line}: expected at least {at_least} finite numbers, got {text[:40]!r}")
+        return vals
     k = 0
     while k < len(lines):
         head = [x.strip() for x in lines[k].split(",")]
         if len(head) == 4 and head[0].lstrip("-").isdigit():
+            if not (head[1].isdigit() and head[2].isdigit() and int(head[1]) >= 2 and int(head[2]) >= 2):
+                raise InputError(f"{dsc[0]}: line {k + 1}: a board header needs whole sizes ≥ 2, got {lines[k][:40]!r}")
             bid, n, m = int(head[0]), int(head[1]), int(head[2])
             count = (n - 1) * (m - 1)
-            rows = [list(map(float, ln.split(","))) for ln in lines[k + 2:k + 2 + count]]
+            if k + 2 + count > len(lines):
+                raise InputError(f"{dsc[0]}: board {bid}: {count} corner nodes announced at line {k + 1}, the file "
+                                 f"ends after {len(lines) - k - 2}")
+            rows = [numbers(ln, dsc[0], k + 3 + j, 6) for j, ln in enumerate(lines[k + 2:k + 2 + count])]
             nodes[bid] = np.array([[r[3] * scale, r[4] * scale, r[5] * scale] for r in rows])
             k += 2 + count
         else:
@@ -85,12 +113,28 @@ def from_babelcalib(base, image_size, nominal: dict, name: str, scale: float = 1
     views = {"train": [], "test": []}
     for split in ("train", "test"):
         for f in sorted((base / "corners" / split).glob("*.orpc")):
-            rows = [list(map(float, ln.split(","))) for ln in f.read_text().splitlines()[5:] if ln.strip()]
-            a = np.array(rows)
-            views[split].append((f"{split}/{f.stem}", nodes[0][a[:, 1].astype(int)], a[:, 3:5]))
+            text = read_text(f, "BabelCalib .orpc file").splitlines()
+            rows = [numbers(ln, f, j + 6, 5) for j, ln in enumerate(text[5:]) if ln.strip()]
+            if not rows:
+                raise InputError(f"{f}: no corner rows after its 5 header lines")
+            a = np.array([r[:5] for r in rows])
+            ids = a[:, 1]
+            bad = np.flatnonzero((ids != np.round(ids)) | (ids < 0) | (ids >= len(nodes[0])))
+            if bad.size:
+                raise InputError(f"{f}: line {bad[0] + 6}: node id {ids[bad[0]]:g} is not a node of board 0 "
+                                 f"(0 … {len(nodes[0]) - 1})")
+            other = np.flatnonzero(a[:, 0] != 0)
+            if other.size:
+                raise InputError(f"{f}: line {other[0] + 6}: board {a[other[0], 0]:g}: only board 0 is read "
+                                 "(a target of several boards is not supported yet)")
+            views[split].append((f"{split}/{f.stem}", nodes[0][ids.astype(int)], a[:, 3:5]))
     obs = observations_dict(name, image_size, "chessboard", None, nominal, views["train"] + views["test"])
     obs["held_out_views"] = [v[0] for v in views["test"]]
     return _validated(obs, str(base))
+
+
+#: A Bouguet file's n_ima above this is no calibration (issue #31: a too-large n_ima was looped over).
+BOUGUET_MAX_IMAGES = 100_000
 
 
 def from_bouguet(mat_path, nominal: dict | None, name: str | None = None) -> dict:
@@ -110,23 +154,45 @@ def from_bouguet(mat_path, nominal: dict | None, name: str | None = None) -> dic
     for key in ("n_ima", "nx", "ny"):
         if key not in m:
             raise InputError(f"{mat_path}: no variable {key!r} (expected the Bouguet toolbox's calib_data.mat)")
-    n = int(np.ravel(m["n_ima"])[0])
-    active = np.ravel(m.get("active_images", np.ones(n))).astype(bool)
+    def whole(key, lo, hi):
+        try:
+            v = np.ravel(np.asarray(m[key], float))
+        except (TypeError, ValueError):
+            raise InputError(f"{mat_path}: {key} must be a number, got {str(m[key])[:40]!r}") from None
+        if v.size != 1 or not np.isfinite(v[0]) or v[0] != round(v[0]) or not lo <= v[0] <= hi:
+            raise InputError(f"{mat_path}: {key} must be a whole number in {lo} … {hi}, got {str(m[key].tolist())[:40]}")
+        return int(v[0])
+    from .io import MAX_IMAGE_SIDE
+    n = whole("n_ima", 1, BOUGUET_MAX_IMAGES)
+    try:
+        active = np.ravel(np.asarray(m.get("active_images", np.ones(n)), float)).astype(bool)
+    except (TypeError, ValueError):
+        raise InputError(f"{mat_path}: active_images must be numbers") from None
+    if active.size < n:
+        raise InputError(f"{mat_path}: active_images has {active.size} entries for n_ima = {n} images")
     views = []
     for i in range(1, n + 1):
         if not active[i - 1]:
             continue
         if f"x_{i}" not in m or f"X_{i}" not in m:
             raise InputError(f"{mat_path}: image {i} is active but x_{i} or X_{i} is missing")
-        x, X = np.asarray(m[f"x_{i}"], float), np.asarray(m[f"X_{i}"], float)
+        try:
+            x, X = np.asarray(m[f"x_{i}"], float), np.asarray(m[f"X_{i}"], float)
+        except (TypeError, ValueError):
+            raise InputError(f"{mat_path}: x_{i} and X_{i} must be numeric arrays") from None
+        if x.ndim != 2 or X.ndim != 2:
+            raise InputError(f"{mat_path}: x_{i} is {x.shape}, X_{i} is {X.shape}; expected 2 x N and 3 x N")
         if x.shape[0] != 2 or X.shape[0] != 3 or x.shape[1] != X.shape[1]:
             raise InputError(f"{mat_path}: x_{i} is {x.shape}, X_{i} is {X.shape}; expected 2 x N and 3 x N")
         if np.all(np.isnan(x)):
             continue                                      # the toolbox's placeholder for a skipped image
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(X))):
+            raise InputError(f"{mat_path}: x_{i} or X_{i} holds NaN or infinite entries (an image is skipped only "
+                             "when all of x_{i} is NaN)")
         views.append((f"Image{i}", X.T, x.T))
     if not views:
         raise InputError(f"{mat_path}: no active image with corners")
-    size = (int(np.ravel(m["nx"])[0]), int(np.ravel(m["ny"])[0]))
+    size = (whole("nx", 1, MAX_IMAGE_SIDE), whole("ny", 1, MAX_IMAGE_SIDE))
     d = observations_dict(name or Path(mat_path).stem, size, "chessboard", None, nominal, views)
     return _validated(d, str(mat_path))
 

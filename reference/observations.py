@@ -141,11 +141,21 @@ def parse(d, path="observations") -> Observations:
                 i = int(np.argmax(np.abs(norm - 1)))
                 raise InputError(f"{where}.object_normals[{i}] has length {norm[i]:.6g}, expected a unit vector")
         out.append(View(vid, X, m, normals))
+    span = max((float(np.ptp(v.object_points, axis=0).max()) for v in out), default=1.0)
+    if not TARGET_SPAN[0] <= span <= TARGET_SPAN[1]:
+        raise InputError(f"{path}: the target's points span {span:.3g} (in their own unit), outside "
+                         f"{TARGET_SPAN[0]:g} … {TARGET_SPAN[1]:g}: rescale them (metres or millimetres both work)")
     held = d.get("held_out_views", [])
     if not isinstance(held, list) or not all(str(h) in seen for h in held):
         raise InputError(f"{path}: held_out_views must list ids of views in this file, got {held!r}")
     return Observations(str(d["name"]), (size[0], size[1]), tg["type"], radius,
                         nominal, out, [str(h) for h in held])
+
+
+#: The span of a view's target points (largest extent along an axis, in the file's unit) must lie in
+#: this range: any real target in metres, millimetres or micrometres does; 1e100 or 1e-150 (issue #31:
+#: "converged" at 1.4–1.95 px instead of 0.26, or an SVD that does not converge) is no target.
+TARGET_SPAN = (1e-6, 1e9)
 
 
 def _nominal(nom, path) -> Nominal | None:

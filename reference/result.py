@@ -6,12 +6,14 @@ cover the whole image area"; Section 5.2: p6 from a single view).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import forward, geometry, models, params as P
 from .errors import DegenerateError, InputError
+from .io import quote
 from .observations import Observations
 from .reduced import ReducedFactor
 
@@ -31,6 +33,82 @@ ASPECT_MAX = 10.0
 #: Fields a result file must have (``Calibration.from_json``).
 REQUIRED = ("model", "params", "theta_max", "rms_px", "n_views", "n_points", "poses",
             "centroid_correction", "iterations", "termination", "converged", "wall_s", "stages")
+
+
+def _finite_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _check_fields(d: dict) -> None:
+    """Every field of a result file typed as ``to_json`` writes it, else InputError naming the field
+    (issue #31: wrong types reached the arithmetic as "internal errors"). NOT IN PAPER."""
+    def bad(field, want, got):
+        raise InputError(f"calibration result: field {field}: expected {want}, got {quote(json_text(got))}")
+    if not isinstance(d["model"], str):
+        bad("'model'", "a model name", d["model"])
+    if not isinstance(d["params"], dict) or not all(isinstance(k, str) and _finite_number(v) for k, v in d["params"].items()):
+        bad("'params'", "an object of finite numbers", d["params"])
+    if d["theta_max"] is not None and not (_finite_number(d["theta_max"]) and d["theta_max"] > 0):
+        bad("'theta_max'", "a positive number of radians or null", d["theta_max"])
+    for name in ("n_views", "n_points", "iterations"):
+        if not (isinstance(d[name], int) and not isinstance(d[name], bool) and d[name] >= 0):
+            bad(f"'{name}'", "a whole number ≥ 0", d[name])
+    for name in ("centroid_correction", "converged"):
+        if not isinstance(d[name], bool):
+            bad(f"'{name}'", "true or false", d[name])
+    if not isinstance(d["termination"], str):
+        bad("'termination'", "text", d["termination"])
+    for name in ("rms_px", "wall_s"):
+        if not (_finite_number(d[name]) or d[name] is None):
+            bad(f"'{name}'", "a finite number", d[name])
+    if not isinstance(d["poses"], list):
+        bad("'poses'", "a list of {id, rotation_vector, translation}", d["poses"])
+    seen = set()
+    for i, p in enumerate(d["poses"]):
+        where = f"'poses'[{i}]"
+        if not isinstance(p, dict) or not isinstance(p.get("id"), str):
+            bad(where, "an object with a text id, rotation_vector and translation", p)
+        for key in ("rotation_vector", "translation"):
+            v = p.get(key)
+            if not (isinstance(v, list) and len(v) == 3 and all(_finite_number(x) for x in v)):
+                bad(f"{where}.{key}", "3 finite numbers", v)
+        if p["id"] in seen:
+            raise InputError(f"calibration result: field {where}: view id {quote(p['id'])} has a pose already "
+                             "(two poses of one view)")
+        seen.add(p["id"])
+    lists = {"stages": dict, "warnings": str, "outliers": None, "held_out_views": str, "per_view": dict,
+             "undetermined": dict, "priors": dict}
+    for name, kind in lists.items():
+        v = d.get(name, [])
+        if v is None and name != "stages":
+            continue
+        if not isinstance(v, list) or (kind is not None and not all(isinstance(x, kind) for x in v)):
+            bad(f"'{name}'", f"a list{' of ' + ('text' if kind is str else 'objects') if kind else ''}", v)
+    for name in ("param_std",):
+        v = d.get(name, {}) or {}
+        if not isinstance(v, dict) or not all(isinstance(k, str) and (x is None or _finite_number(x)) for k, x in v.items()):
+            bad(f"'{name}'", "an object of finite numbers (or null)", v)
+    pc = d.get("param_correlation", {}) or {}
+    if not isinstance(pc, dict) or (pc and not (isinstance(pc.get("names"), list) and isinstance(pc.get("matrix"), list)
+                                                and all(isinstance(r, list) and all(x is None or _finite_number(x) for x in r)
+                                                        for r in pc["matrix"]))):
+        bad("'param_correlation'", "{\"names\": [...], \"matrix\": [[...], ...]}", pc)
+    for name in ("theta_data_max", "heldout_rms_px", "noise_sigma_px"):
+        v = d.get(name)
+        if v is not None and not _finite_number(v):
+            bad(f"'{name}'", "a finite number or null", v)
+    for name in ("nominal_estimated", "backward_error_px", "previous_stage"):
+        v = d.get(name)
+        if v is not None and not isinstance(v, dict):
+            bad(f"'{name}'", "an object or null", v)
+
+
+def json_text(x) -> str:
+    import json
+    try:
+        return json.dumps(x)
+    except (TypeError, ValueError):
+        return str(x)
 
 
 def pose_pairs(pose_list) -> list:
@@ -83,6 +161,7 @@ class Calibration:
         missing = [n for n in REQUIRED if n not in d]
         if missing:
             raise InputError(f"calibration result: missing field(s) {missing}")
+        _check_fields(d)
         return cls(**{n: d[n] for n in REQUIRED}, warnings=list(d.get("warnings", [])),
                    outliers=list(d.get("outliers", [])), step4=d.get("step4", "staged"),
                    theta_data_max=d.get("theta_data_max"), held_out_views=list(d.get("held_out_views", [])),
