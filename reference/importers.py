@@ -281,6 +281,11 @@ def from_mrgingham(vnl, corners, spacing: float, image_size, nominal: dict, name
     return _validated(d, str(vnl))
 
 
+#: Images above this many pixels are refused by ``from_images`` (issue #31: a 20000 × 20000 image ran
+#: for minutes); the largest camera sensors in use have about 100 megapixels.
+MAX_IMAGE_PIXELS = 150_000_000
+
+
 def from_images(paths, corners, spacing: float, nominal: dict | None, name: str = "images", log=None) -> dict:
     """Images of a chessboard → kbref-observations-1, the corners found by ``detect_chessboard``.
     Images without a board are skipped (and said to ``log``); all images must have one size."""
@@ -293,6 +298,10 @@ def from_images(paths, corners, spacing: float, nominal: dict | None, name: str 
         img = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
         if img is None:
             raise InputError(f"{path}: not an image OpenCV can read")
+        if img.size > MAX_IMAGE_PIXELS:
+            raise InputError(f"{path}: {img.shape[1]}x{img.shape[0]} px = {img.size / 1e6:.0f} megapixels, above the "
+                             f"{MAX_IMAGE_PIXELS / 1e6:.0f} the chessboard detectors are run on (they take minutes "
+                             "there); downscale the images and the result's pixels with them")
         if size is None:
             size = (img.shape[1], img.shape[0])
         elif size != (img.shape[1], img.shape[0]):

@@ -43,7 +43,7 @@ def _check_fields(d: dict) -> None:
     """Every field of a result file typed as ``to_json`` writes it, else InputError naming the field
     (issue #31: wrong types reached the arithmetic as "internal errors"). NOT IN PAPER."""
     def bad(field, want, got):
-        raise InputError(f"calibration result: field {field}: expected {want}, got {quote(json_text(got))}")
+        raise InputError(f"calibration result: field {field}: expected {want}, got {quote(_json_text(got))}")
     if not isinstance(d["model"], str):
         bad("'model'", "a model name", d["model"])
     if not isinstance(d["params"], dict) or not all(isinstance(k, str) and _finite_number(v) for k, v in d["params"].items()):
@@ -80,7 +80,7 @@ def _check_fields(d: dict) -> None:
              "undetermined": dict, "priors": dict}
     for name, kind in lists.items():
         v = d.get(name, [])
-        if v is None and name != "stages":
+        if v is None and name != "stages":                 # null: none (read as an empty list)
             continue
         if not isinstance(v, list) or (kind is not None and not all(isinstance(x, kind) for x in v)):
             bad(f"'{name}'", f"a list{' of ' + ('text' if kind is str else 'objects') if kind else ''}", v)
@@ -103,7 +103,8 @@ def _check_fields(d: dict) -> None:
             bad(f"'{name}'", "an object or null", v)
 
 
-def json_text(x) -> str:
+def _json_text(x) -> str:
+    """x as JSON text for a message (its str() when it is not JSON). NOT IN PAPER."""
     import json
     try:
         return json.dumps(x)
@@ -162,10 +163,10 @@ class Calibration:
         if missing:
             raise InputError(f"calibration result: missing field(s) {missing}")
         _check_fields(d)
-        return cls(**{n: d[n] for n in REQUIRED}, warnings=list(d.get("warnings", [])),
-                   outliers=list(d.get("outliers", [])), step4=d.get("step4", "staged"),
-                   theta_data_max=d.get("theta_data_max"), held_out_views=list(d.get("held_out_views", [])),
-                   heldout_rms_px=d.get("heldout_rms_px"), per_view=list(d.get("per_view", [])),
+        return cls(**{n: d[n] for n in REQUIRED}, warnings=list(d.get("warnings") or []),
+                   outliers=list(d.get("outliers") or []), step4=d.get("step4", "staged"),
+                   theta_data_max=d.get("theta_data_max"), held_out_views=list(d.get("held_out_views") or []),
+                   heldout_rms_px=d.get("heldout_rms_px"), per_view=list(d.get("per_view") or []),
                    noise_sigma_px=d.get("noise_sigma_px"), param_std=dict(d.get("param_std", {}) or {}),
                    param_correlation=dict(d.get("param_correlation", {}) or {}),
                    nominal_estimated=d.get("nominal_estimated"), undetermined=list(d.get("undetermined", []) or []),

@@ -98,3 +98,17 @@ def test_a_bouguet_file_with_bad_corners(tmp_path, x, says):
     sio.savemat(f, {"n_ima": 1, "nx": 640, "ny": 480, "x_1": x, "X_1": X})
     out = tmp_path / "obs.json"
     _refused(kbref("observations", "bouguet", f, "--out", out), says, out)
+
+
+@pytest.mark.slow
+def test_an_image_too_large_for_the_detectors_is_refused(tmp_path):
+    # issue #31: a 20000 × 20000 image ran the chessboard detectors for minutes (killed at 120 s here)
+    import cv2
+    img = np.zeros((20000, 20000), np.uint8)
+    img[::50] = 255
+    f = tmp_path / "huge.png"
+    cv2.imwrite(str(f), img)
+    del img
+    out = tmp_path / "obs.json"
+    r = kbref("observations", "images", f, "--board", "9x6", "--spacing", 1, "--out", out)
+    _refused(r, "400 megapixels, above the 150", out)

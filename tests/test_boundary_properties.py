@@ -146,3 +146,98 @@ def test_calibrate_on_generated_observations_json(field, value, existed):
             assert out.exists() and "NOT CONVERGED" in out.read_text()
             status = 0
         check_promises(status, err, out, existed, {0, 2})
+
+
+# issue #31: the commands added since — evaluate, uncertainty, residuals on a result file; the
+# observations importers — under the same promises, on generated fields and files
+_RESULT = {}
+
+
+def _a_result() -> dict:
+    """A real p6 result of obs_ok.json, made once (kbref calibrate in-process)."""
+    if not _RESULT:
+        with tempfile.TemporaryDirectory() as d:
+            out = Path(d) / "r.json"
+            status, err = run(["calibrate", BAD / "obs_ok.json", "--model", "p6", "--out", out])
+            assert status == 0, err
+            _RESULT.update(json.loads(out.read_text()))
+    return json.loads(json.dumps(_RESULT))
+
+
+RESULT_FIELDS = ["model", "params", "theta_max", "rms_px", "n_views", "n_points", "poses", "centroid_correction",
+                 "iterations", "termination", "converged", "stages", "warnings", "per_view", "param_std",
+                 "param_correlation", "noise_sigma_px", "priors", "previous_stage", "held_out_views",
+                 ("poses", 0, "id"), ("poses", 0, "rotation_vector"), ("poses", 0, "translation"), ("poses", 0)]
+
+
+@settings(**{**SETTINGS, "max_examples": 80})
+@given(st.sampled_from(RESULT_FIELDS), json_values, st.sampled_from(["evaluate", "uncertainty", "residuals"]),
+       st.booleans())
+def test_result_commands_on_generated_result_fields(field, value, command, existed):
+    res = _a_result()
+    path = field if isinstance(field, tuple) else (field,)
+    node = res
+    for k in path[:-1]:
+        node = node[k]
+    node[path[-1]] = value
+    with tempfile.TemporaryDirectory() as d:
+        f, out = Path(d) / "r.json", Path(d) / ("out.png" if command == "residuals" else "out.csv")
+        f.write_text(json.dumps(res))
+        if existed:
+            out.write_text(PRECIOUS)
+        extra = ["--grid", "3"] if command == "uncertainty" else []
+        status, err = run([command, f, BAD / "obs_ok.json", *extra, "--out", out])
+        check_promises(status, err, out, existed, {0, 2})
+
+
+@settings(**{**SETTINGS, "max_examples": 60})
+@given(st.lists(st.one_of(numbers, junk), min_size=0, max_size=7), st.integers(0, 40))
+def test_babelcalib_import_on_generated_corner_rows(cells, row):
+    import shutil
+    from tests.conftest import ROOT
+    with tempfile.TemporaryDirectory() as d:
+        base = Path(d) / "bc"
+        shutil.copytree(ROOT / "fixtures" / "real" / "babelcalib-ov-plane", base)
+        f = sorted((base / "corners" / "train").glob("*.orpc"))[0]
+        lines = f.read_text().splitlines()
+        lines[5 + row % (len(lines) - 5)] = ",".join(cells)
+        f.write_text("\n".join(lines) + "\n")
+        out = Path(d) / "obs.json"
+        status, err = run(["observations", "babelcalib", base, "--image-size", "1280", "800", "--out", out])
+        check_promises(status, err, out, False, {0, 2})
+
+
+@settings(**{**SETTINGS, "max_examples": 60})
+@given(st.text(max_size=40), st.sampled_from(["object", "image"]))
+def test_opencv_xml_import_on_generated_matrices(body, which):
+    from tests.conftest import ROOT
+    jy = ROOT / "fixtures" / "real" / "opencv-fisheye-jy"
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "m.xml"
+        f.write_text(f"<?xml version=\"1.0\"?>\n<opencv_storage>\n<image_1>{body}</image_1>\n</opencv_storage>\n",
+                     errors="surrogatepass") if "\ud800" not in body else f.write_bytes(b"\xff")
+        obj, img = (f, jy / "left.xml") if which == "object" else (jy / "object.xml", f)
+        out = Path(d) / "obs.json"
+        status, err = run(["observations", "opencv-xml", obj, img, "--image-size", "1280", "800", "--out", out])
+        check_promises(status, err, out, False, {0, 2})
+
+
+@settings(**{**SETTINGS, "max_examples": 60})
+@given(st.sampled_from(["n_ima", "nx", "ny", "x_1", "X_1", "active_images"]),
+       st.one_of(st.floats(), st.integers(-10**6, 10**6), st.text(max_size=5),
+                 st.lists(st.one_of(st.floats(-1e3, 1e3), st.just(float("nan"))), min_size=0, max_size=8)))
+def test_bouguet_import_on_generated_variables(name, value):
+    import numpy as np
+    import scipy.io as sio
+    m = {"n_ima": 1, "nx": 640, "ny": 480, "x_1": np.array([[100.0, 200, 100, 200], [100, 100, 200, 200]]),
+         "X_1": np.array([[0.0, 30, 0, 30], [0, 0, 30, 30], [0, 0, 0, 0]])}
+    m[name] = value
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "calib_data.mat"
+        try:
+            sio.savemat(f, m)
+        except Exception:                                  # a value scipy cannot write is no .mat file to test
+            return
+        out = Path(d) / "obs.json"
+        status, err = run(["observations", "bouguet", f, "--out", out])
+        check_promises(status, err, out, False, {0, 2})
