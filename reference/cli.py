@@ -128,6 +128,8 @@ def cmd_calibrate(a) -> int:
     from .io import quote
     check_output(a.out)                         # before minutes of work, not after
     everything = observations.load(a.observations)
+    if a.held_out_every is not None:           # the rule kbref compare applies by default (K = 5)
+        everything.held_out = observations.every_kth([v.id for v in everything.views], a.held_out_every)
     if a.held_out_views is not None:           # the command line's list replaces the file's
         ids = [w.strip() for w in a.held_out_views.split(",") if w.strip()]
         unknown = [i for i in ids if i not in {v.id for v in everything.views}]
@@ -165,11 +167,12 @@ def cmd_calibrate(a) -> int:
         raise type(e)(f"{a.observations}: held-out views under the previous stage: {e}") from None
     out = cal.to_json()
     out["observations"] = str(a.observations)
-    for w in cal.warnings:
-        print(f"kbref calibrate: warning: {' '.join(w.split())}", file=sys.stderr)
     write_output(a.out, json.dumps(out, indent=1, allow_nan=False) + "\n")
+    for w in cal.warnings:                      # after the write: a failure is one line
+        print(f"kbref calibrate: warning: {' '.join(w.split())}", file=sys.stderr)
     status = "converged" if cal.converged else "NOT CONVERGED"
-    held = (f"; held-out RMS {cal.heldout_rms_px:.6f} px over {len(cal.held_out_views)} view(s)"
+    shown = ", ".join(cal.held_out_views[:4]) + (", …" if len(cal.held_out_views) > 4 else "")
+    held = (f"; held-out RMS {cal.heldout_rms_px:.6f} px over {len(cal.held_out_views)} view(s) ({shown})"
             if cal.heldout_rms_px is not None else "")
     print(f"kbref calibrate: {a.model} on {a.observations}: RMS {cal.rms_px:.6f} px over {cal.n_points} points "
           f"in {cal.n_views} view(s){held}, {status} ({cal.termination}), {cal.wall_s:.2f} s", file=sys.stderr)
@@ -360,8 +363,11 @@ def build_parser(more_commands=()) -> argparse.ArgumentParser:
     sp.add_argument("--step4", choices=("staged", "paper"), default="staged",
                     help="staged: kbref's p6 -> p9 -> p23 with two p23 starts (NOT IN PAPER, default); "
                          "paper: one LM run of the model from Steps 1-3, as Section 4.1 prints it")
-    sp.add_argument("--held-out-views", metavar="ID,ID,…", default=None,
-                    help="views to leave out of the fit and evaluate afterwards (replaces the file's held_out_views)")
+    g = sp.add_mutually_exclusive_group()
+    g.add_argument("--held-out-views", metavar="ID,ID,…", default=None,
+                   help="views to leave out of the fit and evaluate afterwards (replaces the file's held_out_views)")
+    g.add_argument("--held-out-every", metavar="K", type=positive_int, default=None,
+                   help="leave out every K-th view, the ids in natural order (kbref compare's default rule, K = 5)")
     sp.add_argument("--reject-outliers", type=positive_float, metavar="K", default=None,
                     help="drop points beyond K robust sigmas and refit (NOT IN PAPER; off by default)")
     sp.set_defaults(func=cmd_calibrate)
@@ -494,13 +500,27 @@ def cmd_compare(a) -> int:
                        "calibrations": "folder", "figures": "folder"})
     from .calibration import ensure_nominal
     obs = observations.load(a.observations)
+    if a.held_out_every is not None:
+        obs.held_out = observations.every_kth([v.id for v in obs.views], a.held_out_every)
+    elif a.held_out_views is not None:
+        ids = [w.strip() for w in a.held_out_views.split(",") if w.strip()]
+        unknown = [i for i in ids if i not in {v.id for v in obs.views}]
+        if unknown:
+            raise InputError(f"--held-out-views: {unknown[0]!r} is not a view of {a.observations}")
+        obs.held_out = ids
+    elif not obs.held_out:                      # the default rule, the same as calibrate --held-out-every 5
+        from .compare.common.experiments import DEFAULT_HELD_OUT_EVERY, DEFAULT_MIN_VIEWS
+        if len(obs.views) >= DEFAULT_MIN_VIEWS:
+            obs.held_out = observations.every_kth([v.id for v in obs.views], DEFAULT_HELD_OUT_EVERY)
     obs, _ = ensure_nominal(obs)                # the peers' seeds need a focal length too
     wide = {"yes": True, "no": False}.get(a.wide, obs.nominal.theta_max_deg > 60)
     log = (lambda s: print(s, file=sys.stderr)) if a.verbose else (lambda s: None)
     with staged_folder(out) as stage:               # the folder appears whole, or stays as it was
         rows = write_user_camera(obs, stage, a.label or obs.name, wide, log)
     ok = sum(r["status"] == "ok" for r in rows)
-    print(f"kbref compare: {len(rows)} models on {a.observations} ({ok} ok, {len(rows) - ok} with a status); "
+    shown = ", ".join(obs.held_out[:4]) + (", …" if len(obs.held_out) > 4 else "")
+    print(f"kbref compare: {len(rows)} models on {a.observations} ({ok} ok, {len(rows) - ok} with a status; held out: "
+          f"{len(obs.held_out)} view(s){' (' + shown + ')' if obs.held_out else ''}); "
           f"wrote {out}/comparison.csv, comparison.md, per_view.csv, calibrations/, figures/", file=sys.stderr)
     return EXIT_OK
 
@@ -548,6 +568,11 @@ def add_compare(sub) -> None:
     c.add_argument("--wide", choices=("auto", "yes", "no"), default="auto",
                    help="also OpenCV's fisheye model and mrcal's splined model (auto: nominal θmax above 60°)")
     c.add_argument("--verbose", action="store_true", help="one line per model on stderr")
+    g = c.add_mutually_exclusive_group()
+    g.add_argument("--held-out-views", metavar="ID,ID,…", help="the views to hold out (replaces the file's held_out_views)")
+    g.add_argument("--held-out-every", metavar="K", type=positive_int,
+                   help="hold out every K-th view, ids in natural order (default, without held_out_views in the "
+                        "file: K = 5 for 6 views or more, as kbref calibrate --held-out-every 5)")
     c.set_defaults(func=cmd_compare)
 
 
@@ -588,10 +613,12 @@ def cmd_observations(a) -> int:
         if len(a.inputs) != 1:
             raise InputError("bouguet: give one calib_data.mat")
         d = imp.from_bouguet(a.inputs[0], nominal, a.name)
-    else:
-        d = imp.from_images(a.inputs, a.board, a.spacing, nominal, a.name or "images",
-                            log=lambda s: print(f"kbref observations: {s}", file=sys.stderr))
+    notes = []                                  # per-image notes: printed on success (a failure is one line)
+    if a.format == "images":
+        d = imp.from_images(a.inputs, a.board, a.spacing, nominal, a.name or "images", log=notes.append)
     write_output(a.out, json.dumps(d) + "\n")
+    for note in notes:
+        print(f"kbref observations: warning: {note}", file=sys.stderr)
     print(f"kbref observations: {len(d['views'])} view(s), {sum(len(v['image_points']) for v in d['views'])} points "
           f"→ {a.out}", file=sys.stderr)
     return EXIT_OK

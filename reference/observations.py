@@ -152,6 +152,23 @@ def parse(d, path="observations") -> Observations:
                         nominal, out, [str(h) for h in held])
 
 
+def natural_key(view_id: str):
+    """Sort key of a view id with its digit runs compared as numbers ("image_9" before "image_10").
+    NOT IN PAPER."""
+    import re
+    return [(0, int(t), "") if t.isdigit() else (1, 0, t) for t in re.split(r"(\d+)", str(view_id))]
+
+
+def every_kth(view_ids, k: int) -> list[str]:
+    """The held-out views of ``--held-out-every K``: with the ids in natural order (``natural_key``),
+    the K-th, 2K-th, … (positions K − 1, 2K − 1, … from 0), whatever order the file lists them in,
+    so that every command, and every run, holds out the same views. NOT IN PAPER."""
+    if not isinstance(k, int) or k < 2:
+        raise InputError(f"--held-out-every: expected a whole number ≥ 2, got {k!r}")
+    ordered = sorted(map(str, view_ids), key=natural_key)
+    return [vid for i, vid in enumerate(ordered) if i % k == k - 1]
+
+
 #: The span of a view's target points (largest extent along an axis, in the file's unit) must lie in
 #: this range: any real target in metres, millimetres or micrometres does; 1e100 or 1e-150 (issue #31:
 #: "converged" at 1.4–1.95 px instead of 0.26, or an SVD that does not converge) is no target.

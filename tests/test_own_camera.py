@@ -283,3 +283,34 @@ def test_the_image_circle_of_a_circular_fisheye():
     board = np.zeros((480, 640))
     board[100:300, 150:420] = 200.0
     assert image_circle([board]) is None
+
+
+def test_compare_and_calibrate_hold_out_the_same_views_by_one_rule(tmp_path):
+    # issue #27's "one split": kbref compare's default (every 5th view, ids in natural order) is
+    # kbref calibrate --held-out-every 5: the same views, and p9's held-out RMS to 1e-9 px; a file
+    # listing its views shuffled holds out the same ones
+    import json
+    import random
+    import subprocess
+    import sys
+    from kbref import observations
+    from kbref.compare.studies.comparison import run_camera
+    src = ROOT / "fixtures" / "observations" / "opencv-jy-left.json"
+    d = json.loads(src.read_text())
+    random.Random(0).shuffle(d["views"])
+    shuffled = tmp_path / "shuffled.json"
+    shuffled.write_text(json.dumps(d))
+    out = {}
+    for name, f in (("file", src), ("shuffled", shuffled)):
+        res = tmp_path / f"{name}.json"
+        r = subprocess.run([sys.executable, "-m", "kbref", "calibrate", f, "--model", "p9", "--held-out-every", "5",
+                            "--out", res], capture_output=True, text=True, cwd=ROOT)
+        assert r.returncode == 0, r.stderr
+        out[name] = json.loads(res.read_text())
+    assert sorted(out["file"]["held_out_views"]) == sorted(out["shuffled"]["held_out_views"])
+    obs = observations.load(src)
+    obs.held_out = observations.every_kth([v.id for v in obs.views], 5)
+    _, _, rows = run_camera(obs, False, log=lambda s: None)
+    row = next(r for r in rows if r["model"] == "kbref p9")
+    assert sorted(obs.held_out) == sorted(out["file"]["held_out_views"]) == sorted(f"image_{i}" for i in (4, 9, 14, 19, 24, 29))
+    assert abs(row["heldout_rms_px"] - out["file"]["heldout_rms_px"]) <= 1e-9

@@ -33,11 +33,20 @@ def load_fixture(name: str) -> Observations:
     return observations.load(OBSERVATIONS / f"{name}.json")
 
 
+#: ``split_views``' default: with at least ``DEFAULT_MIN_VIEWS`` views and no held-out views given,
+#: every ``DEFAULT_HELD_OUT_EVERY``-th view is held out (``kbref.observations.every_kth``: by id, the
+#: rule ``kbref calibrate --held-out-every 5`` applies).
+DEFAULT_HELD_OUT_EVERY, DEFAULT_MIN_VIEWS = 5, 6
+
+
 def split_views(obs: Observations, held_out_ids=None):
-    """(train, test) Observations. Default: every 5th view held out when there are ≥ 6 views;
-    otherwise no held-out views (NOT IN PAPER: the paper took one additional image)."""
+    """(train, test) Observations. Default: every 5th view by id held out when there are ≥ 6 views
+    (``DEFAULT_HELD_OUT_EVERY``); otherwise no held-out views (NOT IN PAPER: the paper took one
+    additional image)."""
+    from kbref.observations import every_kth
     if held_out_ids is None:
-        held_out_ids = [v.id for k, v in enumerate(obs.views) if len(obs.views) >= 6 and k % 5 == 4]
+        held_out_ids = (every_kth([v.id for v in obs.views], DEFAULT_HELD_OUT_EVERY)
+                        if len(obs.views) >= DEFAULT_MIN_VIEWS else [])
     test = [v.id for v in obs.views if v.id in set(held_out_ids)]
     train = [v.id for v in obs.views if v.id not in set(test)]
     return obs.subset(train), (obs.subset(test) if test else None)
