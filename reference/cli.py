@@ -171,8 +171,8 @@ def cmd_calibrate(a) -> int:
     for w in cal.warnings:                      # after the write: a failure is one line
         print(f"kbref calibrate: warning: {' '.join(w.split())}", file=sys.stderr)
     status = "converged" if cal.converged else "NOT CONVERGED"
-    shown = ", ".join(cal.held_out_views[:4]) + (", …" if len(cal.held_out_views) > 4 else "")
-    held = (f"; held-out RMS {cal.heldout_rms_px:.6f} px over {len(cal.held_out_views)} view(s) ({shown})"
+    held = (f"; held-out RMS {cal.heldout_rms_px:.6f} px over {len(cal.held_out_views)} view(s) "
+            f"({_some_ids(cal.held_out_views)})"
             if cal.heldout_rms_px is not None else "")
     print(f"kbref calibrate: {a.model} on {a.observations}: RMS {cal.rms_px:.6f} px over {cal.n_points} points "
           f"in {cal.n_views} view(s){held}, {status} ({cal.termination}), {cal.wall_s:.2f} s", file=sys.stderr)
@@ -182,6 +182,12 @@ def cmd_calibrate(a) -> int:
               f"points' hull, {b['field']['max_px']:.2e} px over the field (every {b['step_px']}th pixel and the "
               "border; --exact on backproject has none)", file=sys.stderr)
     return EXIT_OK if cal.converged else EXIT_NOT_CONVERGED
+
+
+def _some_ids(ids, shown: int = 4) -> str:
+    """View ids for a summary line: the first few, then how many more."""
+    ids = list(ids)
+    return ", ".join(ids[:shown]) + (f" and {len(ids) - shown} more" if len(ids) > shown else "")
 
 
 def cmd_evaluate(a) -> int:
@@ -518,9 +524,8 @@ def cmd_compare(a) -> int:
     with staged_folder(out) as stage:               # the folder appears whole, or stays as it was
         rows = write_user_camera(obs, stage, a.label or obs.name, wide, log)
     ok = sum(r["status"] == "ok" for r in rows)
-    shown = ", ".join(obs.held_out[:4]) + (", …" if len(obs.held_out) > 4 else "")
     print(f"kbref compare: {len(rows)} models on {a.observations} ({ok} ok, {len(rows) - ok} with a status; held out: "
-          f"{len(obs.held_out)} view(s){' (' + shown + ')' if obs.held_out else ''}); "
+          f"{len(obs.held_out)} view(s){' (' + _some_ids(obs.held_out) + ')' if obs.held_out else ''}); "
           f"wrote {out}/comparison.csv, comparison.md, per_view.csv, calibrations/, figures/", file=sys.stderr)
     return EXIT_OK
 

@@ -52,7 +52,7 @@ def _row(name, n_params, fn):
     except Exception as e:  # noqa: BLE001 - every failure becomes a visible error row
         text = str(e).strip().splitlines()
         last = text[-1] if text else ""
-        msg = " ".join(f"{type(e).__name__}: {last}".split())[:200]
+        msg = " ".join(f"{type(e).__name__}: {last}".split())             # whole: comparison.md notes a long one
         return {"model": name, "n_params": n_params, "rms_px": float("nan"), "heldout_rms_px": float("nan"),
                 "wall_s": time.perf_counter() - t0, "status": f"failed: {msg}",
                 "trace": traceback.format_exc(limit=2)}
@@ -112,9 +112,16 @@ def compare_camera(obs: Observations, held_out_ids=None, wide: bool = False, log
             return {"rms_px": r.rms_px, "heldout_rms_px": held, "intrinsics": r.intrinsics}
         return fn
 
+    def not_run(name, n_params):
+        """A peer the lens's width left out: a row that says so (never a missing row)."""
+        rows.append({"model": name, "n_params": n_params, "rms_px": float("nan"), "heldout_rms_px": float("nan"),
+                     "wall_s": 0.0, "status": "not run: a lens taken as not wide (kbref compare --wide yes runs it)"})
+
     if wide:
         rows.append(_row("OpenCV fisheye (KB4)", 8, ocv_fisheye))
         log_row(held=False)
+    else:
+        not_run("OpenCV fisheye (KB4)", 8)
     rows.append(_row("OpenCV standard (k1,k2,p1,p2)", 8, ocv_standard))
     log_row(held=False)
     if seed8:
@@ -130,6 +137,8 @@ def compare_camera(obs: Observations, held_out_ids=None, wide: bool = False, log
         lens, intr = splined_seed(train, seed9)
         rows.append(_row(f"mrcal {lens.replace('LENSMODEL_', '')}", len(intr), mrcal_row(lens, intr, seed9.pose_pairs)))
         log_row(held=False)
+    elif not wide:
+        not_run("mrcal SPLINED_STEREOGRAPHIC", 0)
     # a tool that "succeeds" with an absurd residual has diverged: say so in its row
     best = min((r["rms_px"] for r in rows if r["status"] == "ok" and np.isfinite(r["rms_px"])), default=np.nan)
     for r in rows:
@@ -187,13 +196,24 @@ def camera_csv(label: str, rows) -> str:
 def camera_markdown(label: str, rows) -> list[str]:
     md = [f"## {label}", "", "| model | params | RMS (px) | held-out RMS (px) | wall time (s) | status | "
           "undetermined (kbref's covariance) |", "|---|---|---|---|---|---|---|"]
+    notes = []
     for r in rows:
         und = ", ".join(r.get("undetermined") or []) or ("—" if r["model"].startswith("kbref") else "not computed")
+        status = r["status"]
+        if len(status) > STATUS_CELL:                  # never cut: the whole message goes to a note under the table
+            notes.append(status)
+            head = status[:STATUS_CELL].rsplit(" ", 1)[0]
+            status = f"{head} … (note {len(notes)})"
         md.append(f"| {r['model']} | {r['n_params']} | {_fmt(r.get('rms_px'))} | {_fmt(r.get('heldout_rms_px'))} | "
-                  f"{r['wall_s']:.1f} | {r['status'][:90]} | {und} |")
+                  f"{r['wall_s']:.1f} | {status.replace('|', '/')} | {und} |")
+    md += [""] + [f"Note {k}: {n.replace('|', '/')}" + "  " for k, n in enumerate(notes, 1)]
     return md + ["", "*undetermined*: the parameters kbref's result names as not determined by these views "
                  "(correlations of ±0.9995, an affine σ above 1 % of the focal length, a p23 principal point "
                  "moved over 3σ from its p9 stage's; `kbref.result.undetermined`, NOT IN PAPER).", ""]
+
+
+#: A status longer than this many characters is shown in full in a note under the table.
+STATUS_CELL = 90
 
 
 def run_camera(obs: Observations, wide: bool, log=print, precomputed=None):
