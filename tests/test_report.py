@@ -95,3 +95,31 @@ def test_a_background_part_writes_what_it_writes_in_the_foreground(tmp_path, mon
     monkeypatch.setattr(tables, "PARTS", parts)
     assert tables.main(["--quick", "1", "--only", "table1", "toolbox", "--results", str(tmp_path / "x")]) == 2
     assert "error in table1: made to fail" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_an_opencv_assertion_is_diagnosed_and_the_run_without_its_view_shown():
+    # issue #27: OpenCV 4.10's fisheye calibration asserts in InitExtrinsics on these synthetic views
+    # (its own start), and said on no view. The comparison names the views whose removal lets it run,
+    # shows the run without the first, and a run seeded with kbref's p9; OpenCV itself, called here,
+    # confirms each: it asserts on all the views, runs without the named one, and seeded reaches
+    # kbref p9's minimum (KB4 ≡ p9 below 90°)
+    from kbref.compare.peers.opencv_fisheye import OpenCVFisheyePython
+    p, tm = vectors.lens_params("fisheye180", "p9")
+    obs = synthetic_observations(lambda X: compute.project(X, p), np.radians(70), (1280, 960),
+                                 Nominal("equidistance", 330.0, 90.0), n_views=30, grid=(10, 7), spacing=0.05,
+                                 seed=3, noise_px=0.2)
+    rows = comparison.compare_camera(obs, held_out_ids=[], wide=True, log=lambda s: None, include_splined=False)
+    by = {r["model"]: r for r in rows}
+    first = by["OpenCV fisheye (KB4)"]
+    assert first["status"].startswith("failed") and "InitExtrinsics" in first["status"]
+    assert "leaving out any one of these views lets it run: " in first["status"]
+    named = first["status"].split("lets it run: ")[1].split(",")[0].split(" and")[0].strip()
+    without = by[f"OpenCV fisheye (KB4) without view {named}"]
+    with pytest.raises(Exception, match="InitExtrinsics"):
+        OpenCVFisheyePython.calibrate(obs, recompute_extrinsic=True, max_iter=200, eps=1e-14)
+    direct = OpenCVFisheyePython.calibrate(obs.subset([v.id for v in obs.views if v.id != named]),
+                                           recompute_extrinsic=True, max_iter=200, eps=1e-14)
+    assert without["status"] == "ok" and abs(without["rms_px"] - direct.rms_px) < 1e-12
+    seeded = by["OpenCV fisheye (KB4) seeded by kbref p9 (CALIB_USE_INTRINSIC_GUESS)"]
+    assert seeded["status"] == "ok" and abs(seeded["rms_px"] - by["kbref p9"]["rms_px"]) < 1e-6

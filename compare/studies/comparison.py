@@ -58,6 +58,23 @@ def _row(name, n_params, fn):
                 "trace": traceback.format_exc(limit=2)}
 
 
+def opencv_fisheye_culprits(train: Observations) -> list[str]:
+    """The views whose removal alone lets ``cv2.fisheye.calibrate`` (CALIB_RECOMPUTE_EXTRINSIC, its own
+    start) run on ``train`` where it fails on all of them: leave one out, one run per view. NOT IN
+    PAPER (a diagnosis of a peer: OpenCV 4.10 asserts in InitExtrinsics and says on no view)."""
+    from ..peers.opencv_fisheye import OpenCVFisheyePython
+    ids = [v.id for v in train.views]
+    found = []
+    for v in ids:
+        try:
+            OpenCVFisheyePython.calibrate(train.subset([w for w in ids if w != v]), recompute_extrinsic=True,
+                                          max_iter=200, eps=1e-14)
+            found.append(v)
+        except Exception:  # noqa: BLE001 - OpenCV's cv2.error or a conversion refusal: still failing
+            pass
+    return found
+
+
 def compare_camera(obs: Observations, held_out_ids=None, wide: bool = False, log=print,
                    kbref_results: dict | None = None, include_splined: bool = True,
                    precomputed: dict | None = None):
@@ -94,10 +111,33 @@ def compare_camera(obs: Observations, held_out_ids=None, wide: bool = False, log
     seed9 = kbref_results.get("p9") if kbref_results else calibration.calibrate(train, "p9", centroid_correction=False)
     seed8 = kbref_results.get("delta8") if kbref_results else None
 
-    def ocv_fisheye():
-        r = OpenCVFisheyePython.calibrate(train, recompute_extrinsic=True, max_iter=200, eps=1e-14)
-        held = heldout_rms("p9", r.params.vector, test, False) if test else float("nan")
-        return {"rms_px": r.rms_px, "heldout_rms_px": held}
+    def ocv_fisheye(views=None, K0=None):
+        def fn():
+            r = OpenCVFisheyePython.calibrate(views or train, recompute_extrinsic=True, max_iter=200, eps=1e-14, K0=K0)
+            held = heldout_rms("p9", r.params.vector, test, False) if test else float("nan")
+            return {"rms_px": r.rms_px, "heldout_rms_px": held}
+        return fn
+
+    def ocv_fisheye_rows():
+        """OpenCV's own run; when it fails, the views whose removal lets it run (leave one out) and
+        the run without the first of them; always a run seeded with kbref's p9 (each row says what it is)."""
+        rows.append(_row("OpenCV fisheye (KB4)", 8, ocv_fisheye()))
+        log_row(held=False)
+        if rows[-1]["status"].startswith("failed"):
+            culprits = opencv_fisheye_culprits(train)
+            if culprits:
+                rows[-1]["status"] += (f" — leaving out any one of these views lets it run: {', '.join(culprits[:6])}"
+                                       + (f" and {len(culprits) - 6} more" if len(culprits) > 6 else ""))
+                v = culprits[0]
+                rows.append(_row(f"OpenCV fisheye (KB4) without view {v}", 8,
+                                 ocv_fisheye(train.subset([w.id for w in train.views if w.id != v]))))
+                log_row(held=False)
+            else:
+                rows[-1]["status"] += f" — no single view's removal lets it run (leave one out over {len(train.views)} views)"
+        c = seed9.camera
+        K0 = np.array([[c.mu * c.k[0], 0, c.u0], [0, c.mv * c.k[0], c.v0], [0, 0, 1]])
+        rows.append(_row("OpenCV fisheye (KB4) seeded by kbref p9 (CALIB_USE_INTRINSIC_GUESS)", 8, ocv_fisheye(K0=K0)))
+        log_row(held=False)
 
     def ocv_standard():
         r = OpenCVStandard.calibrate(train)
@@ -118,8 +158,7 @@ def compare_camera(obs: Observations, held_out_ids=None, wide: bool = False, log
                      "wall_s": 0.0, "status": "not run: a lens taken as not wide (kbref compare --wide yes runs it)"})
 
     if wide:
-        rows.append(_row("OpenCV fisheye (KB4)", 8, ocv_fisheye))
-        log_row(held=False)
+        ocv_fisheye_rows()
     else:
         not_run("OpenCV fisheye (KB4)", 8)
     rows.append(_row("OpenCV standard (k1,k2,p1,p2)", 8, ocv_standard))
