@@ -314,3 +314,48 @@ def test_compare_and_calibrate_hold_out_the_same_views_by_one_rule(tmp_path):
     row = next(r for r in rows if r["model"] == "kbref p9")
     assert sorted(obs.held_out) == sorted(out["file"]["held_out_views"]) == sorted(f"image_{i}" for i in (4, 9, 14, 19, 24, 29))
     assert abs(row["heldout_rms_px"] - out["file"]["heldout_rms_px"]) <= 1e-9
+
+
+def test_a_3d_target_calibrates_without_a_nominal_lens_and_from_a_third_to_three_times_its_focal(tmp_path):
+    # issue #27: a cube of boards without a nominal lens ended in an internal error; with the focal
+    # length ×1/3 it "converged" at 8.9 px, ×3 refused. Three faces of a cube (8 × 8 points each) seen
+    # by the fisheye180 p9 lens in 6 views, σ = 0.2 px per coordinate: every start reaches the same fit,
+    # whose RMS is the noise's (mathematics: σ√2 = 0.283 px for 2-D noise, less the fitted share)
+    import json
+    import subprocess
+    import sys
+    from kbref import compute, geometry, vectors
+    from kbref.observations import Nominal, Observations
+    from kbref.synthetic import observe
+    p, tm = vectors.lens_params("fisheye180", "p9")
+    g = (np.arange(8) - 3.5) * 0.03
+    a, b = (m.ravel() for m in np.meshgrid(g, g))
+    h = 0.15
+    X = np.vstack([np.column_stack([a, b, np.full_like(a, -h)]), np.column_stack([a, np.full_like(a, -h), b]),
+                   np.column_stack([np.full_like(a, -h), a, b])])
+    rng = np.random.default_rng(1)
+    corner = np.array([-1.0, -1.0, -1.0]) / np.sqrt(3)              # the cube's corner turned to the camera
+    axis = np.cross(corner, [0, 0, -1.0])
+    Rc = geometry.rotation_matrix(axis / np.linalg.norm(axis) * np.arccos(corner @ [0, 0, -1.0]))
+    poses = [(geometry.rotation_vector(geometry.rotation_matrix(rng.uniform(-0.4, 0.4, 3)) @ Rc),
+              np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), 0.6])) for _ in range(6)]
+    views = observe(lambda Xc: compute.project(Xc, p), poses, X, (1280, 960), tm, min_points=40)
+    assert len(views) == 6
+    for v in views:
+        assert np.ptp(v.object_points, axis=0).min() > 0.1                # not planar: three faces seen
+        v.image_points = v.image_points + rng.normal(0, 0.2, v.image_points.shape)
+    f0 = float(p.mu * p.k[0])
+    d = Observations("cube", (1280, 960), "chessboard", None, Nominal("equidistance", f0, 90.0), views).to_json()
+    rms = {}
+    for label, scale in (("none", None), ("third", 1 / 3), ("triple", 3.0), ("true", 1.0)):
+        d["nominal"] = None if scale is None else {"projection": "equidistance", "focal_length_px": f0 * scale,
+                                                   "theta_max_deg": 90.0}
+        f = tmp_path / f"{label}.json"
+        f.write_text(json.dumps(d))
+        r = subprocess.run([sys.executable, "-m", "kbref", "calibrate", f, "--model", "p9", "--out", tmp_path / "r.json"],
+                           capture_output=True, text=True, cwd=ROOT)
+        assert r.returncode == 0, r.stderr
+        rms[label] = json.loads((tmp_path / "r.json").read_text())["rms_px"]
+    best = min(rms.values())
+    assert all(x <= 1.01 * best for x in rms.values()), rms
+    assert abs(best / (0.2 * np.sqrt(2)) - 1) < 0.03, best
