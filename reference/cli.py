@@ -600,7 +600,7 @@ def cmd_observations(a) -> int:
     nominal = imp.parse_nominal(a.nominal)
     if a.format in ("mrgingham", "images") and (a.board is None or a.spacing is None):
         raise InputError(f"{a.format}: give --board NXxNY and --spacing S")
-    if a.format in ("mrgingham", "babelcalib", "opencv-xml") and not a.image_size:
+    if a.format in ("mrgingham", "babelcalib", "opencv", "opencv-xml") and not a.image_size:
         raise InputError(f"{a.format}: give --image-size W H (the format does not hold it)")
     if a.format == "mrgingham":
         if len(a.inputs) != 1:
@@ -610,10 +610,11 @@ def cmd_observations(a) -> int:
         if len(a.inputs) != 1:
             raise InputError("babelcalib: give the dataset's folder (with its .dsc and corners/)")
         d = imp.from_babelcalib(a.inputs[0], a.image_size, nominal, a.name or "babelcalib")
-    elif a.format == "opencv-xml":
+    elif a.format in ("opencv", "opencv-xml"):  # opencv-xml: the old name, the same reader (cv2.FileStorage)
         if len(a.inputs) != 2:
-            raise InputError("opencv-xml: give OBJECT_POINTS.xml IMAGE_POINTS.xml")
-        d = imp.from_opencv_xml(a.inputs[0], a.inputs[1], a.image_size, nominal, a.name or "opencv-xml")
+            raise InputError(f"{a.format}: give OBJECT_POINTS IMAGE_POINTS (two FileStorage files: XML, YAML or JSON)")
+        keys = [k.strip() for k in a.keys.split(",") if k.strip()] if a.keys else None
+        d = imp.from_opencv(a.inputs[0], a.inputs[1], a.image_size, nominal, a.name or "opencv", keys)
     elif a.format == "bouguet":
         if len(a.inputs) != 1:
             raise InputError("bouguet: give one calib_data.mat")
@@ -633,16 +634,20 @@ def add_observations(sub) -> None:
     o = sub.add_parser("observations", help="corner data → OBS.json: mrgingham's corners.vnl, chessboard images, a "
                                             "BabelCalib dataset, OpenCV FileStorage point lists, Bouguet's MATLAB "
                                             "calib_data.mat")
-    o.add_argument("format", choices=("mrgingham", "images", "babelcalib", "opencv-xml", "bouguet"))
+    o.add_argument("format", choices=("mrgingham", "images", "babelcalib", "opencv", "opencv-xml", "bouguet"))
     o.add_argument("inputs", nargs="+", help="corners.vnl (mrgingham); the image files (images); the dataset folder "
-                                             "(babelcalib); OBJECT_POINTS.xml IMAGE_POINTS.xml (opencv-xml); "
+                                             "(babelcalib); OBJECT_POINTS IMAGE_POINTS, OpenCV FileStorage XML, YAML or JSON (opencv; opencv-xml is "
+                                             "its old name); "
                                              "calib_data.mat of Bouguet's MATLAB toolbox (bouguet)")
     o.add_argument("--board", type=_board, help="inner corners NXxNY (mrgingham, images; mrgingham: its --gridn N, NxN)")
     o.add_argument("--spacing", type=positive_float, help="square size, in the unit of the result (mrgingham, images)")
     o.add_argument("--nominal", default=None,
                    help="PROJECTION:F_PX:THETA_MAX_DEG, e.g. equidistance:350:80; without it kbref calibrate "
                         "estimates the lens (several focal starts; images of a circular fisheye: its image circle)")
-    o.add_argument("--image-size", nargs=2, type=image_size_part, metavar=("W", "H"), help="mrgingham: the images' size")
+    o.add_argument("--image-size", nargs=2, type=image_size_part, metavar=("W", "H"),
+                   help="the images' size (mrgingham, babelcalib, opencv: their files do not hold it)")
+    o.add_argument("--keys", metavar="KEY,KEY,…", help="opencv: the entries, one per view, holding the points in both "
+                                                       "files (default: every entry the two files share)")
     o.add_argument("--name", help="the observations' name (default: from the input)")
     o.add_argument("--out", required=True, type=output_path, help="OBS.json to write")
     o.set_defaults(func=cmd_observations)

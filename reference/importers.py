@@ -33,41 +33,112 @@ def observations_dict(name, size, target, radius, nominal: dict | None, views):
             "nominal": nominal, "views": out}
 
 
-def _opencv_xml(path, cols):
-    """{"image_N": (n, cols) array} of an OpenCV point-list XML; every matrix must hold plain numbers,
-    a whole number of rows of ``cols``. NOT IN PAPER."""
-    import re
+def _filestorage_points(path, cols: int) -> dict:
+    """{key: (n, cols) array} of every entry of an OpenCV FileStorage file (XML, YAML or JSON, read by
+    ``cv2.FileStorage`` itself) that holds points: an opencv-matrix (n × cols, cols × n, or n × 1 with
+    cols channels), a flat sequence of numbers, a sequence of point sequences, or a sequence of such
+    matrices (one per view: keys ``KEY[0]``, ``KEY[1]``, …). NOT IN PAPER."""
+    import cv2
     from .errors import InputError
     from .io import read_text
-    text = read_text(path, "OpenCV XML file")
+    read_text(path, "OpenCV FileStorage file", 256 * 1024 * 1024)   # a regular, readable, bounded text file
+    try:
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except Exception as e:  # noqa: BLE001 - cv2 raises cv2.error or SystemError on any malformed file
+        raise InputError(f"{path}: not an OpenCV FileStorage file ({' '.join(str(e).split())[-100:]})") from None
+
+    def points(node, where):
+        if node.isMap():
+            m = node.mat()
+            if m is None:
+                raise InputError(f"{path}: {where}: a map that is not an opencv-matrix")
+            a = np.asarray(m, float)
+        elif node.isSeq():
+            items = [node.at(i) for i in range(node.size())]
+            if all(it.isReal() or it.isInt() for it in items):
+                a = np.array([it.real() for it in items], float)
+            elif all(it.isSeq() for it in items):
+                a = np.array([[it.at(j).real() for j in range(it.size())] for it in items], float)
+            elif all(it.isString() for it in items):
+                return None                            # a list of names (image files, …): not points
+            else:
+                raise InputError(f"{path}: {where}: a sequence of numbers and text mixed (e.g. "
+                                 f"{next(it.string() for it in items if it.isString())[:20]!r}), not points")
+        else:
+            return None
+        if a.ndim == 3:
+            a = a.reshape(-1, a.shape[-1])
+        if a.ndim == 2 and a.shape[1] != cols and a.shape[0] == cols:
+            a = a.T
+        if a.size == 0 or a.size % cols or not np.all(np.isfinite(a)):
+            raise InputError(f"{path}: {where}: {a.size} numbers, expected a positive multiple of {cols} finite ones")
+        return a.reshape(-1, cols)
     out = {}
-    for k, body in re.findall(r"<(image_\d+)>(.*?)</\1>", text, re.S):
-        try:
-            vals = np.array(body.split(), float)
-        except ValueError:
-            raise InputError(f"{path}: <{k}>: expected numbers only, got {body.strip()[:40]!r}") from None
-        if vals.size == 0 or vals.size % cols or not np.all(np.isfinite(vals)):
-            raise InputError(f"{path}: <{k}>: {vals.size} numbers, expected a positive multiple of {cols} "
-                             f"finite ones ({cols} per point)")
-        out[k] = vals.reshape(-1, cols)
+    where = "its root"
+    try:
+        root = fs.root()
+        for key in root.keys():
+            where = key
+            node = fs.getNode(key)
+            if node.isSeq() and node.size() and node.at(0).isMap():        # one matrix per view
+                for i in range(node.size()):
+                    where = f"{key}[{i}]"
+                    a = points(node.at(i), where)
+                    if a is not None:
+                        out[where] = a
+            else:
+                a = points(node, key)
+                if a is not None:
+                    out[key] = a
+            if node.isString() and node.string().strip():
+                try:
+                    vals = np.array(node.string().split(), float)
+                except ValueError:
+                    raise InputError(f"{path}: {key}: text, not numbers ({node.string().strip()[:40]!r})") from None
+                raise InputError(f"{path}: {key}: {vals.size} numbers written as text, not an opencv-matrix or a "
+                                 "sequence (cv2.FileStorage writes matrices as opencv-matrix)")
+    except cv2.error as e:
+        raise InputError(f"{path}: {where}: OpenCV cannot read it as a matrix or a sequence of numbers "
+                         f"({' '.join(str(e).split())[-80:]})") from None
+    finally:
+        fs.release()
     return out
 
 
-def from_opencv_xml(object_xml, image_xml, image_size, nominal: dict, name: str) -> dict:
-    """OpenCV FileStorage point lists (the form of OpenCV's fisheye test data): ``object_xml`` and
-    ``image_xml`` hold one matrix per view, ``<image_N>``, of 3-D target points and of pixels, in
-    the same order; OpenCV's pixel (0, 0) is the centre of the top-left pixel, as kbref's."""
+def from_opencv(object_file, image_file, image_size, nominal: dict, name: str, keys=None) -> dict:
+    """Target points and pixels per view from OpenCV FileStorage files, XML, YAML or JSON (``_filestorage_points``):
+    the views are the entries ``keys`` names (``--keys``), else every entry present in both files, in
+    natural order of their names (OpenCV's fisheye test data: ``image_0`` …; or ``KEY[i]`` of a
+    sequence of matrices, where the two files' sequences pair up by position). OpenCV's pixel (0, 0)
+    is the centre of the top-left pixel, as kbref's. NOT IN PAPER."""
     from .errors import InputError
-    obj = _opencv_xml(object_xml, 3)
-    img = _opencv_xml(image_xml, 2)
-    missing = sorted(set(img) - set(obj))
-    if missing:
-        raise InputError(f"{image_xml}: views {missing[:3]} have no target points in {object_xml}")
-    keys = sorted(img, key=lambda k: int(k.split("_")[1]))
-    if not keys:
-        raise InputError(f"{image_xml}: no <image_N> matrices")
-    d = observations_dict(name, image_size, "chessboard", None, nominal, [(k, obj[k], img[k]) for k in keys])
-    return _validated(d, str(image_xml))
+    from .observations import natural_key
+    obj = _filestorage_points(object_file, 3)
+    img = _filestorage_points(image_file, 2)
+    if keys is None:
+        keys = sorted(set(obj) & set(img), key=natural_key)
+        if not keys:
+            seq_o = sorted((k for k in obj if k.endswith("]")), key=natural_key)
+            seq_i = sorted((k for k in img if k.endswith("]")), key=natural_key)
+            if seq_o and len(seq_o) == len(seq_i):
+                pairs = list(zip(seq_o, seq_i))
+            else:
+                raise InputError(f"{image_file}: no entry holds pixels under a name {object_file} also uses for target "
+                                 f"points (found {sorted(img)[:3]} and {sorted(obj)[:3]}); name them with --keys")
+        else:
+            pairs = [(k, k) for k in keys]
+    else:
+        missing = [k for k in keys if k not in obj or k not in img]
+        if missing:
+            raise InputError(f"--keys: {missing[0]!r} is not an entry of points in both {object_file} and {image_file}")
+        pairs = [(k, k) for k in keys]
+    views = []
+    for ko, ki in pairs:
+        if len(obj[ko]) != len(img[ki]):
+            raise InputError(f"{image_file}: {ki}: {len(img[ki])} pixels, but {object_file}: {ko} has {len(obj[ko])} points")
+        views.append((ki, obj[ko], img[ki]))
+    d = observations_dict(name, image_size, "chessboard", None, nominal, views)
+    return _validated(d, str(image_file))
 
 
 def from_babelcalib(base, image_size, nominal: dict, name: str, scale: float = 10.0) -> dict:

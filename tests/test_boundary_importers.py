@@ -24,8 +24,8 @@ def _refused(r, says, out):
 
 
 @pytest.mark.parametrize("body,says", [
-    ("<image_0>1 2 three 4 5 6</image_0>", "expected numbers only"),
-    ("<image_0><data>1 2 3</data></image_0>", "expected numbers only"),
+    ("<image_0>1 2 three 4 5 6</image_0>", "a sequence of numbers and text mixed"),
+    ("<image_0><data>1 2 3</data></image_0>", "OpenCV cannot read it as a matrix or a sequence of numbers"),
     ("<image_0>1 2 3 4</image_0>", "a positive multiple of 3"),
 ])
 def test_opencv_xml_that_is_not_a_point_list(tmp_path, body, says):

@@ -131,3 +131,51 @@ def test_bouguet_matlab_corner_file(tmp_path):
     assert set(worst) == {"Image16", "Image18", "Image19"}
     r = kbref("observations", "bouguet", ROOT / "fixtures" / "observations" / "opencv-jy-left.json", "--out", tmp_path / "x.json")
     assert r.returncode == 2 and "not a MATLAB .mat file" in r.stderr and not (tmp_path / "x.json").exists()
+
+
+@pytest.mark.parametrize("ext", ["xml", "yml", "json"])
+@pytest.mark.parametrize("form", ["named", "sequence", "rows"])
+def test_opencv_filestorage_in_every_form_cv2_writes(tmp_path, ext, form):
+    # issue #27: `kbref observations opencv` reads what cv2.FileStorage writes — XML, YAML, JSON; one
+    # opencv-matrix per view under its own name, a sequence of matrices, or (rows) a sequence of
+    # point sequences — through cv2.FileStorage itself; the expected values are JY left's fixture,
+    # whose points these files are written from (float64: exact)
+    import cv2
+    import json
+    import subprocess
+    import sys
+    fx = json.loads((ROOT / "fixtures" / "observations" / "opencv-jy-left.json").read_text())
+    views = fx["views"][:5]
+    files = {}
+    for what, key, cols in (("object", "object_points", 3), ("image", "image_points", 2)):
+        f = tmp_path / f"{what}.{ext}"
+        fs = cv2.FileStorage(str(f), cv2.FILE_STORAGE_WRITE)
+        if form == "named":
+            for v in views:
+                fs.write(v["id"], np.array(v[key], float).reshape(-1, 1, cols))      # Point3d/2d vectors
+        elif form == "sequence":
+            fs.startWriteStruct("points", cv2.FileNode_SEQ)
+            for v in views:
+                fs.write("", np.array(v[key], float))
+            fs.endWriteStruct()
+        else:
+            for v in views:
+                fs.startWriteStruct(v["id"], cv2.FileNode_SEQ)
+                for pt in v[key]:
+                    fs.startWriteStruct("", cv2.FileNode_SEQ | cv2.FileNode_FLOW)
+                    for x in pt:
+                        fs.write("", float(x))
+                    fs.endWriteStruct()
+                fs.endWriteStruct()
+        fs.write("image_width", 1280)                                 # other entries are not points
+        fs.release()
+        files[what] = f
+    out = tmp_path / "obs.json"
+    r = subprocess.run([sys.executable, "-m", "kbref", "observations", "opencv", files["object"], files["image"],
+                        "--image-size", "1280", "800", "--out", out], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    got = json.loads(out.read_text())["views"]
+    assert len(got) == len(views)
+    for g, v in zip(got, views):
+        assert g["object_points"] == v["object_points"] and g["image_points"] == v["image_points"]
+        assert form == "sequence" or g["id"] == v["id"]

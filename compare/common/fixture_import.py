@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from kbref.io import atomic_write_json
-from kbref.importers import (detect_chessboard, from_babelcalib, from_opencv_xml, nominal_dict,
+from kbref.importers import (detect_chessboard, from_babelcalib, from_opencv, nominal_dict,
                              observations_dict)
 
 from .experiments import OBSERVATIONS as OUT, ROOT
@@ -51,9 +51,9 @@ def opencv_jy() -> dict:
     needs to start from (the robustness study varies them: results/init_robustness.csv,
     tests/test_robustness.py)."""
     nominal = {"projection": "equidistance", "focal_length_px": 500.0, "theta_max_deg": 90.0}
-    return {f"opencv-jy-{side}": from_opencv_xml(REAL / "opencv-fisheye-jy" / "object.xml",
-                                                 REAL / "opencv-fisheye-jy" / f"{side}.xml", (1280, 800), nominal,
-                                                 f"opencv-jy-{side}")
+    return {f"opencv-jy-{side}": from_opencv(REAL / "opencv-fisheye-jy" / "object.xml",
+                                             REAL / "opencv-fisheye-jy" / f"{side}.xml", (1280, 800), nominal,
+                                             f"opencv-jy-{side}")
             for side in ("left", "right")}
 
 
