@@ -315,7 +315,9 @@ def from_mrgingham(vnl, corners, spacing: float, image_size, nominal: dict, name
     """mrgingham's ``corners.vnl`` (vnlog: ``filename x y [level]``, one row per corner, ``-`` for
     an image without a board) → kbref-observations-1. mrgingham reports the nx·ny corners of a
     square grid row by row in pixels whose (0, 0) is the centre of the top-left pixel (mrcal's
-    convention, kbref's too: no shift). Object points: ``synthetic.board_points`` order."""
+    convention, kbref's too: no shift). Object points: ``synthetic.board_points`` order. The views come
+    in natural order of their file names (mrgingham writes them in the order its threads finish: the
+    same images give the same observations, and the same held-out views, on every run)."""
     from .errors import InputError
     from .io import read_text
     from .synthetic import board_points
@@ -339,7 +341,8 @@ def from_mrgingham(vnl, corners, spacing: float, image_size, nominal: dict, name
     nx, ny = corners
     X = board_points(corners, spacing)
     views = []
-    for img in order:
+    from .observations import natural_key
+    for img in sorted(order, key=natural_key):         # by file name: mrgingham's own order varies run to run
         pts = by_image[img]
         if not pts:
             continue                                    # mrgingham found no board in this image

@@ -67,6 +67,22 @@ def test_mrgingham_and_opencv_corners_import_with_kbrefs_pixel_convention(render
     assert kbref("observations", "mrgingham", vnl, *common, "--image-size", 640, 480, "--out", tmp_path / "mg.json").returncode == 0
     r = kbref("observations", "images", *sorted(d.glob("*.png")), *common, "--out", tmp_path / "cv.json")
     assert r.returncode == 0, r.stderr
+    # issue #27: mrgingham writes the images in the order its threads finish; the same corners.vnl
+    # with its images' blocks shuffled gives the same observations (views by file name)
+    import random
+    lines = vnl.read_text().splitlines()
+    head, body = [ln for ln in lines if ln.startswith("#")], [ln for ln in lines if not ln.startswith("#")]
+    blocks = {}
+    for ln in body:
+        blocks.setdefault(ln.split()[0], []).append(ln)
+    names = list(blocks)
+    random.Random(1).shuffle(names)
+    shuffled = tmp_path / "shuffled.vnl"
+    shuffled.write_text("\n".join(head + [ln for n in names for ln in blocks[n]]) + "\n")
+    assert names != list(blocks)
+    assert kbref("observations", "mrgingham", shuffled, *common, "--image-size", 640, 480, "--name", "corners",
+                 "--out", tmp_path / "mg2.json").returncode == 0
+    assert (tmp_path / "mg2.json").read_text() == (tmp_path / "mg.json").read_text()
     # measured on these images: mrgingham's corners err by 0.062 px RMS, OpenCV's by 0.041 px, so p9
     # fits to them end 0.060 and 0.040 px apart from each other (not within 0.01 px: the detectors differ).
     # The bounds below are those measurements with ~60 % margin: a regression guard on the importers'
