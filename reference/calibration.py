@@ -256,6 +256,14 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
     pred = predict(spec, v, poses, prob)
     more += coverage_warnings(obs, model, theta_result, theta_range(obs.views, poses), theta_nominal,
                               [np.linalg.norm(pm - mm, axis=1) for pm, mm in zip(pred, prob.m)])
+    if spec.generic:
+        from .result import IMAGE_COVERAGE_CELLS, IMAGE_COVERAGE_WARN, image_coverage
+        frac, k, total = image_coverage(obs, P.Params(v), theta_result or np.pi)
+        if frac < IMAGE_COVERAGE_WARN:
+            more.append(f"the control points cover {k} of the {total} cells of an {IMAGE_COVERAGE_CELLS} × "
+                        f"{IMAGE_COVERAGE_CELLS} grid of the image that the lens sees ({100 * frac:.0f} %): the model "
+                        "is fitted only there, and extrapolates over the rest (mrcal's advice: cover the whole image, "
+                        "close up and tilted, with the board)")
     for w in more:
         warnings.append(w)
         say(f"    warning: {w}")

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import forward, geometry, models, params as P
-from .errors import DegenerateError, InputError
+from .errors import DegenerateError, InputError, KbrefError
 from .io import quote
 from .observations import Observations
 from .reduced import ReducedFactor
@@ -385,6 +385,35 @@ def coverage_warnings(obs: Observations, model: str, cal_theta_max, theta_data, 
                    "predicts for Gaussian noise: a few large residuals dominate (outliers: try --reject-outliers 5) "
                    "or the model misses part of the distortion")
     return out
+
+
+#: ``image_coverage``: the image is cut into a grid of this many cells a side, and the corners must
+#: fall in at least ``IMAGE_COVERAGE_WARN`` of the cells whose centre the lens sees before kbref stops
+#: warning. mrcal's documentation asks for data over the whole imager: a model is constrained only
+#: where its control points are, and the projection uncertainty grows fast outside them.
+IMAGE_COVERAGE_CELLS, IMAGE_COVERAGE_WARN = 8, 0.5
+
+
+def image_coverage(obs: Observations, p, theta_max) -> tuple[float, int, int]:
+    """(fraction, cells with a control point, cells in the field): the share of the image the
+    control points cover, on an ``IMAGE_COVERAGE_CELLS``² grid, over the cells whose centre lies
+    inside the fitted camera's field (a circular fisheye's corners are outside it). NOT IN PAPER."""
+    from .backward import pixels_in_field
+    W, H = obs.image_size
+    n = IMAGE_COVERAGE_CELLS
+    cu, cv = np.meshgrid((np.arange(n) + 0.5) * W / n - 0.5, (np.arange(n) + 0.5) * H / n - 0.5)
+    centres = np.stack([cu.ravel(), cv.ravel()], -1)
+    try:
+        seen = pixels_in_field(centres, p, theta_max, exact=False)
+    except KbrefError:
+        seen = np.ones(len(centres), bool)
+    m = np.concatenate([vw.image_points for vw in obs.views])
+    i = np.clip((m[:, 0] + 0.5) * n / W, 0, n - 1).astype(int)
+    j = np.clip((m[:, 1] + 0.5) * n / H, 0, n - 1).astype(int)
+    hit = np.zeros(n * n, bool)
+    hit[j * n + i] = True
+    k, total = int((hit & seen).sum()), int(seen.sum())
+    return (k / total if total else 1.0), k, total
 
 
 def check_camera(obs: Observations, model: str, v) -> None:

@@ -359,3 +359,20 @@ def test_a_3d_target_calibrates_without_a_nominal_lens_and_from_a_third_to_three
     best = min(rms.values())
     assert all(x <= 1.01 * best for x in rms.values()), rms
     assert abs(best / (0.2 * np.sqrt(2)) - 1) < 0.03, best
+
+
+def test_a_warning_when_the_corners_cover_little_of_the_image():
+    # issue #27: the image area the corners cover (mrcal's docs: cover the whole imager). JY left's
+    # 34 views cover 52 of the 64 cells of an 8 × 8 grid (counted here from the corners: mathematics),
+    # no warning; its first view alone covers few, and is warned about
+    from kbref import calibration, observations
+    from kbref.result import IMAGE_COVERAGE_CELLS
+    obs = observations.load(ROOT / "fixtures" / "observations" / "opencv-jy-left.json")
+    one = obs.subset([obs.views[0].id])
+    W, H = obs.image_size
+    n = IMAGE_COVERAGE_CELLS
+    m = one.views[0].image_points
+    cells = {(int((u + 0.5) * n / W), int((v + 0.5) * n / H)) for u, v in m}
+    warned = [w for w in calibration.calibrate(one, "p6").warnings if "cells of an 8 × 8 grid" in w]
+    assert len(warned) == 1 and f"cover {len(cells)} of the" in warned[0]
+    assert not [w for w in calibration.calibrate(obs, "p6").warnings if "cells of an 8 × 8 grid" in w]
