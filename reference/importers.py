@@ -143,9 +143,10 @@ def from_opencv(object_file, image_file, image_size, nominal: dict, name: str, k
 
 def from_babelcalib(base, image_size, nominal: dict, name: str, scale: float = 10.0) -> dict:
     """A BabelCalib dataset folder: the target description ``*.dsc`` (boards of corner nodes,
-    coordinates × ``scale`` — BabelCalib's are in cm, × 10 gives mm) and ``corners/{train,test}/
-    *.orpc`` (per image: rows of board id, node id, …, u, v, 0-based pixels = kbref's). Only the
-    first board (id 0) is read; the dataset's test split becomes ``held_out_views``."""
+    coordinates × ``scale`` — BabelCalib's are in cm, × 10 gives mm), the boards' poses in the target
+    ``*.tp`` (``_babelcalib_poses``: several boards, a cube for instance, become one target, planar or
+    not) and ``corners/{train,test}/*.orpc`` (per image: rows of board id, node id, …, u, v, 0-based
+    pixels = kbref's); the dataset's test split becomes ``held_out_views``."""
     from .errors import InputError
     base = Path(base)
     dsc = sorted(base.glob("*.dsc"))
@@ -181,6 +182,10 @@ def from_babelcalib(base, image_size, nominal: dict, name: str, scale: float = 1
             k += 1
     if 0 not in nodes:
         raise InputError(f"{dsc[0]}: no board 0")
+    poses = _babelcalib_poses(base, dsc[0], set(nodes), numbers)
+    for bid in nodes:                                  # every board into the target's frame (.tp)
+        R, t = poses.get(bid, (np.eye(3), np.zeros(3)))
+        nodes[bid] = nodes[bid] @ R.T + t * scale
     views = {"train": [], "test": []}
     for split in ("train", "test"):
         for f in sorted((base / "corners" / split).glob("*.orpc")):
@@ -189,16 +194,16 @@ def from_babelcalib(base, image_size, nominal: dict, name: str, scale: float = 1
             if not rows:
                 raise InputError(f"{f}: no corner rows after its 5 header lines")
             a = np.array([r[:5] for r in rows])
-            ids = a[:, 1]
-            bad = np.flatnonzero((ids != np.round(ids)) | (ids < 0) | (ids >= len(nodes[0])))
-            if bad.size:
-                raise InputError(f"{f}: line {bad[0] + 6}: node id {ids[bad[0]]:g} is not a node of board 0 "
-                                 f"(0 … {len(nodes[0]) - 1})")
-            other = np.flatnonzero(a[:, 0] != 0)
-            if other.size:
-                raise InputError(f"{f}: line {other[0] + 6}: board {a[other[0], 0]:g}: only board 0 is read "
-                                 "(a target of several boards is not supported yet)")
-            views[split].append((f"{split}/{f.stem}", nodes[0][ids.astype(int)], a[:, 3:5]))
+            X = np.empty((len(a), 3))
+            for k, (b, node) in enumerate(a[:, :2]):
+                if b not in nodes:
+                    raise InputError(f"{f}: line {k + 6}: board {b:g} is not a board of {dsc[0].name} "
+                                     f"(boards {sorted(nodes)})")
+                if node != round(node) or not 0 <= node < len(nodes[b]):
+                    raise InputError(f"{f}: line {k + 6}: node id {node:g} is not a node of board {b:g} "
+                                     f"(0 … {len(nodes[b]) - 1})")
+                X[k] = nodes[b][int(node)]
+            views[split].append((f"{split}/{f.stem}", X, a[:, 3:5]))
     obs = observations_dict(name, image_size, "chessboard", None, nominal, views["train"] + views["test"])
     obs["held_out_views"] = [v[0] for v in views["test"]]
     return _validated(obs, str(base))
@@ -206,6 +211,40 @@ def from_babelcalib(base, image_size, nominal: dict, name: str, scale: float = 1
 
 #: A Bouguet file's n_ima above this is no calibration (issue #31: a too-large n_ima was looped over).
 BOUGUET_MAX_IMAGES = 100_000
+
+
+def _babelcalib_poses(base, dsc, boards, numbers) -> dict:
+    """{board id: (R (3, 3), t (3,))} from the dataset's ``.tp`` file: per board a line with its id,
+    then the 3 × 4 [R | t] taking board coordinates into the target's frame (t in the .dsc's unit).
+    Without a .tp file a single board 0 is the target itself; with several boards the file is needed.
+    R must be a rotation (RᵀR = I to 1e-6). NOT IN PAPER (BabelCalib's format)."""
+    from .errors import InputError
+    from .io import read_text
+    tp = sorted(Path(base).glob("*.tp"))
+    if not tp:
+        if boards != {0}:
+            raise InputError(f"{dsc}: {len(boards)} boards but no .tp file with their poses in the target")
+        return {}
+    lines = [ln for ln in read_text(tp[0], "BabelCalib .tp file").splitlines() if ln.strip()]
+    out, k = {}, 0
+    while k < len(lines):
+        head = lines[k].strip()
+        if not head.lstrip("-").isdigit():
+            raise InputError(f"{tp[0]}: line {k + 1}: expected a board id, then 3 lines of [R | t], got {head[:40]!r}")
+        rows = [numbers(",".join(lines[k + 1 + r].split()), tp[0], k + 2 + r, 4)
+                if k + 1 + r < len(lines) else None for r in range(3)]
+        if any(r is None for r in rows):
+            raise InputError(f"{tp[0]}: board {head}: the file ends inside its 3 × 4 pose")
+        M = np.array([r[:4] for r in rows])
+        R, t = M[:, :3], M[:, 3]
+        if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+            raise InputError(f"{tp[0]}: board {head}: its R is not a rotation (RᵀR ≠ I or det R < 0)")
+        out[int(head)] = (R, t)
+        k += 4
+    missing = sorted(boards - set(out))
+    if missing and boards != {0}:
+        raise InputError(f"{tp[0]}: no pose for board(s) {missing}")
+    return out
 
 
 def from_bouguet(mat_path, nominal: dict | None, name: str | None = None) -> dict:

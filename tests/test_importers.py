@@ -195,3 +195,56 @@ def test_opencv_filestorage_in_every_form_cv2_writes(tmp_path, ext, form):
     for g, v in zip(got, views):
         assert g["object_points"] == v["object_points"] and g["image_points"] == v["image_points"]
         assert form == "sequence" or g["id"] == v["id"]
+
+
+def test_a_babelcalib_target_of_several_boards_becomes_one_3d_target(tmp_path):
+    # issue #27: a BabelCalib cube (three boards, their poses in the .tp file) was refused ("object_points
+    # repeats an earlier point": the boards' own coordinates, without their poses). Written here in
+    # BabelCalib's formats from a known cube — board 0 the face z = −h, board 1 y = −h, board 2 x = −h —
+    # it imports as that cube (the expected points, built face by face) and calibrates to the noise
+    from kbref import compute, geometry, vectors
+    p, tm = vectors.lens_params("fisheye180", "p9")
+    h = 15.0                                                            # cm, as BabelCalib's files
+    g = (np.arange(8) - 3.5) * 3.0
+    a, b = (m.ravel() for m in np.meshgrid(g, g))
+    board = np.column_stack([a, b, np.zeros_like(a)])
+    poses = {0: (np.eye(3), [0, 0, -h]),
+             1: (np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], float), [0, -h, 0]),
+             2: (np.array([[0, 0, 1], [1, 0, 0], [0, 1, 0]], float), [-h, 0, 0])}
+    faces = {0: np.column_stack([a, b, np.full_like(a, -h)]), 1: np.column_stack([a, np.full_like(a, -h), b]),
+             2: np.column_stack([np.full_like(a, -h), a, b])}
+    for k, (R, t) in poses.items():                                     # the poses do place each face
+        np.testing.assert_allclose(board @ R.T + t, faces[k], atol=1e-12)
+    d = tmp_path / "cube"
+    (d / "corners" / "train").mkdir(parents=True)
+    (d / "corners" / "test").mkdir()
+    dsc = []
+    for k in poses:
+        dsc += [f"{k},9,9,3.000000", "t25h7,2.000000"] + [f"-1,{i},9,{x:.6f},{y:.6f},0.000000" for i, (x, y, _) in enumerate(board)]
+    (d / "cube.dsc").write_text("\n".join(dsc) + "\n")
+    (d / "cube.tp").write_text("".join(f"{k}\n" + "\n".join(" ".join(f"{x:g}" for x in row) for row in
+                                                              np.column_stack([R, t])) + "\n" for k, (R, t) in poses.items()))
+    X = np.vstack([faces[k] for k in poses]) * 10                       # mm: the importer's scale
+    ids = [(k, i) for k in poses for i in range(len(board))]
+    rng = np.random.default_rng(1)
+    corner = np.array([-1.0, -1.0, -1.0]) / np.sqrt(3)
+    axis = np.cross(corner, [0, 0, -1.0])
+    Rc = geometry.rotation_matrix(axis / np.linalg.norm(axis) * np.arccos(corner @ [0, 0, -1.0]))
+    cams = [(geometry.rotation_vector(geometry.rotation_matrix(rng.uniform(-0.4, 0.4, 3)) @ Rc),
+             np.array([rng.uniform(-300, 300), rng.uniform(-300, 300), 600.0])) for _ in range(6)]
+    for j, (w, t) in enumerate(cams):
+        Xc = X @ geometry.rotation_matrix(w).T + t
+        uv = compute.project(Xc, p) + rng.normal(0, 0.2, (len(X), 2))
+        rows = [f"{k},{i},1,{u:.6f},{v:.6f}" for (k, i), (u, v) in zip(ids, uv)]
+        (d / "corners" / "train" / f"v{j}.orpc").write_text(
+            f"filename: v{j}.png\nwidth: 1280\nheight: 960\nnum_corners: {len(rows)}\nencoding: ascii\n" + "\n".join(rows) + "\n")
+    out = tmp_path / "obs.json"
+    r = kbref("observations", "babelcalib", d, "--image-size", 1280, 960, "--out", out)
+    assert r.returncode == 0, r.stderr
+    views = json.loads(out.read_text())["views"]
+    assert len(views) == 6
+    np.testing.assert_allclose(np.array(views[0]["object_points"]), X, atol=1e-9)
+    c = kbref("calibrate", out, "--model", "p9", "--out", tmp_path / "r.json")
+    assert c.returncode == 0, c.stderr
+    rms = json.loads((tmp_path / "r.json").read_text())["rms_px"]
+    assert abs(rms / (0.2 * np.sqrt(2)) - 1) < 0.03, rms
