@@ -101,6 +101,13 @@ def test_mrgingham_and_opencv_corners_import_with_kbrefs_pixel_convention(render
         assert c.returncode == 0, c.stderr
         fit = json.loads((tmp_path / f"{name}.p9.json").read_text())["rms_px"]
         assert 0.5 * rms < fit <= rms * 1.05, (name, fit, rms)
+    # issue #27 (in place of #15's "the same RMS within 0.01 px", wrong for two detectors of different
+    # accuracy): the two calibrations agree within their predicted uncertainty, each of mu, mv, u0, v0
+    # within 3 combined σ (the σ from each result's covariance, σ̂ its own noise estimate)
+    mg, cv = (json.loads((tmp_path / f"{n}.p9.json").read_text()) for n in ("mg", "cv"))
+    for k in ("mu", "mv", "u0", "v0"):
+        both = np.hypot(mg["param_std"][k], cv["param_std"][k])
+        assert abs(mg["params"][k] - cv["params"][k]) <= 3 * both, (k, mg["params"][k], cv["params"][k], both)
 
 
 @pytest.mark.parametrize("fixture,args", [
