@@ -600,6 +600,8 @@ def cmd_observations(a) -> int:
     nominal = imp.parse_nominal(a.nominal)
     if a.format in ("mrgingham", "images") and (a.board is None or a.spacing is None):
         raise InputError(f"{a.format}: give --board NXxNY and --spacing S")
+    if (a.charuco or a.detector != "auto") and a.format != "images":
+        raise InputError(f"--charuco and --detector are for the images format, not {a.format}")
     if a.format in ("mrgingham", "babelcalib", "opencv", "opencv-xml") and not a.image_size:
         raise InputError(f"{a.format}: give --image-size W H (the format does not hold it)")
     if a.format == "mrgingham":
@@ -621,7 +623,14 @@ def cmd_observations(a) -> int:
         d = imp.from_bouguet(a.inputs[0], nominal, a.name)
     notes = []                                  # per-image notes: printed on success (a failure is one line)
     if a.format == "images":
-        d = imp.from_images(a.inputs, a.board, a.spacing, nominal, a.name or "images", log=notes.append)
+        charuco = None
+        if a.charuco:
+            if a.marker_size is None:
+                raise InputError("--charuco: give --marker-size M (the ArUco markers' side, in the unit of --spacing)")
+            charuco = imp.charuco_board(a.board, a.spacing, a.marker_size, a.dictionary)
+        detectors = imp.DETECTORS if a.detector == "auto" else (a.detector,)
+        d = imp.from_images(a.inputs, a.board, a.spacing, nominal, a.name or "images", log=notes.append,
+                            detectors=detectors, charuco=charuco)
     write_output(a.out, json.dumps(d) + "\n")
     for note in notes:
         print(f"kbref observations: warning: {note}", file=sys.stderr)
@@ -639,7 +648,14 @@ def add_observations(sub) -> None:
                                              "(babelcalib); OBJECT_POINTS IMAGE_POINTS, OpenCV FileStorage XML, YAML or JSON (opencv; opencv-xml is "
                                              "its old name); "
                                              "calib_data.mat of Bouguet's MATLAB toolbox (bouguet)")
-    o.add_argument("--board", type=_board, help="inner corners NXxNY (mrgingham, images; mrgingham: its --gridn N, NxN)")
+    o.add_argument("--board", type=_board, help="inner corners NXxNY (mrgingham, images; mrgingham: its --gridn N, NxN); "
+                                                "with --charuco: the board's squares NXxNY")
+    o.add_argument("--detector", choices=("auto", "sb", "sb-exhaustive", "classic"), default="auto",
+                   help="images: the chessboard detector (auto: findChessboardCornersSB, then with its exhaustive "
+                        "flags, then the classic findChessboardCorners with adaptive threshold)")
+    o.add_argument("--charuco", action="store_true", help="images: a ChArUco board (cv2.aruco) instead of a chessboard")
+    o.add_argument("--marker-size", type=positive_float, help="--charuco: the markers' side (unit of --spacing)")
+    o.add_argument("--dictionary", default="DICT_4X4_50", help="--charuco: the ArUco dictionary (default DICT_4X4_50)")
     o.add_argument("--spacing", type=positive_float, help="square size, in the unit of the result (mrgingham, images)")
     o.add_argument("--nominal", default=None,
                    help="PROJECTION:F_PX:THETA_MAX_DEG, e.g. equidistance:350:80; without it kbref calibrate "

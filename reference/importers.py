@@ -307,21 +307,92 @@ def from_bouguet(mat_path, nominal: dict | None, name: str | None = None) -> dic
     return _validated(d, str(mat_path))
 
 
-def detect_chessboard(img, corners, also_transposed: bool = False):
-    """(corners (nx·ny, 2) in pixels, (nx, ny)) of a chessboard in a grayscale image, or (None,
-    None): OpenCV's ``cv2.findChessboardCornersSB``, then ``cv2.cornerSubPix`` (5×5 window, as
-    Bouguet's toolbox, wintx = winty = 5). With ``also_transposed`` an (ny, nx) board is tried when
-    the (nx, ny) one is not found. OpenCV's pixel (0, 0) is the centre of the top-left pixel, as
-    kbref's. The corners come row by row, x fastest: the order of ``synthetic.board_points``."""
+#: The chessboard detectors ``detect_chessboard`` tries, in order (``--detector auto``): OpenCV's
+#: sector-based detector with its defaults, then with its exhaustive and accuracy flags, then the
+#: classic detector (adaptive threshold, normalised image, no fast check), which still finds boards
+#: the sector-based one misses on strongly curved fisheye views (issue #27: all views of a set where
+#: the first found 1 of 15).
+DETECTORS = ("sb", "sb-exhaustive", "classic")
+
+
+def _sub_pixel_window(c, shape) -> int:
+    """The half-size of ``cv2.cornerSubPix``'s window for the classic detector's corners: 0.35 of the
+    smallest distance between neighbouring corners, 2 … 11 px (a window wider than half a square
+    would take in the next corner). NOT IN PAPER."""
+    nx, ny = shape
+    g = c.reshape(ny, nx, 2)
+    d = min(np.linalg.norm(np.diff(g, axis=1), axis=-1).min(), np.linalg.norm(np.diff(g, axis=0), axis=-1).min())
+    return int(np.clip(0.35 * d, 2, 11))
+
+
+def detect_chessboard(img, corners, also_transposed: bool = False, detectors=("sb",)):
+    """(corners (nx·ny, 2) in pixels, (nx, ny), detector) of a chessboard in a grayscale image, or
+    (None, None, None): each of ``detectors`` (``DETECTORS``) in turn — ``cv2.findChessboardCornersSB``
+    then ``cv2.cornerSubPix`` with a 5×5 window (as Bouguet's toolbox, wintx = winty = 5); the
+    classic ``cv2.findChessboardCorners`` then ``cv2.cornerSubPix`` with ``_sub_pixel_window``. With
+    ``also_transposed`` an (ny, nx) board is tried when the (nx, ny) one is not found. OpenCV's pixel
+    (0, 0) is the centre of the top-left pixel, as kbref's. The corners come row by row, x fastest:
+    the order of ``synthetic.board_points``."""
     import cv2
     crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
     shapes = [tuple(corners)] + ([tuple(corners)[::-1]] if also_transposed else [])
-    for shape in shapes:
-        ok, c = cv2.findChessboardCornersSB(img, shape)
-        if ok:
-            c = cv2.cornerSubPix(img, c.astype(np.float32), (5, 5), (-1, -1), crit)
-            return c.reshape(-1, 2).astype(float), shape
-    return None, None
+    for det in detectors:
+        for shape in shapes:
+            if det == "classic":
+                flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+                ok, c = cv2.findChessboardCorners(img, shape, flags=flags)
+                if ok:
+                    w = _sub_pixel_window(c.reshape(-1, 2), shape)
+                    c = cv2.cornerSubPix(img, c.astype(np.float32), (w, w), (-1, -1), crit)
+            else:
+                flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY if det == "sb-exhaustive" else 0
+                ok, c = cv2.findChessboardCornersSB(img, shape, flags=flags)
+                if ok:
+                    c = cv2.cornerSubPix(img, c.astype(np.float32), (5, 5), (-1, -1), crit)
+            if ok:
+                return c.reshape(-1, 2).astype(float), shape, det
+    return None, None, None
+
+
+def charuco_board(squares, square: float, marker: float, dictionary: str):
+    """OpenCV's ChArUco board of ``squares`` = (nx, ny) squares, square and marker sides in the unit of
+    the result, ArUco ``dictionary`` (a cv2.aruco name, e.g. DICT_4X4_50). NOT IN PAPER."""
+    import cv2
+    from .errors import InputError
+    if not hasattr(cv2.aruco, dictionary) or not dictionary.startswith("DICT_"):
+        raise InputError(f"--dictionary: {dictionary!r} is not an ArUco dictionary of cv2.aruco (e.g. DICT_4X4_50)")
+    if not 0 < marker < square:
+        raise InputError(f"--marker-size {marker:g} must lie between 0 and the square size {square:g}")
+    d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary))
+    return cv2.aruco.CharucoBoard(tuple(squares), float(square), float(marker), d)
+
+
+#: A ChArUco view needs this many corners to count (a pose needs 4; a few more guard against a wrong
+#: marker read).
+CHARUCO_MIN_CORNERS = 6
+
+
+def detect_charuco(img, board):
+    """(corners (n, 2) px, their object points (n, 3)) of a ChArUco board in a grayscale image, or
+    (None, None) with fewer than ``CHARUCO_MIN_CORNERS``: ``cv2.aruco.CharucoDetector`` (markers,
+    then the chessboard corners between them, interpolated and refined by OpenCV). A partial board
+    is a view: the markers name its corners. NOT IN PAPER."""
+    import cv2
+    cc, ci, _, _ = cv2.aruco.CharucoDetector(board).detectBoard(img)
+    if cc is None or ci is None or len(ci) < CHARUCO_MIN_CORNERS:
+        return None, None
+    X = np.asarray(board.getChessboardCorners(), float)[np.asarray(ci).ravel()]
+    # OpenCV's ChArUco corners carry a +0.5 px bias in both coordinates (its refinement shifts them by
+    # half a pixel: OpenCV issue #25539, fixed after 4.10 by pull request #28380); refined again here
+    # by cv2.cornerSubPix, which converges to the saddle point in OpenCV's (and kbref's) convention
+    # whatever the start, so the result does not depend on the OpenCV version
+    c = np.asarray(cc, np.float32).reshape(-1, 2)
+    d = np.linalg.norm(c[:, None] - c[None], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    w = int(np.clip(0.35 * np.median(d.min(axis=1)), 2, 11))
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
+    c = cv2.cornerSubPix(img, c.reshape(-1, 1, 2), (w, w), (-1, -1), crit)
+    return np.asarray(c, float).reshape(-1, 2), X
 
 
 # ---------------------------------------------------------------------------------------
@@ -397,36 +468,56 @@ def from_mrgingham(vnl, corners, spacing: float, image_size, nominal: dict, name
 #: Images above this many pixels are refused by ``from_images`` (issue #31: a 20000 × 20000 image ran
 #: for minutes); the largest camera sensors in use have about 100 megapixels.
 MAX_IMAGE_PIXELS = 150_000_000
+MAX_IMAGE_SIDE_NOTE = (f"{MAX_IMAGE_PIXELS // 1_000_000} the chessboard detectors are run on (they take minutes "
+                       "there); downscale the images and the result's pixels with them")
 
 
-def from_images(paths, corners, spacing: float, nominal: dict | None, name: str = "images", log=None) -> dict:
-    """Images of a chessboard → kbref-observations-1, the corners found by ``detect_chessboard``.
-    Images without a board are skipped (and said to ``log``); all images must have one size."""
+def from_images(paths, corners, spacing: float, nominal: dict | None, name: str = "images", log=None,
+                detectors=DETECTORS, charuco=None) -> dict:
+    """Images of a chessboard (or, with ``charuco`` = ``charuco_board(...)``, of a ChArUco board) →
+    kbref-observations-1, the corners found by ``detect_chessboard`` with ``detectors`` in order
+    (or ``detect_charuco``). Images without a board are skipped; ``log`` gets one line per image
+    (found by which detector, corners, sharpness — the variance of the image's Laplacian — or not
+    found by any), and the observations' ``import_notes`` the same as records. All images must have
+    one size. NOT IN PAPER."""
     import cv2
     from .errors import InputError
     from .synthetic import board_points
-    X = board_points(corners, spacing)
-    views, size = [], None
+    X = board_points(corners, spacing) if charuco is None else None
+    views, size, notes = [], None, []
     for path in sorted(map(str, paths)):
         img = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
         if img is None:
             raise InputError(f"{path}: not an image OpenCV can read")
         if img.size > MAX_IMAGE_PIXELS:
             raise InputError(f"{path}: {img.shape[1]}x{img.shape[0]} px = {img.size / 1e6:.0f} megapixels, above the "
-                             f"{MAX_IMAGE_PIXELS / 1e6:.0f} the chessboard detectors are run on (they take minutes "
-                             "there); downscale the images and the result's pixels with them")
+                             f"{MAX_IMAGE_SIDE_NOTE}")
         if size is None:
             size = (img.shape[1], img.shape[0])
         elif size != (img.shape[1], img.shape[0]):
             raise InputError(f"{path}: {img.shape[1]}x{img.shape[0]} px, the other images are {size[0]}x{size[1]}")
-        c, _ = detect_chessboard(img, corners)
+        sharp = float(cv2.Laplacian(img, cv2.CV_64F).var())
+        if charuco is None:
+            c, _, det = detect_chessboard(img, corners, detectors=detectors)
+            Xv = X
+        else:
+            c, Xv = detect_charuco(img, charuco)
+            det = "charuco"
         if c is None:
+            tried = "ChArUco markers and corners" if charuco is not None else ", ".join(detectors)
+            notes.append({"image": Path(path).name, "found": False, "tried": tried, "sharpness": round(sharp, 1)})
             if log:
-                log(f"{path}: no {corners[0]}x{corners[1]} chessboard found; skipped")
+                log(f"{path}: no board found (tried {tried}; sharpness {sharp:.0f}); skipped")
             continue
-        views.append((Path(path).stem, X, c))
+        notes.append({"image": Path(path).name, "found": True, "detector": det, "corners": len(c),
+                      "sharpness": round(sharp, 1)})
+        if log:
+            log(f"{path}: {len(c)} corners by {det} (sharpness {sharp:.0f})")
+        views.append((Path(path).stem, Xv, c))
     if not views:
-        raise InputError(f"none of the {len(list(paths))} images shows a {corners[0]}x{corners[1]} chessboard")
+        what = "ChArUco board" if charuco is not None else f"{corners[0]}x{corners[1]} chessboard"
+        raise InputError(f"none of the {len(list(paths))} images shows a {what} (tried "
+                         f"{'the ChArUco detector' if charuco is not None else ', '.join(detectors)})")
     if nominal is None:
         circle = image_circle([cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(map(str, paths))])
         if circle is not None:
@@ -437,7 +528,11 @@ def from_images(paths, corners, spacing: float, nominal: dict | None, name: str 
             if log:
                 log(f"no --nominal: a circular fisheye, image circle centre ({circle['u0']:.1f}, {circle['v0']:.1f}), "
                     f"semi-axes {circle['a']:.1f} x {circle['b']:.1f} px; nominal equidistance 180° from it")
+        elif log:
+            log("no --nominal and no image circle found (the corners of the images are not dark: a full-frame "
+                "lens, or a circle cut by the image's edges): kbref calibrate estimates the lens from the data")
     d = observations_dict(name, size, "chessboard", None, nominal, views)
+    d["import_notes"] = {"images": notes}
     return _validated(d, name)
 
 

@@ -255,3 +255,59 @@ def test_a_babelcalib_target_of_several_boards_becomes_one_3d_target(tmp_path):
     assert c.returncode == 0, c.stderr
     rms = json.loads((tmp_path / "r.json").read_text())["rms_px"]
     assert abs(rms / (0.2 * np.sqrt(2)) - 1) < 0.03, rms
+
+
+def test_charuco_renders_are_found_without_opencvs_half_pixel_bias(tmp_path):
+    # issue #27: ChArUco boards (cv2.aruco). A board drawn by OpenCV (square edges on pixel boundaries:
+    # its inner corners at the half-integer pixel positions read off the drawing here) is warped by a
+    # known homography into three views; the imported corners sit on the warped truth (no +0.5 px bias:
+    # OpenCV 4.10's CharucoDetector returns its corners half a pixel off, kbref refines them again) and
+    # their object points are the board's corners of the same ids
+    import cv2
+    board = cv2.aruco.CharucoBoard((7, 5), 0.04, 0.03, cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50))
+    src = board.generateImage((700, 500), marginSize=20)
+    row, col = src[110], src[:, 60]
+    x0 = np.flatnonzero(np.diff(row[100:140].astype(int)))[0] + 100 + 0.5      # the first vertical edge
+    y0 = np.flatnonzero(np.diff(col[100:140].astype(int)))[0] + 100 + 0.5
+    sq = min(660 / 7, 460 / 5)
+    ij = np.array([[i, j] for j in range(4) for i in range(6)], float)
+    corners_src = np.column_stack([x0 + sq * ij[:, 0], y0 + sq * ij[:, 1]])
+    rng = np.random.default_rng(0)
+    truth, files = {}, []
+    for k in range(3):
+        dst = np.float32([[100, 80], [860, 60], [880, 650], [90, 640]]) + rng.uniform(-60, 60, (4, 2)).astype(np.float32)
+        H = cv2.getPerspectiveTransform(np.float32([[0, 0], [699, 0], [699, 499], [0, 499]]), dst)
+        img = cv2.GaussianBlur(cv2.warpPerspective(src, H, (960, 720), flags=cv2.INTER_LINEAR, borderValue=255), (0, 0), 0.7)
+        f = tmp_path / f"charuco{k}.png"
+        cv2.imwrite(str(f), img)
+        files.append(f)
+        q = np.column_stack([corners_src, np.ones(len(corners_src))]) @ H.T
+        truth[f"charuco{k}"] = q[:, :2] / q[:, 2:]
+    out = tmp_path / "obs.json"
+    r = kbref("observations", "images", *files, "--charuco", "--board", "7x5", "--spacing", 0.04, "--marker-size", 0.03,
+              "--nominal", "perspective:800:40", "--out", out)
+    assert r.returncode == 0, r.stderr
+    d = json.loads(out.read_text())
+    assert [n["detector"] for n in d["import_notes"]["images"]] == ["charuco"] * 3
+    errors = []
+    for v in d["views"]:
+        X = np.array(v["object_points"])
+        idx = np.round(X[:, 0] / 0.04).astype(int) - 1 + 6 * (np.round(X[:, 1] / 0.04).astype(int) - 1)
+        errors.append(np.array(v["image_points"]) - truth[v["id"]][idx])
+    e = np.concatenate(errors)
+    assert len(e) == 72 and np.abs(e.mean(axis=0)).max() < 0.03 and np.sqrt((e ** 2).sum(1).mean()) < 0.1, e.mean(axis=0)
+
+
+def test_each_chessboard_detector_alone_and_the_per_image_notes(rendered, tmp_path):
+    # issue #27: --detector picks one of the detectors the default tries in order; each finds these
+    # rendered boards to the truth's 0.1 px, and the observations' import_notes say which found each
+    d, truth = rendered
+    for det in ("sb", "sb-exhaustive", "classic"):
+        out = tmp_path / f"{det}.json"
+        r = kbref("observations", "images", *sorted(d.glob("*.png")), "--board", "10x10", "--spacing", SPACING,
+                  "--nominal", "equidistance:350:80", "--detector", det, "--out", out)
+        assert r.returncode == 0, r.stderr
+        notes = json.loads(out.read_text())["import_notes"]["images"]
+        assert len(notes) == 8 and all(n["found"] and n["detector"] == det and n["corners"] == 100 for n in notes)
+        e, n_views = _errors(out, truth)
+        assert n_views == 8 and np.sqrt((e ** 2).sum(1).mean()) < 0.1, (det, np.sqrt((e ** 2).sum(1).mean()))

@@ -94,7 +94,7 @@ def detect_bouguet(log=None):
     for i in range(1, 21):
         name = f"Image{i}"
         img = cv2.imread(str(REAL / "bouguet-calib-example" / f"{name}.tif"), cv2.IMREAD_GRAYSCALE)
-        c, shape = detect_chessboard(img, (12, 13), also_transposed=True)
+        c, shape, _ = detect_chessboard(img, (12, 13), also_transposed=True)       # the sector-based detector only, as the fixture was made
         if c is None:
             report.append((name, None, None, "not detected"))
             continue
