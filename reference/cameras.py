@@ -163,7 +163,9 @@ def mrcal_camera(label: str, lens: str, intr, size) -> Camera:
         tm = min(tm, np.radians(float(re.search(r"fov_x_deg=(\d+)", lens).group(1)) / 2))
 
     def unproject(uv):
-        return mrcal.unproject(np.ascontiguousarray(uv), lens, intr, normalize=True)
+        from .io import signals_held
+        with signals_held():                          # mrcal's iterative unprojection swaps SIGINT's handler
+            return mrcal.unproject(np.ascontiguousarray(uv), lens, intr, normalize=True)
     return Camera(label, f"mrcal {lens.replace('LENSMODEL_', '')[:40]}", tuple(size), float(tm),
                   lambda X: mrcal.project(np.ascontiguousarray(X), lens, intr), unproject)
 

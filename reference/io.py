@@ -291,15 +291,24 @@ def staged_folder(out):
     entries of the same names all together, with signals held (``signals_held``: a signal waits
     until the renames are done), and ``out``'s other entries are left alone. On any error or
     signal the staging folder is removed and ``out`` stays as it was. A folder entry is replaced
-    whole (its old files do not mix with the new ones)."""
+    whole (its old files do not mix with the new ones). A process that dies at once (SIGKILL, or a
+    signal whose default action a C library left in place: mrcal's iterative solvers swap SIGINT's
+    handler) leaves its staging folder; the next run into the same folder removes it."""
     import shutil
     out = Path(out)
+    for old_stage in out.parent.glob(f".{out.name}.kbref-*-*"):     # left by a run that died at once
+        pid = old_stage.name.rsplit("-", 2)[-2]
+        if pid.isdigit() and not _alive(int(pid)) and old_stage.is_dir():
+            shutil.rmtree(old_stage, ignore_errors=True)
     staging = out.parent / f".{out.name}.kbref-{os.getpid()}-{next(_COUNTER)}"
+    made = False
     try:
-        staging.mkdir()
-    except OSError as e:
-        raise _os_error(out, e, "create a staging folder for") from None
-    try:
+        with signals_held():                          # made and known to be made, or not made
+            try:
+                staging.mkdir()
+            except OSError as e:
+                raise _os_error(out, e, "create a staging folder for") from None
+            made = True
         yield staging
         with signals_held():
             if not out.exists():
@@ -321,8 +330,20 @@ def staged_folder(out):
     except OSError as e:
         raise _os_error(out, e) from None
     finally:
-        if staging is not None:
-            shutil.rmtree(staging, ignore_errors=True)
+        if made and staging is not None:
+            with signals_held():                      # a signal now must not cut the removal short
+                shutil.rmtree(staging, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (a staging folder of a dead one is litter). NOT IN PAPER."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _discard(tmp: Path) -> None:

@@ -274,6 +274,7 @@ def test_compare_killed_while_it_writes_leaves_the_old_folder_or_the_new_one(tmp
         time.sleep(delay)
         proc.send_signal(sig)
         proc.communicate(timeout=120)
+        died_at_once = proc.returncode < 0             # the default action: a library's handler was in place
         now = _snapshot(out)
         if now == old:
             outcomes.append("old")
@@ -283,8 +284,13 @@ def test_compare_killed_while_it_writes_leaves_the_old_folder_or_the_new_one(tmp
             assert sorted(n for n in now if n.startswith("calibrations/")) == sorted(n for n in old if n.startswith("calibrations/"))
             outcomes.append("new")
             old = now
-        assert not list(tmp_path.glob(".out.kbref-*")), "a staging folder remains"
+        if died_at_once:                               # its staging folder stays until the next run
+            assert all(p.is_dir() for p in tmp_path.glob(".out.kbref-*"))
+        else:
+            assert not list(tmp_path.glob(".out.kbref-*")), "a staging folder remains"
     assert "old" in outcomes, outcomes                     # at least one kill landed before the commit
+    r = kbref("compare", small, "--out", out, "--label", "last")  # a later run removes any litter
+    assert r.returncode == 0 and not list(tmp_path.glob(".out.kbref-*")), r.stderr
 
 
 def test_an_output_folder_entry_of_the_wrong_kind_is_refused_before_any_work(tmp_path):

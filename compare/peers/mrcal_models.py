@@ -49,8 +49,10 @@ class Mrcal:
     @staticmethod
     def unproject(lensmodel: str, intrinsics, uv) -> np.ndarray:
         mrcal = _mrcal()
-        return mrcal.unproject(np.ascontiguousarray(uv, float), lensmodel, np.asarray(intrinsics, float),
-                               normalize=True)
+        from kbref.io import signals_held
+        with signals_held():                        # mrcal's iterative unprojection swaps SIGINT's handler
+            return mrcal.unproject(np.ascontiguousarray(uv, float), lensmodel, np.asarray(intrinsics, float),
+                                   normalize=True)
 
     @staticmethod
     def calibrate(obs, lensmodel: str, intrinsics0, poses0, regularization: bool = False,
@@ -77,16 +79,22 @@ class Mrcal:
         obs_pt = np.array(obs_pt, float)
         idx = np.array(idx, np.int32)
         d = np.linalg.norm([t for _, t in poses0], axis=1)
+        from kbref.io import signals_held
         try:
-            stats = mrcal.optimize(intr, extr, None, pts, None, None, obs_pt, idx, lensmodel,
-                                   imagersizes=np.array([obs.image_size], np.int32),
-                                   Npoints_fixed=len(pts), point_min_range=1e-3 * d.min(),
-                                   point_max_range=1e3 * d.max(),
-                                   do_optimize_intrinsics_core=not fix_intrinsics,
-                                   do_optimize_intrinsics_distortions=not fix_intrinsics,
-                                   do_optimize_extrinsics=True, do_optimize_frames=False,
-                                   do_apply_outlier_rejection=outlier_rejection,
-                                   do_apply_regularization=regularization, verbose=False)
+            # held: mrcal's optimiser puts its own SIGINT handler in place while it runs, and a Ctrl-C
+            # then ended the whole process by the default action (no cleanup: a staging folder of kbref
+            # compare was left behind). Held, the signal arrives when mrcal returns, and kbref's own
+            # handling cleans up; the cost: an optimisation is not cut short by Ctrl-C.
+            with signals_held():
+                stats = mrcal.optimize(intr, extr, None, pts, None, None, obs_pt, idx, lensmodel,
+                                       imagersizes=np.array([obs.image_size], np.int32),
+                                       Npoints_fixed=len(pts), point_min_range=1e-3 * d.min(),
+                                       point_max_range=1e3 * d.max(),
+                                       do_optimize_intrinsics_core=not fix_intrinsics,
+                                       do_optimize_intrinsics_distortions=not fix_intrinsics,
+                                       do_optimize_extrinsics=True, do_optimize_frames=False,
+                                       do_apply_outlier_rejection=outlier_rejection,
+                                       do_apply_regularization=regularization, verbose=False)
         except Exception as e:  # noqa: BLE001 - mrcal raises plain exceptions; reported as a row
             raise InputError(f"mrcal.optimize failed: {e}") from None
         poses = [(extr[j, :3].copy(), extr[j, 3:].copy()) for j in range(len(obs.views))]
@@ -139,8 +147,10 @@ def calibrate_board(obs, grid, spacing: float, lensmodel: str, intrinsics0, pose
                   # and mrcal.projection_uncertainty refuses False
                   do_optimize_extrinsics=True, do_optimize_frames=True, do_optimize_calobject_warp=False,
                   do_apply_outlier_rejection=outlier_rejection, do_apply_regularization=regularization)
+    from kbref.io import signals_held
     try:
-        mrcal.optimize(**inputs, verbose=False)
+        with signals_held():                        # as in Mrcal.calibrate: mrcal's own SIGINT handler
+            mrcal.optimize(**inputs, verbose=False)
     except Exception as e:  # noqa: BLE001 - mrcal raises plain exceptions; reported as a row
         raise InputError(f"mrcal.optimize (board) failed: {e}") from None
     rejected = [(v.id, k) for f, (v, ij) in enumerate(zip(obs.views, where))
