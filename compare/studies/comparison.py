@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from kbref import calibration, delta8, forward, models
+from kbref.conversions import p9_to_opencv_fisheye
 from kbref.io import atomic_write_json, atomic_write_text
 from kbref.observations import Observations
 from kbref.result import Calibration
@@ -134,8 +135,7 @@ def compare_camera(obs: Observations, held_out_ids=None, wide: bool = False, log
                 log_row(held=False)
             else:
                 rows[-1]["status"] += f" — no single view's removal lets it run (leave one out over {len(train.views)} views)"
-        c = seed9.camera
-        K0 = np.array([[c.mu * c.k[0], 0, c.u0], [0, c.mv * c.k[0], c.v0], [0, 0, 1]])
+        K0, _ = p9_to_opencv_fisheye(seed9.camera)          # the seed's K; D starts from zero
         rows.append(_row("OpenCV fisheye (KB4) seeded by kbref p9 (CALIB_USE_INTRINSIC_GUESS)", 8, ocv_fisheye(K0=K0)))
         log_row(held=False)
 

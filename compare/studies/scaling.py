@@ -60,6 +60,7 @@ def _one(tool: str, n_views: int) -> dict:
     """Run one (tool, size) in this process → {"wall_s", "rms_px", "views", "points", "error"}."""
     import resource
     import time
+    from kbref.conversions import mrcal_core, p9_to_opencv_fisheye
     obs = observations(n_views)
     out = {"views": len(obs.views), "points": obs.n_points, "error": ""}
     if tool.startswith("kbref"):
@@ -69,13 +70,13 @@ def _one(tool: str, n_views: int) -> dict:
         from kbref import calibration
         from ..peers.mrcal_models import Mrcal
         p6, _, poses = calibration.initial_parameters(obs)                  # the seed: not timed
-        intr = np.concatenate([[p6.mu * p6.k[0], p6.mv * p6.k[0], p6.u0, p6.v0], np.zeros(8)])
+        intr = np.concatenate([mrcal_core(p6), np.zeros(8)])
         work = lambda: Mrcal.calibrate(obs, "LENSMODEL_OPENCV8", intr, poses)   # noqa: E731
     else:
         from kbref import calibration
         from ..peers.opencv_fisheye import OpenCVFisheyePython
         p6, _, _ = calibration.initial_parameters(obs)                      # the seed: not timed
-        K0 = np.array([[p6.mu * p6.k[0], 0, p6.u0], [0, p6.mv * p6.k[0], p6.v0], [0, 0, 1]])
+        K0, _ = p9_to_opencv_fisheye(p6)                                    # its K; D starts from zero
         work = lambda: OpenCVFisheyePython.calibrate(obs, K0=K0)            # noqa: E731
     t0 = time.perf_counter()
     try:
