@@ -120,6 +120,26 @@ def cmd_backproject(a) -> int:
     return EXIT_OK
 
 
+def _held_out_from_arguments(obs, a) -> bool:
+    """Set ``obs.held_out`` from ``--held-out-every K`` (``observations.every_kth``) or ``--held-out-views
+    ID,…`` (each a view of the file), which replace the file's ``held_out_views``; False when neither
+    was given. The one reading of the held-out options, for calibrate and compare."""
+    from . import observations
+    from .io import quote
+    if getattr(a, "held_out_every", None) is not None:
+        obs.held_out = observations.every_kth([v.id for v in obs.views], a.held_out_every)
+        return True
+    if getattr(a, "held_out_views", None) is not None:
+        ids = [w.strip() for w in a.held_out_views.split(",") if w.strip()]
+        unknown = [i for i in ids if i not in {v.id for v in obs.views}]
+        if unknown:
+            raise KbrefError(f"--held-out-views: {quote(unknown[0])} is not a view of {a.observations} "
+                             f"(its views: {', '.join(v.id for v in obs.views[:4])}, …)")
+        obs.held_out = ids
+        return True
+    return False
+
+
 def cmd_calibrate(a) -> int:
     import json
     from . import calibration, observations
@@ -128,15 +148,7 @@ def cmd_calibrate(a) -> int:
     from .io import quote
     check_output(a.out)                         # before minutes of work, not after
     everything = observations.load(a.observations)
-    if a.held_out_every is not None:           # the rule kbref compare applies by default (K = 5)
-        everything.held_out = observations.every_kth([v.id for v in everything.views], a.held_out_every)
-    if a.held_out_views is not None:           # the command line's list replaces the file's
-        ids = [w.strip() for w in a.held_out_views.split(",") if w.strip()]
-        unknown = [i for i in ids if i not in {v.id for v in everything.views}]
-        if unknown:
-            raise KbrefError(f"--held-out-views: {quote(unknown[0])} is not a view of {a.observations} "
-                             f"(its views: {', '.join(v.id for v in everything.views[:4])}, …)")
-        everything.held_out = ids
+    _held_out_from_arguments(everything, a)     # --held-out-every K (compare's default rule), --held-out-views
     # the views listed in held_out_views are kept out of the fit and only evaluated (formats.md)
     obs = everything.subset([v.id for v in everything.views if v.id not in set(everything.held_out)])
     if not obs.views:
@@ -506,15 +518,7 @@ def cmd_compare(a) -> int:
                        "calibrations": "folder", "figures": "folder"})
     from .calibration import ensure_nominal
     obs = observations.load(a.observations)
-    if a.held_out_every is not None:
-        obs.held_out = observations.every_kth([v.id for v in obs.views], a.held_out_every)
-    elif a.held_out_views is not None:
-        ids = [w.strip() for w in a.held_out_views.split(",") if w.strip()]
-        unknown = [i for i in ids if i not in {v.id for v in obs.views}]
-        if unknown:
-            raise InputError(f"--held-out-views: {unknown[0]!r} is not a view of {a.observations}")
-        obs.held_out = ids
-    elif not obs.held_out:                      # the default rule, the same as calibrate --held-out-every 5
+    if not _held_out_from_arguments(obs, a) and not obs.held_out:   # the default: calibrate --held-out-every 5
         from .compare.common.experiments import DEFAULT_HELD_OUT_EVERY, DEFAULT_MIN_VIEWS
         if len(obs.views) >= DEFAULT_MIN_VIEWS:
             obs.held_out = observations.every_kth([v.id for v in obs.views], DEFAULT_HELD_OUT_EVERY)
