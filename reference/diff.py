@@ -77,7 +77,8 @@ def difference(cam_a, cam_b, region: str = "data", focus_deg: float | None = Non
     (rows, cols, 2), "theta_deg" (rows, cols) A's incidence angle, "diff_px" (rows, cols) NaN where
     not both cameras cover q, "sigma_px" (rows, cols) or None, "in_region" (rows, cols) bool,
     "region" (a description), "R" (3, 3), "rotation_deg", "median_px", "p95_px", "max_px",
-    "ratio" or None, "consistent" or None}."""
+    "ratio" or None, "consistent" or None, "beyond_data" (share of the region beyond the θ the
+    calibration data reach, that θ) or None, "undetermined" {"A"/"B": names the result lists}}."""
     if cam_a.image_size is None:
         raise InputError(f"{cam_a.label}: no image size in the file: the grid of pixels needs one")
     q = grid(cam_a.image_size, columns)
@@ -119,7 +120,13 @@ def difference(cam_a, cam_b, region: str = "data", focus_deg: float | None = Non
            "sigma_px": None if sig is None else sig.reshape(shape), "in_region": region_mask.reshape(shape),
            "region": desc, "R": R, "rotation_deg": float(np.degrees(np.linalg.norm(geometry.rotation_vector(R)))),
            "median_px": float(np.median(dr)), "p95_px": float(np.percentile(dr, 95)), "max_px": float(dr.max()),
-           "ratio": None, "consistent": None}
+           "ratio": None, "consistent": None, "beyond_data": None,
+           "undetermined": {w: sorted({n for f in (c.calibration.undetermined or []) for n in f["parameters"]})
+                            for w, c in (("A", cam_a), ("B", cam_b)) if c.calibration is not None
+                            and c.calibration.undetermined}}
+    lim = _data_theta_deg(cam_a) or _data_theta_deg(cam_b)
+    if lim is not None:                                # how much of the region the calibration data never saw
+        out["beyond_data"] = (float(np.mean(theta[region_mask] > lim)), lim)
     if sig is not None:
         s = sig[region_mask]
         ok = np.isfinite(s)
@@ -177,6 +184,11 @@ def summary(res: dict, a_label: str, b_label: str) -> str:
     line = (f"{b_label} against {a_label}: over {res['region']}: median {res['median_px']:.3g} px, "
             f"95th percentile {res['p95_px']:.3g} px, max {res['max_px']:.3g} px; fitted rotation "
             f"{res['rotation_deg']:.4g}°")
+    if res["beyond_data"] is not None and res["beyond_data"][0] > 0:
+        line += (f"; {100 * res['beyond_data'][0]:.0f} % of the region lies beyond θ = {res['beyond_data'][1]:.1f}°, "
+                 "where the calibration data end: the models extrapolate there")
+    for who, names in res["undetermined"].items():
+        line += f"; {who}'s data leave {', '.join(names)} undetermined (its σ there is a linearisation, loose)"
     if res["ratio"] is None:
         return line + "; no verdict (a covariance is known for neither or one camera only: σ needs both)"
     verdict = ("consistent with noise" if res["consistent"] else

@@ -178,3 +178,19 @@ def test_a_garbage_cameramodel_and_a_missing_file_are_refused(tmp_path, jy_left)
     for b in (bad, tmp_path / "missing.json"):
         r = kbref("diff", jy_left[1]["p9"], b)
         assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+
+
+def test_the_summary_says_where_the_data_end_and_what_they_leave_undetermined(jy_left):
+    # a difference over the whole image includes pixels beyond the θ the calibration data reach (JY
+    # left's boards end near 62°: the share is counted here from the grid's own θ); a result that
+    # lists parameters as undetermined is named in the line
+    d, f = jy_left
+    a, b = cameras.read_camera(f["p9"]), cameras.read_camera(f["p23"])
+    b.calibration.undetermined = [{"parameters": ["u0", "v0"], "why": "moved from its p9 stage"}]
+    res = diff.difference(a, b, "image", with_sigma=False)
+    frac, lim = res["beyond_data"]
+    inside = res["in_region"]
+    assert abs(frac - np.mean(res["theta_deg"][inside] > lim)) < 1e-12 and 0 < frac < 1
+    line = diff.summary(res, "A", "B")
+    assert f"{100 * frac:.0f} % of the region lies beyond θ = {lim:.1f}°" in line
+    assert "B's data leave u0, v0 undetermined" in line
