@@ -69,10 +69,37 @@ LENSES = {
              l1=0.006, l2=-0.0015, l3=0.0002, i1=-0.4, i2=0.5, i3=0.3, i4=-0.25,
              m1=0.004, m2=-0.0009, m3=0.00012, j1=0.35, j2=0.55, j3=-0.25, j4=0.3,
              mu=160.0, mv=158.4, u0=637.4, v0=515.2)),
+    # Round 2 (#30): lenses on which real implementations went wrong where no earlier file looked.
+    "turning112": (
+        "fisheye whose r(theta) stops increasing just past the field (KB4 k1 = -0.08: the turning "
+        "point is at 115.9 deg for p9, 117.0 deg for p6), 224 deg field of view, 1280x1024, theta <= 112 deg",
+        112.0,
+        dict(k1=1.8, k2=-0.144, k3=-0.00054, k4=3.6e-05, k5=-1.8e-06,
+             l1=0.003, l2=-0.0008, l3=0.0001, i1=0.45, i2=-0.35, i3=0.2, i4=0.25,
+             m1=-0.002, m2=0.0006, m3=-6e-05, j1=-0.4, j2=0.3, j3=0.25, j4=-0.2,
+             mu=170.0, mv=168.6, u0=639.6, v0=512.3)),
+    "radius85": (
+        "wide fisheye whose distorted radius r(theta)/k1 passes pi/2 inside the field (at 75.8 deg "
+        "for p9, 76.4 deg for p6; KB4 k1 = 0.1), 170 deg field of view, 1280x960, theta <= 85 deg",
+        85.0,
+        dict(k1=1.3, k2=0.13, k3=0.0052, k4=0.0, k5=0.0,
+             l1=0.004, l2=-0.001, l3=0.00012, i1=-0.35, i2=0.4, i3=0.3, i4=-0.2,
+             m1=0.003, m2=-0.0008, m3=9e-05, j1=0.3, j2=-0.45, j3=0.2, j4=0.35,
+             mu=190.0, mv=191.9, u0=642.2, v0=477.7)),
 }
+#: Lenses whose files also carry the edge rows (``edge_points``): added in round 2, so that the
+#: files published before keep every byte.
+EDGE_ROW_LENSES = ("turning112", "radius85")
+#: Ranges of the edge rows' points: far below and far above the 0.1 … 10 of the other rows, in one
+#: file, so a threshold on the point's coordinates (rather than on θ) shows.
+EDGE_RANGES = (1e-6, 1e6)
+#: Offsets from 90° of the edge rows near the camera plane (radians): rays a plane-based API
+#: meets at x/z ≈ 1e7 … 1e8, and, past 90°, rays just behind it.
+NEAR_90_OFFSETS = (-1e-7, -1e-8, 1e-8, 1e-7)
 #: Random seed of each lens (the first four: their order when the files were first published, so
 #: that adding lenses leaves the published rows unchanged).
-SEEDS = {"conventional": 0, "fisheye180": 1, "fisheye190": 2, "wideangle": 3, "fisheye180mm": 4, "fisheye200mm": 5}
+SEEDS = {"conventional": 0, "fisheye180": 1, "fisheye190": 2, "wideangle": 3, "fisheye180mm": 4, "fisheye200mm": 5,
+         "turning112": 6, "radius85": 7}
 #: Files in which parameters are given in the KB4 convention (OpenCV's fx, fy, cx, cy, k1..k4;
 #: ``params.to_kb4``), beside the paper-convention files of the same lens: p6 and p9 only.
 KB4_MODELS = ("p6", "p9")
@@ -120,6 +147,25 @@ def extra_points(theta_max: float):
     return np.array(rows)
 
 
+def edge_points(theta_max: float):
+    """The edge rows of round-2 lenses (``EDGE_ROW_LENSES``), appended after ``extra_points``:
+
+    - the optical axis and rays at θ = 1e-4 rad, 10°, 45°, 80° (where inside the field) and
+      0.99·θmax, at 4 azimuths, each at both ``EDGE_RANGES`` (1e-6 and 1e6);
+    - for lenses reaching past 90°, rays within 1e-7 rad of 90° on either side
+      (``NEAR_90_OFFSETS``), at 4 azimuths, range 1.
+    """
+    az = np.radians(np.arange(4) * 90.0 + 31.0)
+    ladder = [t for t in (1e-4, np.radians(10), np.radians(45), np.radians(80)) if t < theta_max] + [0.99 * theta_max]
+    T, A = np.meshgrid(ladder, az, indexing="ij")
+    unit = np.concatenate([[[0.0, 0.0, 1.0]], backward.ray(T.ravel(), A.ravel())])
+    rows = [unit * r for r in EDGE_RANGES]
+    if theta_max > np.pi / 2:
+        T, A = np.meshgrid(np.pi / 2 + np.array(NEAR_90_OFFSETS), az, indexing="ij")
+        rows.append(backward.ray(T.ravel(), A.ravel()))
+    return np.concatenate(rows)
+
+
 def sample_query_pixels(p: P.Params, theta_max: float, X, pixels, seed: int):
     """Query pixels: the forward pixels of rays up to 0.998·θmax (beyond that the Taylor
     inverse of Eq. 16 can land just outside r's range) and of the exact 90° rays, the principal
@@ -140,12 +186,17 @@ def sample_query_pixels(p: P.Params, theta_max: float, X, pixels, seed: int):
     return np.concatenate([pixels[keep], [[p.u0, p.v0]], rand])
 
 
-def outputs(p: P.Params, theta_max: float, points, query_pixels) -> dict:
+#: The files are computed by the equations as written in Python (``compute``'s "numpy" engine), never
+#: the compiled engine: its last bits may change with a compiler or a refactoring, the files' must not.
+ENGINE = "numpy"
+
+
+def outputs(p: P.Params, theta_max: float, points, query_pixels, engine: str = ENGINE) -> dict:
     """The expected outputs for given inputs: forward pixels, Taylor and exact backward."""
-    m = compute.project(np.asarray(points, float), p, theta_max=theta_max)
+    m = compute.project(np.asarray(points, float), p, theta_max=theta_max, engine=engine)
     q = np.asarray(query_pixels, float)
-    tt, pt = compute.backproject(q, p, theta_max, exact=False)
-    te, pe = compute.backproject(q, p, theta_max, exact=True)
+    tt, pt = compute.backproject(q, p, theta_max, exact=False, engine=engine)
+    te, pe = compute.backproject(q, p, theta_max, exact=True, engine=engine)
     return {"pixels": m, "backward_taylor": np.stack([tt, pt], -1),
             "backward_exact": np.stack([te, pe], -1)}
 
@@ -158,7 +209,9 @@ def make_case(lens: str, model: str, convention: str = "paper") -> dict:
     p, tm = lens_params(lens, model)
     seed = SEEDS[lens] * 10 + MODEL_NAMES.index(model)
     X = sample_points(tm, seed)
-    m = compute.project(X, p)
+    if lens in EDGE_ROW_LENSES:
+        X = np.concatenate([X, edge_points(tm)])
+    m = compute.project(X, p, engine=ENGINE)
     q = sample_query_pixels(p, tm, X, m, seed)
     if convention == "kb4":
         written = P.to_kb4(p)
@@ -208,11 +261,12 @@ def ray_angle(tp_a, tp_b):
     return np.arctan2(cross, np.sum(a * b, -1))
 
 
-def check_case(case: dict) -> list[str]:
-    """Recompute a conformance file's outputs from its own inputs with this code; list every
-    difference beyond the file's tolerance (pixels: max |Δ| in px; rays: max angle in rad)."""
+def check_case(case: dict, engine: str | None = None) -> list[str]:
+    """Recompute a conformance file's outputs from its own inputs with this code (by default the
+    engine ``compute`` has selected: the compiled one where built, so the files check it too); list
+    every difference beyond the file's tolerance (pixels: max |Δ| in px; rays: max angle in rad)."""
     p = case_params(case)
-    got = outputs(p, case["theta_max"], case["points"], case["query_pixels"])
+    got = outputs(p, case["theta_max"], case["points"], case["query_pixels"], engine=engine)
     return compare_outputs(case, got)
 
 

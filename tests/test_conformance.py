@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from kbref import forward, vectors
-from tests.conftest import CONFORMANCE
+from kbref import forward, radial, vectors
+from tests.conftest import CONFORMANCE, ROOT
 
 CASES = [name for name, _, _, _ in vectors.all_cases()]
 KEYS = {"format", "description", "model", "convention", "params", "theta_max", "points", "pixels",
@@ -15,7 +15,27 @@ KEYS = {"format", "description", "model", "convention", "params", "theta_max", "
 
 def test_every_case_has_a_file_and_nothing_else():
     assert sorted(p.stem for p in CONFORMANCE.glob("*.json")) == sorted(CASES)
-    assert len(CASES) == 6 * 3 + 6 * 2               # 6 lenses × (p6, p9, p23) + their p6, p9 in KB4
+    assert len(CASES) == 8 * 3 + 8 * 2               # 8 lenses × (p6, p9, p23) + their p6, p9 in KB4
+
+
+def _published():
+    rows = [ln.split() for ln in (ROOT / "tests" / "published_conformance.sha256").read_text().splitlines()
+            if ln and not ln.startswith("#")]
+    return {name: digest for digest, name, _ in rows}
+
+
+def test_published_files_keep_every_byte():
+    """The 30 files of round 1 (their digests recorded from git when round 2 was added) are
+    unchanged, and regenerating any file (make conformance) gives its bytes exactly: published
+    rows keep their seeds, and the files come from the equations in Python, not the engine."""
+    import hashlib
+    published = _published()
+    assert len(published) == 30 and not {n.split("_")[0] for n in published} & set(vectors.EDGE_ROW_LENSES)
+    for name, digest in published.items():
+        assert hashlib.sha256((CONFORMANCE / name).read_bytes()).hexdigest() == digest, name
+    for name, lens, model, convention in vectors.all_cases():
+        text = json.dumps(vectors.make_case(lens, model, convention), indent=1, allow_nan=False) + "\n"
+        assert text == (CONFORMANCE / f"{name}.json").read_text(), f"{name}: make conformance would rewrite it"
 
 
 @pytest.mark.parametrize("name", CASES)
@@ -97,3 +117,49 @@ def test_a_wrong_file_is_detected(tmp_path):
     case = json.loads((CONFORMANCE / "fisheye190_p23.json").read_text())
     case["backward_taylor"][10][0] += 1e-11
     assert any("backward_taylor" in p for p in vectors.check_case(case))
+
+
+def test_round_2_lenses_are_what_their_descriptions_say():
+    """turning112: r(θ) stops increasing just past θmax (within 5°) in p6 and p9; radius85: the
+    distorted radius θd = r(θ)/k1 passes π/2 inside the field, between 70° and θmax. Figures from
+    the roots of dr/dθ (radial.stationary_theta) and of θd(θ) = π/2 (bisection here)."""
+    for model in ("p6", "p9"):
+        p, tm = vectors.lens_params("turning112", model)
+        ts = radial.stationary_theta(p.k)
+        assert tm < ts < tm + np.radians(5)
+        assert f"{np.degrees(ts):.1f} deg for {model}" in vectors.LENSES["turning112"][0]
+        assert radial.r_of_theta(np.pi, p.k) < radial.r_of_theta(np.radians(100), p.k)   # a search to π goes astray
+        p, tm = vectors.lens_params("radius85", model)
+        lo, hi = 0.0, tm
+        for _ in range(60):
+            mid = (lo + hi) / 2
+            lo, hi = (mid, hi) if radial.r_of_theta(mid, p.k) / p.k[0] < np.pi / 2 else (lo, mid)
+        assert np.radians(70) < lo < tm
+        assert f"{np.degrees(lo):.1f} deg for {model}" in vectors.LENSES["radius85"][0]
+    for lens in vectors.LENSES:                       # and no round-1 lens has either property
+        if lens in vectors.EDGE_ROW_LENSES:
+            continue
+        for model in ("p6", "p9"):
+            p, tm = vectors.lens_params(lens, model)
+            assert radial.r_of_theta(tm, p.k) / p.k[0] < np.pi / 2
+            assert radial.r_of_theta(np.pi, p.k) > radial.r_of_theta(tm, p.k)
+
+
+@pytest.mark.parametrize("name", [n for n in CASES if n.split("_")[0] in vectors.EDGE_ROW_LENSES])
+def test_edge_rows(name):
+    """Points at ranges 1e-6 and 1e6 in one file (with the axis at both), and, past 90°, rays
+    within 1e-7 rad of 90° on both sides, forward and as query pixels."""
+    case = json.loads((CONFORMANCE / f"{name}.json").read_text())
+    X = np.array(case["points"])
+    rng = np.linalg.norm(X, axis=1)
+    theta, _ = forward.directions(X)
+    for r in (1e-6, 1e6):
+        at = np.isclose(rng, r, rtol=1e-12)
+        assert at.sum() >= 16 and np.any(theta[at] == 0) and np.any(np.isclose(theta[at], np.pi / 4))
+    back = np.array(case["backward_exact"])[:, 0]
+    if case["theta_max"] > np.pi / 2:
+        for side in (-1, 1):
+            near = (side * (theta - np.pi / 2) > 0) & (np.abs(theta - np.pi / 2) <= 1e-7 * (1 + 1e-6))
+            assert near.sum() >= 8
+            qnear = (side * (back - np.pi / 2) > 0) & (np.abs(back - np.pi / 2) <= 1.01e-7)
+            assert qnear.sum() >= 8

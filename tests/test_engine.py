@@ -47,7 +47,10 @@ def test_the_two_engines_agree_and_so_do_their_jacobians(name):
     (m1, dX1, dp1), (m2, dX2, dp2) = (compute.project(X, p, jacobians=True, engine=e) for e in ("c", "numpy"))
     assert np.abs(m1 - m2).max() <= 1e-12
     for a, b in ((dX1, dX2), (dp1, dp2)):
-        assert np.nanmax(np.abs(a - b) / np.maximum(1.0, np.abs(b))) <= 1e-12
+        # relative to each point's largest entry: at a range of 1e-6 (round-2 edge rows) ∂m/∂X is ~1e8,
+        # and its small cross terms carry that scale's rounding
+        scale = np.maximum(1.0, np.nanmax(np.abs(b), axis=(-2, -1), keepdims=True))
+        assert np.nanmax(np.abs(a - b) / scale) <= 1e-12
     q = np.array(case["query_pixels"])
     for exact in (False, True):
         (t1, f1), (t2, f2) = (compute.backproject(q, p, tm, exact, engine=e) for e in ("c", "numpy"))
