@@ -12,12 +12,20 @@ pixels, ``theta,phi`` (radians) for a backward model. Every output is judged in 
   the angle between the rays is reported too. φ's range ((−π, π] or [0, 2π)) and its
   arbitrary value on the optical axis therefore do not matter.
 
+Rows are graded by domain tier (``TIERS``): the optical axis, rays below 90° and rays at or
+beyond 90°. The implementation's ``domain`` says which tiers its API can express: "full" (3-D
+points and rays: every tier) or "front" (points on the plane Z = 1, as OpenCV, PoseLib and GTSAM
+take and return them: no ray at or beyond 90°). Rows of a tier outside the domain are not graded,
+whatever the output holds there, so a driver that feeds such rows and one that marks them
+``unsupported`` get the same verdict. In a graded tier a wrong finite answer fails, and so does a
+refusal of a row inside the file's field (θ < θmax): the model is defined there.
+
 Grades: EXACT when every compared row is within ``EXACT_PX``; PASS within the tolerance
 (``DEFAULT_TOLERANCE_PX`` unless given), with a "not exact" note; FAIL otherwise, or when a row
 is non-finite. A row is ``unsupported`` when any of its cells is the word ``unsupported`` (and,
-with ``nan_unsupported``, when any cell is NaN): such rows are counted, listed by θ and not
-compared; ``require_all`` makes them failures. When no row is compared the verdict is
-NOT-COMPARED, never a bare FAIL.
+with ``nan_unsupported``, when any cell is NaN): it is counted and listed with its θ, and fails
+in a graded tier; ``require_all`` grades every tier whatever the domain. When no row is compared
+the verdict is NOT-COMPARED, never a bare FAIL.
 
 Exit status: 0 for EXACT or PASS; 1 for FAIL or NOT-COMPARED; 2 for unreadable or malformed
 input (the message names the file, line and column).
@@ -31,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import forward
+from . import forward, radial
 from .errors import InputError
 from .io import iter_csv, load_json, number, number_rows, quote
 from .vectors import FORMAT, case_params, ray_angle
@@ -62,6 +70,23 @@ BANDS = (
     ("θ = 90° (Z = 0)", _R90 - 1e-9, _R90 + 1e-9),
     ("beyond 90° (Z < 0)", _R90 + 1e-9, np.inf),
 )
+#: Domain tiers (key, label): the verdict is given per tier. "back" starts where the θ = 90° band
+#: does (within 1e-9 rad of 90°), so the pixels of exact 90° rays, whose expected θ is 90° to
+#: rounding, are "back" in every file.
+TIERS = (("axis", "on the axis"), ("front", "below 90°"), ("back", "90° and beyond"))
+#: The tiers each API domain can express.
+DOMAINS = {"full": ("axis", "front", "back"), "front": ("axis", "front")}
+DOMAIN_HELP = {"full": "3-D points and rays: every θ", "front": "points on the plane Z = 1 (x/z, y/z): θ < 90° only"}
+#: A refusal within this angle (rad) of θmax is at the field's boundary and not a failure: a library
+#: may take θmax as an open bound. The files' ladder ends at θmax·(1 − 1e-9), which must be answered.
+THETA_MAX_BOUNDARY = 1e-9
+#: Values no evaluation of the model produces, typical of output never written (uninitialised
+#: memory): subnormal numbers (|x| < 2.2e-308, such as 1e-320) and, for pixels, |x| > 1e30.
+SUBNORMAL = np.finfo(float).tiny
+HUGE_PIXEL = 1e30
+#: Ranges ‖X‖ of the files' ordinary points: 0.1 … 10 (``vectors.sample_points``); rows outside
+#: [1e-3, 1e3] are the edge rows at 1e-6 and 1e6.
+ORDINARY_RANGE = (1e-3, 1e3)
 _KEYS = ("format", "model", "params", "theta_max", "points", "pixels", "query_pixels",
          "backward_taylor", "backward_exact", "tolerance")
 
@@ -159,10 +184,22 @@ class Report:
     bands: list = field(default_factory=list)
     worst: list = field(default_factory=list)
     hints: list = field(default_factory=list)
+    domain: str = "full"
+    refused: int = 0                 # unsupported rows inside the field of a graded tier (failures)
+    not_graded: int = 0              # rows of tiers outside the domain
+    tiers: list = field(default_factory=list)
+    tier_summary: str = ""
+    refused_theta_deg: list = field(default_factory=list)
 
     @property
     def status(self) -> int:
         return 0 if self.verdict in ("exact", "pass") else 1
+
+
+def tier_of(theta):
+    """The tier key of every θ (radians): "axis" (θ = 0), "front" (θ < 90° − 1e-9 rad), "back"."""
+    theta = np.asarray(theta, float)
+    return np.where(theta == 0, "axis", np.where(theta < _R90 - 1e-9, "front", "back"))
 
 
 def _band_of(theta):
@@ -182,8 +219,10 @@ def _inputs_theta_phi(vectors: dict, what: str):
 
 
 def grade(vectors: dict, out, lines, unsupported, what: str, vectors_path="", output_path="",
-          tolerance_px: float | None = None, require_all: bool = False) -> Report:
+          tolerance_px: float | None = None, require_all: bool = False, domain: str = "full") -> Report:
     """Grade outputs already read (``read_outputs``) against a loaded conformance file."""
+    if domain not in DOMAINS:
+        raise InputError(f"--domain {domain!r}: expected one of {', '.join(DOMAINS)}")
     tol = DEFAULT_TOLERANCE_PX if tolerance_px is None else float(tolerance_px)
     p = vectors["_params"]
     expected = np.asarray(vectors[what], float)
@@ -208,16 +247,15 @@ def grade(vectors: dict, out, lines, unsupported, what: str, vectors_path="", ou
         err[ok] = np.hypot(*(px_got[ok] - px_exp[ok]).T)
     err[compared & ~finite] = np.inf
     negative = compared & finite & (out[:, 0] < -1e-12) if what != "pixels" else np.zeros(n, bool)
-    failed = compared & (~(err <= tol) | negative)
+    tier = tier_of(theta)
+    graded = np.isin(tier, DOMAINS["full" if require_all else domain])
+    theta_max = float(vectors["theta_max"])
+    refused = graded & unsupported & ((theta < theta_max - THETA_MAX_BOUNDARY) | require_all)
+    wrong = graded & compared & (~(err <= tol) | negative)
+    failed = wrong | refused
+    compared = compared & graded
     n_cmp = int(compared.sum())
-    if n_cmp == 0:
-        verdict = "not-compared"
-    elif failed.any() or (require_all and unsupported.any()):
-        verdict = "fail"
-    elif np.all(err[compared] <= EXACT_PX):
-        verdict = "exact"
-    else:
-        verdict = "pass"
+    verdict = _verdict(n_cmp, failed.any(), err[compared])
     band = _band_of(theta)
     bands = []
     for b, (label, _, _) in enumerate(BANDS):
@@ -228,16 +266,19 @@ def grade(vectors: dict, out, lines, unsupported, what: str, vectors_path="", ou
         bands.append({"band": label, "rows": int(inb.sum()), "unsupported": int((inb & unsupported).sum()),
                       "compared": int((inb & compared).sum()), "failed": int((inb & failed).sum()),
                       "max_error_px": float(np.max(e)) if e.size else None})
-    order = np.flatnonzero(failed)
-    order = order[np.argsort(-np.nan_to_num(err[order], nan=np.inf), kind="stable")][:WORST_SHOWN]
+    order = np.flatnonzero(wrong)                        # wrong answers, largest first, then refusals
+    order = np.concatenate([order[np.argsort(-np.nan_to_num(err[order], nan=np.inf), kind="stable")],
+                            np.flatnonzero(refused & ~wrong)])[:WORST_SHOWN]
     src = np.asarray(vectors[INPUTS[what]], float)
-    worst = [{"index": int(i), "line": int(lines[i]), "theta_deg": float(np.degrees(theta[i])),
+    worst = [{"index": int(i), "line": int(lines[i]), "refused": bool(refused[i] and not wrong[i]),
+              "theta_deg": float(np.degrees(theta[i])),
               "phi_deg": float(np.degrees(phi[i])), "input": src[i].tolist(), "expected": expected[i].tolist(),
               "got": out[i].tolist(), "error_px": float(err[i]),
               "ray_angle_rad": None if what == "pixels" or not np.isfinite(angle[i]) else float(angle[i])}
              for i in order]
     e = err[compared]
     uth = np.degrees(theta[unsupported])
+    tiers = _tiers(tier, graded, compared, unsupported, refused, wrong, err, n)
     return Report(
         vectors=str(vectors_path), output=str(output_path), what=what, model=vectors["model"],
         convention=vectors.get("convention", "paper"), rows=n, compared=n_cmp, unsupported=int(unsupported.sum()),
@@ -247,13 +288,159 @@ def grade(vectors: dict, out, lines, unsupported, what: str, vectors_path="", ou
         max_ray_angle_rad=None if what == "pixels" or not np.isfinite(angle).any() else float(np.nanmax(angle)),
         failed=int(failed.sum()), unsupported_theta_deg=[float(uth.min()), float(uth.max())] if uth.size else None,
         bands=bands, worst=worst,
-        hints=hints(p, theta, phi, px_exp, px_got, compared & finite, failed, compared, what, negative)
-        if failed.any() else [])
+        hints=hints(p, theta, phi, px_exp, px_got, compared & finite, failed, compared, what, negative,
+                    out=out, refused=refused, wrong=wrong, inputs=src, theta_max=theta_max, domain=domain,
+                    tier=tier) if failed.any() else [],
+        domain=domain, refused=int(refused.sum()), not_graded=int((~graded).sum()), tiers=tiers,
+        tier_summary=_tier_summary(tiers, domain),
+        refused_theta_deg=[float(x) for x in np.degrees(theta[refused])[:WORST_SHOWN]])
 
 
-def hints(p, theta, phi, px_exp, px_got, usable, failed, compared, what, negative) -> list[str]:
+def _verdict(n_compared: int, any_failed: bool, err) -> str:
+    if n_compared == 0:
+        return "not-compared"
+    if any_failed:
+        return "fail"
+    return "exact" if np.all(err <= EXACT_PX) else "pass"
+
+
+def _tiers(tier, graded, compared, unsupported, refused, wrong, err, n) -> list[dict]:
+    """One entry per tier present: its rows, whether it is graded, its verdict and, for a FAIL, its
+    kind — "wrong answer" (a silent wrong output: a bug) or "refusal" (rows inside the field
+    refused: a domain narrower than the model's)."""
+    out = []
+    for key, label in TIERS:
+        t = tier == key
+        if not t.any():
+            continue
+        g = bool(graded[t].all())
+        c = compared & t
+        e = err[c]
+        if not g:
+            verdict, kind = "not-graded", ""
+        else:
+            failing = bool((wrong | refused)[t].any())
+            verdict = "fail" if failing else _verdict(int(c.sum()), False, e)
+            kind = "wrong answer" if wrong[t].any() else ("refusal" if refused[t].any() else "")
+        out.append({"tier": key, "label": label, "rows": int(t.sum()), "graded": g, "compared": int(c.sum()),
+                    "unsupported": int((unsupported & t).sum()), "refused": int((refused & t).sum()),
+                    "wrong": int((wrong & t).sum()), "verdict": verdict, "kind": kind,
+                    "max_error_px": float(e.max()) if e.size else None})
+    return out
+
+
+def _tier_summary(tiers, domain) -> str:
+    """"EXACT on the axis; EXACT below 90°; 90° and beyond not representable (--domain front: …)"."""
+    parts = []
+    for t in tiers:
+        if t["verdict"] == "not-graded":
+            parts.append(f"{t['label']} not representable (--domain {domain}: {DOMAIN_HELP[domain]}; "
+                         f"{t['rows']} rows not graded)")
+        elif t["verdict"] == "not-compared":
+            parts.append(f"{t['label']}: nothing compared ({t['unsupported']} rows unsupported)")
+        else:
+            kind = f", {t['kind']}" if t["kind"] else ""
+            parts.append(f"{t['verdict'].upper()} {t['label']}{kind}")
+    return "; ".join(parts)
+
+
+def hints(p, theta, phi, px_exp, px_got, usable, failed, compared, what, negative, out=None, refused=None,
+          wrong=None, inputs=None, theta_max=None, domain="full", tier=None) -> list[str]:
     """Where a failure points, from the pattern of the differences (heuristics, each stated as a
-    guess): a shift of every row, per-axis scales, the optical axis, θ bands."""
+    guess). First the causes that explain a failure outright — output never written
+    (uninitialised memory), an inverse past r(θ)'s turning point, a domain check on the distorted
+    radius, a threshold on the point's range — then the patterns: the optical axis, a shift of
+    every row, per-axis scales, θ bands."""
+    n = len(theta)
+    refused = np.zeros(n, bool) if refused is None else refused
+    wrong = failed & ~refused if wrong is None else wrong
+    specific = _specific_hints(p, theta, out, px_exp, failed, refused, wrong, compared, what, inputs,
+                               theta_max, domain, tier)
+    if specific and specific[0].startswith("uninitialised"):
+        return specific                     # the patterns of unwritten memory mean nothing
+    return (specific + _pattern_hints(p, theta, px_exp, px_got, usable, wrong, compared, what, negative,
+                                      bool(specific)) + _plane_hint(theta, out, failed, refused, what, domain, tier))
+
+
+def _plane_hint(theta, out, bad, refused, what, domain, tier) -> list[str]:
+    """A plane-based API graded on the full domain: only the tier "90° and beyond" fails, and its
+    answers (if any) are rays in front of the camera, or pixels of a fold-back."""
+    if domain != "full" or tier is None or out is None:
+        return []
+    back_bad = bad & (tier == "back")
+    if not back_bad.any() or (bad & (tier != "back")).any():
+        return []
+    if what != "pixels":
+        got = out[back_bad & ~refused, 0]
+        if not np.all(got[np.isfinite(got)] < _R90):
+            return []
+    return ["plane-based API? only rows at or beyond 90° fail" + (", each refused" if np.all(refused[back_bad]) else "")
+            + ": if your API takes or returns points on the plane Z = 1 (x/z, y/z), such rays are not "
+            "representable — grade with --domain front; if it claims them, these are its failures"]
+
+
+def _specific_hints(p, theta, out, px_exp, failed, refused, wrong, compared, what, inputs, theta_max,
+                    domain, tier) -> list[str]:
+    hs = []
+    if out is None:
+        return hs
+    n = len(theta)
+    # output never written: subnormal values, huge pixels (any cell), a whole row exactly zero
+    with np.errstate(invalid="ignore"):
+        a = np.abs(out)
+        odd = np.any((a > 0) & (a < SUBNORMAL), axis=1)
+        if what == "pixels":
+            odd |= np.any(a > HUGE_PIXEL, axis=1) | (np.all(out == 0, axis=1) & np.any(px_exp != 0, axis=1))
+    odd &= wrong
+    if odd.sum() >= 2 or (odd.any() and odd.sum() == wrong.sum()):
+        i = np.flatnonzero(odd)[0]
+        hs.append(f"uninitialised memory? {int(odd.sum())} failing rows hold values no evaluation of the model "
+                  f"gives (row {i}: {_fmt(out[i])}; subnormal numbers, |pixel| > 1e30 or a row of zeros): the "
+                  "library probably left its output unwritten — an unknown model name accepted, or a failed "
+                  "call read as success; the differences' pattern means nothing until that is fixed")
+        return hs
+    bad = failed
+    if not bad.any():
+        return hs
+    k1 = float(p.k[0])
+    # an inverse that walked past r(θ)'s turning point
+    if what != "pixels" and k1 > 0:
+        ts = radial.stationary_theta(p.k)
+        past = wrong & np.isfinite(out[:, 0]) & (out[:, 0] > ts * (1 + 1e-9))
+        if ts < np.pi and past.any():
+            hs.append(f"turning point: {int(past.sum())} rows return θ beyond r(θ)'s turning point (r stops "
+                      f"increasing at θ = {np.degrees(ts):.6g}°, past θmax = {np.degrees(theta_max):.6g}°; got "
+                      f"up to {np.degrees(out[past, 0].max()):.6g}°): an inverse that searched past it — bracket "
+                      "the search in [0, θmax], or stop where dr/dθ = 0")
+    # a domain check (or a clamp) on the distorted radius θd = r(θ)/k1 against π/2
+    if k1 > 0:
+        td = radial.r_of_theta(theta, p.k) / k1
+        over = (td > _R90) & (theta < _R90 - 1e-9) & (compared | refused)
+        if over.any() and np.all(over[bad & (theta < _R90 - 1e-9)]) and (bad & over).sum() >= 0.5 * over.sum():
+            onset = float(np.degrees(theta[over].min()))
+            how = "are refused" if np.all(refused[bad & over]) else "fail"
+            hs.append(f"distorted radius: the rows that {how} below 90° are those whose distorted radius "
+                      f"θd = r(θ)/k1 (KB4: θ(1 + k1θ² + …)) exceeds π/2 ({int((bad & over).sum())} of "
+                      f"{int(over.sum())} such rows; from θ = {onset:.6g}° on in this file): a domain check or "
+                      "a clamp that compares θd, not θ, with π/2")
+    # a threshold on the point's coordinates, not on θ
+    if what == "pixels" and inputs is not None:
+        rng = np.linalg.norm(inputs, axis=1)
+        edge = (rng < ORDINARY_RANGE[0]) | (rng > ORDINARY_RANGE[1])
+        if edge.any() and np.all(edge[bad]):
+            at_pp = bad & np.all(np.abs(out - [p.u0, p.v0]) <= 1e-9, axis=1)
+            ranges = ", ".join(f"{x:g}" for x in np.unique(rng[bad].round(12)))[:60]
+            hs.append(f"range threshold: only points at ranges outside {ORDINARY_RANGE[0]:g} … {ORDINARY_RANGE[1]:g} "
+                      f"fail ({int(bad.sum())} rows, ‖X‖ = {ranges}), while the same directions at ranges "
+                      "0.1 … 10 pass" + (f"; {int(at_pp.sum())} of them come back as the principal point"
+                                         if at_pp.any() else "")
+                      + ": a threshold on the point's coordinates (√(X² + Y²) < ε, say) instead of on θ, "
+                      "or a product that under- or overflows")
+    return hs
+
+
+def _pattern_hints(p, theta, px_exp, px_got, usable, failed, compared, what, negative, explained) -> list[str]:
+    """The patterns of the differences among the rows answered wrongly."""
     out = []
     d = px_got - px_exp
     axis = compared & (theta == 0)
@@ -295,7 +482,7 @@ def hints(p, theta, phi, px_exp, px_got, usable, failed, compared, what, negativ
         out.append(f"rows near the axis pass and the error grows with θ (largest at θ = {hi:.1f}°): the "
                    "radial polynomial r(θ) — coefficient order, powers (θ³, θ⁵, …), or the division by k1 "
                    "of the KB4 convention")
-    if what != "pixels" and not out:
+    if what != "pixels" and not out and not explained and failed.any():
         out.append("the rays differ: compare your forward model first (--what pixels); then the inverse of r(θ)")
     return out
 
@@ -326,13 +513,16 @@ def report_text(r: Report) -> str:
                  + ("" if r.what == "pixels" else " (rays re-projected with the reference model)"))
     if r.unsupported:
         lo, hi = r.unsupported_theta_deg
-        lines.append(f"unsupported: {r.unsupported} rows (θ from {lo:.4g}° to {hi:.4g}°)"
-                     + (" — counted as failures (--require-all)" if r.verdict == "fail" and not r.failed
+        span = f"θ = {lo!r}°" if lo == hi else f"θ from {lo!r}° to {hi!r}°"
+        lines.append(f"unsupported: {r.unsupported} rows ({span})"
+                     + (f" — {r.refused} inside the field of a graded tier: failures (refusals)" if r.refused
                         else " — not compared"))
+    if r.not_graded:
+        lines.append(f"not graded: {r.not_graded} rows at or beyond 90° (--domain {r.domain}: {DOMAIN_HELP[r.domain]})")
     if r.nonfinite:
         lines.append(f"non-finite: {r.nonfinite} compared rows are NaN or infinite (failures; "
                      "--nan-unsupported reads NaN as unsupported)")
-    if r.failed or r.verdict != "exact":
+    if r.failed or r.verdict != "exact" or r.unsupported:
         lines.append("by θ band:                 rows  unsupported  failed  max error (px)")
         for b in r.bands:
             me = "—" if b["max_error_px"] is None else f"{b['max_error_px']:.3e}"
@@ -341,12 +531,19 @@ def report_text(r: Report) -> str:
         lines.append(f"failing rows, largest first ({len(r.worst)} of {r.failed}; row = 0-based index into "
                      f"'{INPUTS[r.what]}'):")
         for w in r.worst:
+            if w.get("refused"):
+                lines.append(f"  row {w['index']} (CSV line {w['line']}): θ {w['theta_deg']!r}° φ {w['phi_deg']:.6g}°  "
+                             f"input {_fmt(w['input'])}  expected {_fmt(w['expected'])}  refused (unsupported), "
+                             "inside the field")
+                continue
             ang = "" if w["ray_angle_rad"] is None else f", ray angle {w['ray_angle_rad']:.3e} rad"
             lines.append(f"  row {w['index']} (CSV line {w['line']}): θ {w['theta_deg']:.6g}° φ {w['phi_deg']:.6g}°  "
                          f"input {_fmt(w['input'])}  expected {_fmt(w['expected'])}  got {_fmt(w['got'])}  "
                          f"error {w['error_px']:.3e} px{ang}")
     for h in r.hints:
         lines.append(f"hint: {h}")
+    if r.tier_summary:
+        lines.append(f"by tier: {r.tier_summary}")
     if r.verdict == "exact":
         lines.append("EXACT")
     elif r.verdict == "pass":
@@ -354,9 +551,10 @@ def report_text(r: Report) -> str:
     elif r.verdict == "not-compared":
         lines.append(f"NOT-COMPARED: no row was compared ({r.unsupported} of {r.rows} unsupported)")
     else:
-        why = f"{r.failed} of {r.rows} rows beyond {r.tolerance_px:g} px" if r.failed else \
-            f"{r.unsupported} rows unsupported (--require-all)"
-        lines.append(f"FAIL ({why})")
+        wrong = r.failed - r.refused
+        why = [f"{wrong} of {r.rows} rows beyond {r.tolerance_px:g} px"] if wrong else []
+        why += [f"{r.refused} rows inside the field refused"] if r.refused else []
+        lines.append(f"FAIL ({'; '.join(why)})")
     return "\n".join(lines)
 
 
@@ -365,18 +563,21 @@ def _fmt(v) -> str:
 
 
 def check_file(vectors_path, output_path, what="pixels", tolerance_px=None, require_all=False,
-               nan_unsupported=False, vectors=None) -> Report:
+               nan_unsupported=False, vectors=None, domain: str = "full") -> Report:
     if what not in WHATS:
         raise InputError(f"--what {what!r}: expected one of {', '.join(WHATS)}")
+    if domain not in DOMAINS:
+        raise InputError(f"--domain {domain!r}: expected one of {', '.join(DOMAINS)}")
     v = vectors if vectors is not None else load_vectors(vectors_path)
     out, lines, unsup = read_outputs(v, output_path, what, nan_unsupported)
-    return grade(v, out, lines, unsup, what, vectors_path, output_path, tolerance_px, require_all)
+    return grade(v, out, lines, unsup, what, vectors_path, output_path, tolerance_px, require_all, domain)
 
 
 def run_check(vectors_path, output_path, what: str = "pixels", require_all: bool = False,
-              tolerance_px: float | None = None, as_json: bool = False, nan_unsupported: bool = False) -> int:
+              tolerance_px: float | None = None, as_json: bool = False, nan_unsupported: bool = False,
+              domain: str = "full") -> int:
     """``kbref check VECTORS OUTPUT``: print the report (text or JSON); the exit status."""
-    r = check_file(vectors_path, output_path, what, tolerance_px, require_all, nan_unsupported)
+    r = check_file(vectors_path, output_path, what, tolerance_px, require_all, nan_unsupported, domain=domain)
     print(json.dumps(asdict(r), indent=1) if as_json else report_text(r))
     return r.status
 
@@ -412,7 +613,7 @@ def batch_pairs(vectors_dir, outputs_dir):
 
 
 def run_batch(vectors_dir, outputs_dir, require_all=False, tolerance_px=None, as_json=False,
-              nan_unsupported=False) -> int:
+              nan_unsupported=False, domain: str = "full") -> int:
     """``kbref check --batch VECTORS_DIR OUTPUTS_DIR``: grade every output; one line each (or
     JSON). A malformed output is reported (stderr, one line) and the others still graded; the
     exit status is 2 if any was malformed, else 1 if any failed, else 0."""
@@ -424,7 +625,8 @@ def run_batch(vectors_dir, outputs_dir, require_all=False, tolerance_px=None, as
         try:
             if vpath not in cache:
                 cache[vpath] = load_vectors(vpath)
-            reports.append(check_file(vpath, opath, what, tolerance_px, require_all, nan_unsupported, cache[vpath]))
+            reports.append(check_file(vpath, opath, what, tolerance_px, require_all, nan_unsupported, cache[vpath],
+                                      domain))
         except InputError as e:
             errors.append(str(e))
             print(f"kbref check: {e}", file=sys.stderr)
@@ -432,10 +634,10 @@ def run_batch(vectors_dir, outputs_dir, require_all=False, tolerance_px=None, as
         print(json.dumps({"results": [asdict(r) for r in reports], "errors": errors,
                           "without_output": missing}, indent=1))
     else:
-        print(f"{'output':<44} {'verdict':<13} {'max error (px)':>14} {'unsupported':>11}")
+        print(f"{'output':<44} {'verdict':<13} {'max error (px)':>14} {'unsupported':>11}  by tier")
         for r in reports:
             me = "—" if r.max_error_px is None else f"{r.max_error_px:.3e}"
-            print(f"{Path(r.output).name:<44} {r.verdict:<13} {me:>14} {r.unsupported:>11}")
+            print(f"{Path(r.output).name:<44} {r.verdict:<13} {me:>14} {r.unsupported:>11}  {r.tier_summary}")
         counts = {v: sum(r.verdict == v for r in reports) for v in ("exact", "pass", "fail", "not-compared")}
         print(f"{len(reports)} outputs: " + ", ".join(f"{n} {v}" for v, n in counts.items() if n)
               + (f"; {len(errors)} malformed" if errors else "")

@@ -279,8 +279,8 @@ def cmd_check(a) -> int:
     from .check import EXACT_PX, run_batch, run_check
     tol = EXACT_PX if a.exact else a.tolerance_px
     if a.batch:
-        return run_batch(a.vectors, a.output, a.require_all, tol, a.json, a.nan_unsupported)
-    return run_check(a.vectors, a.output, a.what, a.require_all, tol, a.json, a.nan_unsupported)
+        return run_batch(a.vectors, a.output, a.require_all, tol, a.json, a.nan_unsupported, a.domain)
+    return run_check(a.vectors, a.output, a.what, a.require_all, tol, a.json, a.nan_unsupported, a.domain)
 
 
 CHECK_HELP = """\
@@ -290,16 +290,20 @@ Your implementation reads the conformance file's 'points' (for --what pixels) or
   pixels:            header u,v          (pixels; (0, 0) is the centre of the top-left pixel)
   backward_*:        header theta,phi    (radians; θ in [0, π], φ in (−π, π] or [0, 2π))
 
-A row whose cells include the word 'unsupported' (for example a ray your model cannot represent)
-is counted and not compared; --nan-unsupported reads NaN cells the same way (otherwise NaN or inf
-fails). Files with "convention": "kb4" give the parameters as fx, fy, cx, cy, k1..k4.
+A row whose cells include the word 'unsupported' is a refusal; --nan-unsupported reads NaN cells
+the same way (otherwise NaN or inf fails). Files with "convention": "kb4" give the parameters as
+fx, fy, cx, cy, k1..k4.
+
+Rows are graded by tier: on the axis, below 90°, 90° and beyond. --domain front (an API on the
+plane Z = 1, x/z and y/z) leaves the tier "90° and beyond" ungraded, whatever your output holds
+there; in a graded tier a refusal of a row inside the file's field fails, like a wrong answer.
 
 Grades, every row judged in pixels (backward rays re-projected with the reference model):
   EXACT  every compared row within 1e-9 px
   PASS   within the tolerance (default 1e-3 px, docs/conformance.md says why), "not exact"
-  FAIL   a row beyond it, or non-finite (the failing rows are listed, largest first, with a
-         breakdown by θ band and hints)
-  NOT-COMPARED  every row unsupported
+  FAIL   a row beyond it, non-finite, or refused inside the field (the failing rows are listed,
+         largest first, with a breakdown by θ band, hints and the verdict of each tier)
+  NOT-COMPARED  every graded row unsupported
 
 --batch VECTORS_DIR OUTPUTS_DIR grades every OUTPUTS_DIR/STEM.WHAT.csv (or STEM_WHAT.csv)
 against VECTORS_DIR/STEM.json. --json prints the report as JSON.
@@ -421,8 +425,13 @@ def build_parser(more_commands=()) -> argparse.ArgumentParser:
     sp.add_argument("--tolerance-px", type=positive_float, metavar="X", default=None,
                     help="PASS tolerance in pixels (default 1e-3)")
     sp.add_argument("--exact", action="store_true", help="only EXACT passes (tolerance 1e-9 px)")
+    sp.add_argument("--domain", choices=("full", "front"), default="full",
+                    help="what your API can express: full (3-D points and rays, the default) or front (points "
+                         "on the plane Z = 1, x/z and y/z: rays at or beyond 90° are then not graded, whatever "
+                         "your output holds there)")
     sp.add_argument("--require-all", action="store_true",
-                    help="rows marked 'unsupported' fail the check (default: listed, not compared)")
+                    help="every row must be answered, whatever --domain says (default: a refusal fails inside "
+                         "the field of a graded tier, and rows outside --domain are not graded)")
     sp.add_argument("--nan-unsupported", action="store_true", help="read NaN outputs as unsupported rows")
     sp.add_argument("--json", action="store_true", help="print the report as JSON")
     sp.add_argument("--batch", action="store_true", help="VECTORS and OUTPUT are folders (see below)")

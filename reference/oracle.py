@@ -12,8 +12,10 @@ cx, cy, k1…k4):
     project(params: dict, points: (N, 3) array) -> (N, 2) pixels
     unproject(params: dict, pixels: (N, 2) array) -> (N, 2) (θ, φ) in radians, or (N, 3) rays
 
-A row the implementation cannot represent is NaN (e.g. a plane-based API past 90°): it is listed as
-unsupported and not compared, unless ``require_all``. Pixels have their origin at the centre of the
+A row the implementation cannot answer is NaN: a refusal, which fails inside the file's field in
+a graded tier (the model is defined there). ``domain="front"`` says the API works on the plane
+Z = 1 (x/z, y/z, as OpenCV's and PoseLib's do): rays at or beyond 90° are then not graded,
+whatever it returns for them (``check.TIERS``, docs/conformance.md). Pixels have their origin at the centre of the
 top-left pixel (docs/conventions.md).
 
     from kbref import oracle
@@ -118,7 +120,8 @@ class Verdict:
         rows = []
         for r in self.reports:
             me = "—" if r.max_error_px is None else f"{r.max_error_px:.3e} px"
-            rows.append(f"{Path(r.vectors).name:<28} {r.what:<16} {r.verdict.upper():<13} max error {me}")
+            rows.append(f"{Path(r.vectors).name:<28} {r.what:<16} {r.verdict.upper():<13} max error {me}  "
+                        f"({r.tier_summary})")
         return "\n".join(rows)
 
     def text(self, only_failed: bool = False) -> str:
@@ -127,7 +130,8 @@ class Verdict:
 
 
 def check_implementation(project=None, vectors=None, unproject=None, backward: str = "backward_exact",
-                         tolerance_px: float | None = None, require_all: bool = False) -> Verdict:
+                         tolerance_px: float | None = None, require_all: bool = False,
+                         domain: str = "full") -> Verdict:
     """Grade ``project`` (and ``unproject``) on ``vectors`` (default: every shipped file): the
     forward model against each file's ``pixels``, the backward one against its ``backward``
     ("backward_exact", or "backward_taylor" for Eq. 16's first-order inverse)."""
@@ -146,16 +150,18 @@ def check_implementation(project=None, vectors=None, unproject=None, backward: s
             out = _call(fn, params, inputs, name, path, 2)
             unsupported = np.any(np.isnan(out), axis=1)
             rows = np.arange(len(out)) + 2          # the CSV line the row would have under a header line
-            reports.append(check.grade(d, out, rows, unsupported, what, path, f"{name}()", tolerance_px, require_all))
+            reports.append(check.grade(d, out, rows, unsupported, what, path, f"{name}()", tolerance_px, require_all,
+                                       domain))
     return Verdict(reports)
 
 
 def assert_conforms(project=None, vectors=None, unproject=None, backward: str = "backward_exact",
-                    tolerance_px: float | None = None, require_all: bool = False) -> Verdict:
+                    tolerance_px: float | None = None, require_all: bool = False,
+                    domain: str = "full") -> Verdict:
     """``check_implementation``, failing the calling test (AssertionError) with the diagnosis of
     every failing output when any fails; the Verdict otherwise."""
     __tracebackhide__ = True                  # pytest: the failure is the report, not this frame
-    v = check_implementation(project, vectors, unproject, backward, tolerance_px, require_all)
+    v = check_implementation(project, vectors, unproject, backward, tolerance_px, require_all, domain)
     if not v.ok:
         raise AssertionError(f"{len(v.failed)} of {len(v.reports)} conformance outputs fail:\n"
                              f"{v.summary()}\n\n{v.text(only_failed=True)}")

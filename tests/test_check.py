@@ -47,17 +47,32 @@ def test_backward_is_graded_in_pixels_through_the_reference_model(tmp_path):
     assert r.max_ray_angle_rad == pytest.approx(1e-6, rel=1e-6)
 
 
-def test_nan_rows_fail_unless_read_as_unsupported(tmp_path):
+def test_nan_rows_fail_unless_read_as_unsupported_and_refusals_fail_inside_a_graded_tier(tmp_path):
     c = _case()
+    X = np.array(c["points"])
+    behind = np.flatnonzero(X[:, 2] < 0)                 # rows of the tier "90° and beyond"
     rows = [list(map(repr, r)) for r in c["pixels"]]
-    rows[5] = ["nan", "nan"]
-    rows[9] = ["unsupported", "17.5"]                    # any cell 'unsupported': the row is
+    rows[behind[0]] = ["nan", "nan"]
+    rows[behind[1]] = ["unsupported", "17.5"]            # any cell 'unsupported': the row is
     f = _write(tmp_path / "p.csv", ("u", "v"), rows)
     r = kbref("check", CASE, f)
     assert r.returncode == 1 and "non-finite: 1 compared rows" in r.stdout and "unsupported: 1 rows" in r.stdout
-    assert "row 5 (CSV line 7)" in r.stdout
+    assert f"row {behind[0]} (CSV line {behind[0] + 2})" in r.stdout
+    # read as refusals: the model is defined there (θ < θmax), so on the full domain they fail ...
     r = kbref("check", CASE, f, "--nan-unsupported")
-    assert r.returncode == 0 and "unsupported: 2 rows" in r.stdout and r.stdout.rstrip().endswith("EXACT")
+    assert r.returncode == 1 and "unsupported: 2 rows" in r.stdout and "FAIL (2 rows inside the field refused)" in r.stdout
+    assert "FAIL 90° and beyond, refusal" in r.stdout and "EXACT below 90°" in r.stdout
+    # ... and an API on the plane Z = 1 does not grade that tier at all
+    r = kbref("check", CASE, f, "--nan-unsupported", "--domain", "front")
+    assert r.returncode == 0 and r.stdout.rstrip().endswith("EXACT"), r.stdout
+    back = np.sum(forward.directions(X)[0] >= np.pi / 2 - 1e-9)     # Z < 0, Z = 0, and the ladder's 90°
+    assert back > behind.size and f"not graded: {back} rows at or beyond 90°" in r.stdout
+    # a refusal below 90° fails whatever the domain, and is listed with its θ in full
+    rows[40] = ["unsupported", "unsupported"]
+    _write(f, ("u", "v"), rows)
+    theta = np.degrees(forward.directions(X)[0][40])
+    r = kbref("check", CASE, f, "--nan-unsupported", "--domain", "front")
+    assert r.returncode == 1 and "FAIL below 90°, refusal" in r.stdout and f"θ {theta!r}°" in r.stdout
 
 
 def test_nothing_compared_is_said_so(tmp_path):
@@ -133,3 +148,45 @@ def test_help_documents_headers_unsupported_tolerances_and_exit_statuses():
                   "default 1e-3 px", "Exit status: 0 EXACT or PASS", "1 FAIL or NOT-COMPARED", "2 malformed",
                   "--batch", "--json", "--tolerance-px", "--exact", "kb4"):
         assert words in r.stdout, words
+
+
+def test_a_plane_based_api_gets_the_same_tier_verdicts_whatever_its_driver_feeds(tmp_path):
+    """OpenCV's cv::fisheye (x/z, y/z) on every KB4 file, driven two ways: every input fed and its
+    answer written, or the inputs it cannot express (Z ≤ 0; pixels at or past θd(90°)) marked
+    'unsupported'. With --domain front both get the same verdict in every tier; on the full
+    domain the fed one fails with wrong answers and the marked one with refusals."""
+    cv2 = pytest.importorskip("cv2")
+    for path in sorted(CONFORMANCE.glob("*_kb4.json")):
+        c = json.loads(path.read_text())
+        p = c["params"]
+        K = np.array([[p["fx"], 0, p["cx"]], [0, p["fy"], p["cy"]], [0, 0, 1.0]])
+        D = np.array([p[f"k{n}"] for n in (1, 2, 3, 4)])
+        X, q = np.array(c["points"]), np.array(c["query_pixels"])
+        fed_uv, _ = cv2.fisheye.projectPoints(X.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, D)
+        xy = cv2.fisheye.undistortPoints(q.reshape(-1, 1, 2), K, D).reshape(-1, 2)
+        fed_tp = np.stack([np.arctan(np.hypot(*xy.T)), np.arctan2(xy[:, 1], xy[:, 0])], -1)
+        td = np.hypot((q[:, 0] - p["cx"]) / p["fx"], (q[:, 1] - p["cy"]) / p["fy"])
+        t90 = np.pi / 2 * (1 + sum(D[n] * (np.pi / 2) ** (2 * n + 2) for n in range(4)))
+        verdicts = {}
+        for policy in ("fed", "marked"):
+            for what, cols, rows, cannot in (("pixels", ("u", "v"), fed_uv.reshape(-1, 2), X[:, 2] <= 0),
+                                             ("backward_exact", ("theta", "phi"), fed_tp, td >= t90)):
+                cells = [list(map(repr, r)) for r in rows]
+                if policy == "marked":
+                    cells = [["unsupported"] * 2 if m else r for r, m in zip(cells, cannot)]
+                f = _write(tmp_path / f"{policy}.{what}.csv", cols, cells)
+                for domain in ("front", "full"):
+                    r = check.check_file(path, f, what, domain=domain)
+                    verdicts[policy, what, domain] = r
+        for what in ("pixels", "backward_exact"):
+            fed, marked = verdicts["fed", what, "front"], verdicts["marked", what, "front"]
+            assert [(t["tier"], t["verdict"]) for t in fed.tiers] == [(t["tier"], t["verdict"]) for t in marked.tiers]
+            assert fed.verdict == marked.verdict and fed.tier_summary == marked.tier_summary, path.name
+            if c["theta_max"] > np.pi / 2:
+                back = {t["tier"]: t for t in fed.tiers}["back"]
+                assert back["verdict"] == "not-graded" and "not representable" in fed.tier_summary
+                full = {pol: {t["tier"]: t for t in verdicts[pol, what, "full"].tiers}["back"] for pol in ("fed", "marked")}
+                # (the marked backward may hold a wrong answer too: a pixel of an exact 90° ray whose θd
+                # rounds just below θd(90°) is answered, with the opposite azimuth)
+                assert full["fed"]["kind"] == "wrong answer" and full["fed"]["refused"] == 0
+                assert full["marked"]["refused"] > 0 and full["marked"]["verdict"] == "fail"

@@ -120,8 +120,12 @@ def test_validate_example_runs_as_documented(tmp_path):
     from tests.doc_transcripts import check_page, run
     page = ROOT / "docs" / "validate-your-implementation.md"
     check_page(page, tmp_path, minimum=6)
-    r = run("kbref check fixtures/conformance/fisheye190_p9.json mine/pixels.csv --require-all", tmp_path)
-    assert r.returncode == 1 and "FAIL (71 rows unsupported (--require-all))" in r.stdout, r.stdout
+    # on the default full domain the 71 refusals inside the field fail (the page says so), and
+    # --require-all grades every tier whatever --domain says
+    for extra in ("", " --domain front --require-all"):
+        r = run("kbref check fixtures/conformance/fisheye190_p9.json mine/pixels.csv" + extra, tmp_path)
+        assert r.returncode == 1 and "FAIL (71 rows inside the field refused)" in r.stdout, r.stdout
+        assert ("plane-based API?" in r.stdout) == (extra == "")
     r = run("python docs/examples/opencv_as_implementation.py fixtures/conformance/fisheye190_p23.json x", tmp_path)
     assert r.returncode == 1
 

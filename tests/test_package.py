@@ -298,16 +298,18 @@ def _section6():
 
 
 def test_the_pages_example_file_passes_and_its_quoted_failure_is_what_pytest_prints(tmp_path):
-    # the page's Python block is the example file's own lines; the file passes; without its 90° margin
-    # the failure pytest prints contains every line the page quotes (issue #25: the API's diagnosis)
+    # the page's Python block is the example file's own lines; the file passes (one strict xfail: OpenCV's
+    # clip of θd at π/2); without the xfail mark the failure pytest prints contains every line the page
+    # quotes (issue #25: the API's diagnosis; #30: the per-tier verdict)
     block = _section6().split("```python\n")[1].split("```")[0]
     code = EXAMPLE.read_text()
     for line in block.splitlines():
         assert line.split("#")[0].rstrip() in code, f"the page's line is not in {EXAMPLE.name}: {line!r}"
     r = _run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", EXAMPLE], cwd=tmp_path, check=False)
-    assert r.returncode == 0 and "2 passed" in r.stdout, r.stdout[-2000:]
-    broken = tmp_path / "test_broken.py"
-    broken.write_text(code.replace("r90 * (1 - 1e-12)", "r90"))
+    assert r.returncode == 0 and "2 passed, 1 xfailed" in r.stdout, r.stdout[-2000:]
+    broken = tmp_path / "test_broken.py"                  # the xfail mark removed: OpenCV's clip of θd shows
+    xfail = next(ln for ln in code.splitlines() if ln.startswith("@pytest.mark.xfail"))
+    broken.write_text(code.replace(xfail + "\n", ""))
     r = _run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", broken], cwd=tmp_path, check=False)
     assert r.returncode == 1
     quoted = _section6().split("```text\n")[1].split("```")[0]

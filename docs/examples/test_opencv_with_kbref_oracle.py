@@ -6,8 +6,15 @@ kbref.oracle and calls only OpenCV, as your code would.
 """
 import cv2
 import numpy as np
+import pytest
 
 from kbref import oracle
+
+FILES = oracle.vector_files(convention="kb4")
+# OpenCV's undistortPoints clips the distorted radius θd at π/2 (fisheye.cpp: "clip values so we
+# still get plausible results"): its rays are wrong where a lens's θd passes π/2 inside the field,
+# as in the radius85 files. A known upstream bug, kept as a strict xfail so a fix shows.
+CLIPPED = [f for f in FILES if f.name.startswith("radius85")]
 
 
 def kb4(p):
@@ -16,7 +23,7 @@ def kb4(p):
 
 
 def project(p, X):
-    """Camera-frame points (N, 3) → pixels (N, 2); NaN where OpenCV cannot represent the ray (Z ≤ 0)."""
+    """Camera-frame points (N, 3) → pixels (N, 2); NaN where OpenCV cannot take the point (Z ≤ 0)."""
     K, D = kb4(p)
     out = np.full((len(X), 2), np.nan)
     front = X[:, 2] > 0
@@ -27,20 +34,21 @@ def project(p, X):
 
 
 def unproject(p, uv):
-    """Pixels (N, 2) → rays (N, 3); NaN from θ = 90° on, which x = X/Z cannot hold (the pixels at
-    exactly 90° are included, within 1e-12 of the distorted radius: one ulp decides their side)."""
+    """Pixels (N, 2) → rays (N, 3) through the plane Z = 1, for every pixel: what OpenCV returns for
+    pixels of rays at or beyond 90° is not graded under domain="front"."""
     K, D = kb4(p)
     xy = cv2.fisheye.undistortPoints(uv.reshape(-1, 1, 2), K, D).reshape(-1, 2)
-    theta_d = np.hypot((uv[:, 0] - p["cx"]) / p["fx"], (uv[:, 1] - p["cy"]) / p["fy"])
-    r90 = (np.pi / 2) * (1 + sum(p[f"k{n}"] * (np.pi / 2) ** (2 * n) for n in (1, 2, 3, 4)))
-    rays = np.column_stack([xy, np.ones(len(xy))])
-    rays[theta_d >= r90 * (1 - 1e-12)] = np.nan
-    return rays
+    return np.column_stack([xy, np.ones(len(xy))])
 
 
 def test_opencv_fisheye_projects_like_the_reference():
-    oracle.assert_conforms(project, oracle.vector_files(convention="kb4"))
+    oracle.assert_conforms(project, FILES, domain="front")
 
 
 def test_opencv_fisheye_unprojects_like_the_reference():
-    oracle.assert_conforms(unproject=unproject, vectors=oracle.vector_files(convention="kb4"))
+    oracle.assert_conforms(unproject=unproject, vectors=[f for f in FILES if f not in CLIPPED], domain="front")
+
+
+@pytest.mark.xfail(strict=True, reason="cv::fisheye::undistortPoints clips θd at π/2")
+def test_opencv_fisheye_unprojects_where_the_distorted_radius_passes_pi_2():
+    oracle.assert_conforms(unproject=unproject, vectors=CLIPPED, domain="front")
