@@ -52,12 +52,12 @@ def test_survey_tables_from_known_verdicts(tmp_path):
     with open(results / "survey.csv") as fh:
         got = list(csv.DictReader(fh))
     assert list(got[0]) == list(survey.COLUMNS)
-    assert len(got) == 3 * 12 * 2
+    assert len(got) == 3 * len(list((ROOT / "fixtures" / "conformance").glob("*_kb4.json"))) * 2
     correct = [r for r in got if r["implementation"] == "kb4-correct"]
     assert {r["verdict"] for r in correct} == {"exact"}
     clamped = {(r["lens"], r["model"], r["direction"]): r for r in got if r["implementation"] == "kb4-clamped"}
     failing = {k for k, r in clamped.items() if r["verdict"] == "fail"}
-    assert failing == {(lens, m, "forward") for lens in ("fisheye190", "fisheye200mm") for m in ("p6", "p9")}
+    assert failing == {(lens, m, "forward") for lens in ("fisheye190", "fisheye200mm", "turning112") for m in ("p6", "p9")}
     assert all("beyond 90°" in clamped[k]["note"] for k in failing)
     assert {r["verdict"] for r in got if r["implementation"] == "no-backward" and r["direction"] == "backward"} \
         == {"not-applicable"}
