@@ -1,7 +1,8 @@
 # kbref — one-command set-up, tests, tables and benchmarks.
 #   make tables   reproduce the paper's tables and figures into results/ (QUICK=1: reduced sweep)
 #   make test     run the test suite
-#   make survey   other libraries' KB4 models under the oracle (own .venv-survey from PyPI)
+#   make survey   other libraries' KB4 models under the oracle (.venv-survey from PyPI, crates from
+#                 crates.io built by cargo in build/survey-rust, Debian's libvisp-dev through apt)
 #   make docs     the teaching figures of docs/figures
 # Both run `setup` first: Debian packages, the .venv (Debian's numpy/scipy/mrcal) and the
 # C++ OpenCV harness are installed once, guarded by a stamp file.
@@ -22,6 +23,10 @@ SURVEY_VENV := .venv-survey
 SURVEY_PY   := $(SURVEY_VENV)/bin/python
 SURVEY_REQ  := compare/survey/requirements.txt compare/survey/requirements-nodeps.txt
 SURVEY_STAMP := $(SURVEY_VENV)/.kbref-survey-done
+SURVEY_APT  := libvisp-dev
+SURVEY_APT_STAMP := build/.kbref-survey-apt-done
+SURVEY_RUST := build/survey-rust/release/kbref-survey-rust
+SURVEY_VISP := build/survey-visp
 
 .PHONY: setup test tables bench bench-stream conformance fixtures parity survey docs mutants clean
 
@@ -87,7 +92,29 @@ $(SURVEY_STAMP): $(SURVEY_REQ)
 	@$(SURVEY_PY) -m pip install -q --disable-pip-version-check --no-deps -r compare/survey/requirements-nodeps.txt
 	@touch $@
 
-survey: setup $(SURVEY_STAMP)
+# Debian's C++ implementations of the survey (ViSP; OpenCV's is the setup's harness), through apt.
+$(SURVEY_APT_STAMP): Makefile
+	@echo "== kbref survey: Debian packages ($(SURVEY_APT))"
+	@mkdir -p build
+	@missing=$$(for p in $(SURVEY_APT); do dpkg-query -W -f='$${Status}\n' $$p 2>/dev/null | grep -q 'install ok installed' || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  SUDO=; [ "$$(id -u)" = 0 ] || SUDO=sudo; \
+	  $$SUDO apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $$missing >/dev/null || \
+	  { echo "survey: apt-get install failed for: $$missing" >&2; exit 2; }; \
+	fi
+	@touch $@
+
+$(SURVEY_VISP): compare/survey/cpp/visp_kb4.cpp $(SURVEY_APT_STAMP)
+	@echo "== kbref survey: ViSP driver against Debian's libvisp-dev ($$(pkg-config --modversion visp))"
+	@g++ -O2 -std=c++17 -o $@ $< $$(pkg-config --cflags --libs visp)
+
+# The crates.io implementations, pinned by compare/survey/rust/Cargo.lock, built by cargo in its own folder.
+$(SURVEY_RUST): compare/survey/rust/Cargo.toml compare/survey/rust/Cargo.lock compare/survey/rust/src/main.rs
+	@echo "== kbref survey: Rust crates (cargo, build/survey-rust)"
+	@cargo build -q --release --locked --manifest-path compare/survey/rust/Cargo.toml --target-dir build/survey-rust
+
+survey: setup $(SURVEY_STAMP) $(SURVEY_RUST) $(SURVEY_VISP)
 	@rm -rf build/survey && mkdir -p build/survey
 	$(SURVEY_PY) compare/survey/drivers.py --out build/survey
 	$(PY) -m kbref.compare.studies.survey build/survey --out results

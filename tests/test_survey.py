@@ -7,9 +7,11 @@ import csv
 import json
 
 import numpy as np
+import pytest
 
+from kbref import check, forward, params as P, vectors
 from kbref.compare.studies import survey
-from kbref.compare.survey.drivers import write_rows
+from kbref.compare.survey.drivers import kb4_params, write_rows
 from tests import mutants
 from tests.conftest import ROOT
 
@@ -24,22 +26,40 @@ def test_drivers_import_only_the_standard_library_numpy_and_the_libraries():
 
 
 def _fake_driver_output(tmp_path):
+    """Implementations whose verdicts are known by construction (tests/mutants.py): the correct KB4 on
+    the full domain, its "θ clamped at 90°" bug on the full domain (wrong answers past 90°), the same
+    clamped bug declared plane-based (front: that tier not graded), and one with no unprojection."""
     out = tmp_path / "drivers"
     versions = {}
-    for name, bug in (("kb4-correct", None), ("kb4-clamped", "θ clamped at 90°")):
+    for name, bug, domain in (("kb4-correct", None, "full"), ("kb4-clamped", "θ clamped at 90°", "full"),
+                              ("kb4-clamped-plane", "θ clamped at 90°", "front")):
         d = out / name
         d.mkdir(parents=True)
-        for f in sorted((ROOT / "fixtures" / "conformance").glob("*_kb4.json")):
+        for f in survey.survey_files():
             case = json.loads(f.read_text())
-            write_rows(d / f"{f.stem}.pixels.csv", ("u", "v"), mutants.kb4_project(case["points"], case["params"], bug))
+            c = kb4_params(case)
+            write_rows(d / f"{f.stem}.pixels.csv", ("u", "v"), mutants.kb4_project(case["points"], c, bug))
             write_rows(d / f"{f.stem}.backward_exact.csv", ("theta", "phi"),
-                               mutants.kb4_unproject(case["query_pixels"], case["params"], case["theta_max"], bug))
-        versions[name] = {"version": "0", "api": "tests/mutants.py", "notes": "", "backward": True,
-                          "repro": {"setup": "c = {fx!r}", "forward": "project({X!r}, {Y!r}, {Z!r})",
+                       mutants.kb4_unproject(case["query_pixels"], c, case["theta_max"], bug))
+        versions[name] = {"version": "0", "registry": "test", "api": "tests/mutants.py", "notes": "", "backward": True,
+                          "domain": {"forward": domain, "backward": domain},
+                          "repro": {"setup": "import mutants\nc = {fx!r}", "forward": "project({X!r}, {Y!r}, {Z!r})",
                                     "backward": "unproject({u!r}, {v!r})"}}
     versions["no-backward"] = dict(versions["kb4-correct"], backward=False)
     (out / "no-backward").symlink_to(out / "kb4-correct")
     return out, versions
+
+
+def test_survey_files_are_p6_and_p9_of_both_conventions_and_the_drivers_convert_like_kbref():
+    files = survey.survey_files()
+    assert len(files) == 8 * 2 * 2 and not any("_p23" in f.stem for f in files)
+    for f in files:
+        case = json.loads(f.read_text())
+        mine = kb4_params(case)                                  # the drivers' own conversion
+        ref = P.to_kb4(vectors.case_params(case))                # kbref's (reference/params.py)
+        assert mine.keys() == ref.keys()
+        for k in mine:
+            assert mine[k] == pytest.approx(ref[k], rel=1e-15, abs=1e-18), (f.stem, k)
 
 
 def test_survey_tables_from_known_verdicts(tmp_path):
@@ -48,24 +68,55 @@ def test_survey_tables_from_known_verdicts(tmp_path):
     results = tmp_path / "results"
     results.mkdir()
     (results / "REPORT.md").write_text("# report\n\n" + survey.report_section(results))
-    survey.write(results, rows, fails, versions)
+    probes = [{"implementation": "kb4-correct", "probe": "on-axis point", "result": "(cx, cy)"},
+              {"implementation": "kb4-correct", "probe": "tolerance and ε options", "result": "none",
+               "graded": [{"label": "as is", "dir": str(out / "kb4-correct"), "file": "fisheye190_p9_kb4",
+                           "what": "pixels", "domain": "full"}]}]
+    survey.write(results, rows, fails, versions, survey.grade_probes(probes))
     with open(results / "survey.csv") as fh:
         got = list(csv.DictReader(fh))
     assert list(got[0]) == list(survey.COLUMNS)
-    assert len(got) == 3 * len(list((ROOT / "fixtures" / "conformance").glob("*_kb4.json"))) * 2
-    correct = [r for r in got if r["implementation"] == "kb4-correct"]
-    assert {r["verdict"] for r in correct} == {"exact"}
-    clamped = {(r["lens"], r["model"], r["direction"]): r for r in got if r["implementation"] == "kb4-clamped"}
-    failing = {k for k, r in clamped.items() if r["verdict"] == "fail"}
-    assert failing == {(lens, m, "forward") for lens in ("fisheye190", "fisheye200mm", "turning112") for m in ("p6", "p9")}
-    assert all("beyond 90°" in clamped[k]["note"] for k in failing)
-    assert {r["verdict"] for r in got if r["implementation"] == "no-backward" and r["direction"] == "backward"} \
-        == {"not-applicable"}
+    by = lambda impl: [r for r in got if r["implementation"] == impl]          # noqa: E731
+    assert {r["verdict"] for r in by("kb4-correct")} == {"exact"}
+    assert {r["tier"] for r in by("kb4-correct")} == {"axis", "front", "back"}
+    # one row per file × direction × tier the file has
+    n_tiers = sum(len({t for t in check.tier_of(forward.directions(np.array(json.loads(f.read_text())["points"]))[0])})
+                  for f in survey.survey_files())
+    assert sum(r["direction"] == "forward" for r in by("kb4-correct")) == n_tiers
+    failing = {(r["lens"], r["model"], r["convention"], r["direction"], r["tier"]) for r in by("kb4-clamped")
+               if r["verdict"] == "fail"}
+    assert failing == {(lens, m, conv, "forward", "back") for lens in ("fisheye190", "fisheye200mm", "turning112")
+                       for m in ("p6", "p9") for conv in ("paper", "kb4")}
+    assert {r["kind"] for r in by("kb4-clamped") if r["verdict"] == "fail"} == {"bug: silent wrong answer"}
+    # the same outputs from an API declared plane-based: that tier is not graded, nothing fails
+    plane = by("kb4-clamped-plane")
+    assert {r["verdict"] for r in plane if r["tier"] == "back"} == {"not-graded"}
+    assert "fail" not in {r["verdict"] for r in plane}
+    assert {r["verdict"] for r in by("no-backward") if r["direction"] == "backward"} == {"not-applicable"}
     md = (results / "survey.md").read_text()
-    assert "### kb4-clamped forward" in md and "limitation: only rays at or beyond 90° fail" in md
+    assert "### kb4-clamped forward" in md and "kind: bug: silent wrong answer" in md
+    assert "### kb4-clamped-plane" not in md and "n/r" in md
     assert "project(" in md and "{X!r}" not in md                       # the reproduction is filled in
+    assert "| kb4-correct | tolerance and ε options | none; as is: EXACT" in md
     report = (results / "REPORT.md").read_text()
     assert report.count(survey.REPORT_HEADING) == 1 and "kb4-clamped" in report and "Not run" not in report
+
+
+def test_the_survey_reaches_beyond_pypi():
+    """≥ 3 implementations from outside PyPI, each built by make survey in its own place: two crates
+    (cargo, pinned by Cargo.lock, its own target folder), ViSP and OpenCV's C++ from Debian (apt, g++)."""
+    from kbref.compare.survey import drivers
+    outside = {n for n, c in drivers.RUST_CRATES.items()} | {i.name for i in drivers.IMPLEMENTATIONS
+                                                              if i.REGISTRY != "PyPI"} | {"opencv-cpp"}
+    assert len(outside) >= 3
+    mk = (ROOT / "Makefile").read_text()
+    assert "cargo build -q --release --locked --manifest-path compare/survey/rust/Cargo.toml --target-dir build/survey-rust" in mk
+    assert "SURVEY_APT  := libvisp-dev" in mk and "pkg-config --cflags --libs visp" in mk
+    lock = (ROOT / "compare" / "survey" / "rust" / "Cargo.lock").read_text()
+    for name in drivers.RUST_CRATES:
+        assert f'name = "{name}"' in lock
+    for impl in drivers.IMPLEMENTATIONS:
+        assert set(impl.DOMAIN) == {"forward", "backward"} and set(impl.DOMAIN.values()) <= set(check.DOMAINS)
 
 
 def test_report_says_how_to_make_the_survey_when_it_is_missing(tmp_path):

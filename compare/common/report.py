@@ -154,7 +154,8 @@ def report_section(results: Path) -> str:
     """REPORT.md's survey section: results/survey.md when it exists, else how to make it."""
     md = results / "survey.md"
     body = md.read_text().split("\n", 1)[1].strip() if md.exists() else (
-        "Not run. `make survey` builds its own environment (`.venv-survey`, from PyPI: GTSAM, pycolmap, PoseLib, "
-        "Project Aria tools, SymForce) and writes `results/survey.csv` and `results/survey.md`, which this section "
-        "then shows.")
+        "Not run. `make survey` builds each implementation in its own place (`.venv-survey` from PyPI: GTSAM, "
+        "pycolmap, PoseLib, Project Aria tools, SymForce; two crates from crates.io with cargo in "
+        "`build/survey-rust`; Debian's ViSP through apt) and writes `results/survey.csv` and `results/survey.md`, "
+        "which this section then shows.")
     return f"{REPORT_HEADING}\n\n{body}\n"

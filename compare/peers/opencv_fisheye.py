@@ -62,12 +62,15 @@ class OpenCVFisheyePython(_Guarded):
         return uv.reshape(-1, 2)
 
     @staticmethod
-    def unproject(p: P.Params, uv) -> np.ndarray:
-        """Normalised (x, y) = (X/Z, Y/Z) of pixels, by ``cv2.fisheye.undistortPoints``."""
+    def unproject(p: P.Params, uv, criteria=None) -> np.ndarray:
+        """Normalised (x, y) = (X/Z, Y/Z) of pixels, by ``cv2.fisheye.undistortPoints`` (its own
+        termination ``criteria``, a cv2.TermCriteria tuple, when given; OpenCV's default otherwise)."""
         import cv2
         K, D = p9_to_opencv_fisheye(p)
         uv = np.ascontiguousarray(np.asarray(uv, float).reshape(-1, 1, 2))
-        return cv2.fisheye.undistortPoints(uv, K, D).reshape(-1, 2)
+        if criteria is None:
+            return cv2.fisheye.undistortPoints(uv, K, D).reshape(-1, 2)
+        return cv2.fisheye.undistortPoints(uv, K, D, criteria=criteria).reshape(-1, 2)
 
     @staticmethod
     def calibrate(obs, recompute_extrinsic=True, max_iter=100, eps=1e-12, K0=None) -> PeerFit:

@@ -3,16 +3,24 @@ conformance files, each driven as its documentation says. NOT IN PAPER.
 
 Runs under ``.venv-survey`` (``make survey``: numpy ≥ 2 and the libraries from PyPI), so it
 imports nothing from reference/ or the rest of compare/: only json, numpy and the library. It
-reads the KB4-convention files (``fixtures/conformance/*_kb4.json``: fx, fy, cx, cy, k1..k4,
-pixel (0, 0) at the centre of the top-left pixel), and writes, per implementation,
+reads the p6 and p9 files of both conventions (``fixtures/conformance/*_p6.json``, ``*_p9.json``,
+``*_kb4.json``; p23 has asymmetric terms KB4 cannot hold) and writes, per implementation,
 ``OUT/<implementation>/<stem>.pixels.csv`` and ``<stem>.backward_exact.csv`` in the form
-``kbref check`` reads (``unsupported`` where the library refuses an input or its API cannot
-express it), and ``OUT/versions.json``. Grading is done by compare/studies/survey.py in .venv.
+``kbref check`` reads (``unsupported`` where the library refuses an input), ``OUT/versions.json``
+and ``OUT/probes.json``. A paper-convention file is converted to KB4 here, as a user of the
+library would (``kb4_params``). Grading is done by compare/studies/survey.py in .venv.
+
+Beside the PyPI libraries, two crates.io crates run through ``build/survey-rust`` (compare/survey/rust,
+built by cargo) and Debian's ViSP through ``build/survey-visp`` (compare/survey/cpp, g++ against
+libvisp-dev); OpenCV (PyPI and Debian's C++) is driven from .venv by compare/studies/survey.py.
 
 One adapter per library, one contract: ``forward(c, X) → (N, 2)`` pixels with NaN rows for
 "refused"; ``backward(c, uv, theta_max) → (N, 2)`` θ, φ (or ``None``: the library has no
-unprojection); ``NOTES`` (conventions and API facts the survey reports), ``REPRO`` (the few
-lines a reader can run to see one row: templates filled with a file's parameters and one input).
+unprojection); ``REGISTRY``; ``DOMAIN`` per direction ("front": the API takes or returns points on
+the plane Z = 1, or documents a cheirality check; "full": 3-D points and rays), from the library's
+documentation, never from its results; ``NOTES``; ``REPRO`` (the few lines a reader can run to see
+one row); ``probes(c)`` (what the API does around the vectors: an unknown model name, the on-axis
+point, its own tolerance and ε options).
 """
 from __future__ import annotations
 
@@ -26,6 +34,39 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFORMANCE = ROOT / "fixtures" / "conformance"
+RUST_BIN = ROOT / "build" / "survey-rust" / "release" / "kbref-survey-rust"
+RUST_LOCK = ROOT / "compare" / "survey" / "rust" / "Cargo.lock"
+VISP_BIN = ROOT / "build" / "survey-visp"
+#: The file whose camera the API probes use: 190°, so both the axis and rays past 90° exist.
+PROBE_FILE = "fisheye190_p9_kb4"
+
+
+def survey_files():
+    """The conformance files of the survey: p6 and p9, both conventions (KB4 has no asymmetric terms)."""
+    return sorted(f for f in CONFORMANCE.glob("*.json") if f.stem.rsplit("_kb4", 1)[0].endswith(("_p6", "_p9")))
+
+
+def kb4_params(case) -> dict:
+    """A file's parameters in the KB4 convention: as written in a ``*_kb4.json`` file; from the paper's
+    (Eq. 6: r = k1θ + k2θ³ + …, u = mu·r cos φ + u0) as a user converts them: fx = k1·mu, fy = k1·mv,
+    cx = u0, cy = v0, KB4 k_n = paper k_(n+1)/k1 (OpenCV's and kbref's docs/conventions.md)."""
+    p = case["params"]
+    if case.get("convention") == "kb4":
+        return {n: float(p[n]) for n in ("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4")}
+    k1 = p["k1"]
+    return {"fx": k1 * p["mu"], "fy": k1 * p["mv"], "cx": p["u0"], "cy": p["v0"],
+            **{f"k{n}": p[f"k{n + 1}"] / k1 for n in range(1, 5)}}
+
+
+def _on_axis(name, fwd, bwd, c):
+    return {"implementation": name, "probe": "on-axis point",
+            "result": f"project (0, 0, 2.5) → {_pair(fwd)} (cx, cy = {c['cx']!r}, {c['cy']!r}); "
+                      f"unproject (cx, cy) → θ, φ = {_pair(bwd)}"}
+
+
+def _pair(x):
+    x = np.asarray(x, float).ravel()
+    return "refused" if not np.all(np.isfinite(x)) else "(" + ", ".join(repr(float(v)) for v in x) + ")"
 
 
 def _theta_phi_from_ray(ray):
@@ -50,6 +91,8 @@ def _plane(X):
 
 class GTSAM:
     name = "gtsam"
+    REGISTRY = "PyPI"
+    DOMAIN = {"forward": "front", "backward": "front"}
     api = "gtsam.Cal3Fisheye(fx, fy, s=0, u0, v0, k1..k4): uncalibrate(x/z, y/z), calibrate(pixel)"
     NOTES = ("takes and returns points on the plane Z = 1: rays at or beyond 90° cannot be expressed "
              "(forward rows with Z <= 0 are unsupported; backward returns θ < 90° for every pixel)")
@@ -65,9 +108,28 @@ class GTSAM:
         return getattr(gtsam, "__version__", None) or _dist_version("gtsam")
 
     @staticmethod
-    def _cal(c):
+    def _cal(c, tol=None):
         import gtsam
-        return gtsam.Cal3Fisheye(c["fx"], c["fy"], 0.0, c["cx"], c["cy"], c["k1"], c["k2"], c["k3"], c["k4"])
+        args = (c["fx"], c["fy"], 0.0, c["cx"], c["cy"], c["k1"], c["k2"], c["k3"], c["k4"])
+        return gtsam.Cal3Fisheye(*args) if tol is None else gtsam.Cal3Fisheye(*args, tol)
+
+    @classmethod
+    def probes(cls, c, case, variants: Path):
+        K = cls._cal(c)
+        out = [{"implementation": cls.name, "probe": "unknown model name",
+                "result": "a class per model (Cal3Fisheye), no names to get wrong"},
+               _on_axis(cls.name, K.uncalibrate(np.zeros(2)), theta_phi_from_plane([K.calibrate(np.array([c["cx"], c["cy"]]))]), c)]
+        graded = []
+        for label, tol in (("tol = 1e-5 (the default)", None), ("tol = 1e-12", 1e-12)):
+            d = variants / cls.name / label.split(" (")[0].replace(" ", "")
+            d.mkdir(parents=True, exist_ok=True)
+            write_rows(d / f"{PROBE_FILE}.backward_exact.csv", ("theta", "phi"),
+                       cls.backward(c, case["query_pixels"], case["theta_max"], tol))
+            graded.append({"label": label, "dir": str(d), "file": PROBE_FILE, "what": "backward_exact",
+                           "domain": cls.DOMAIN["backward"]})
+        out.append({"implementation": cls.name, "probe": "tolerance and ε options",
+                    "result": "Cal3Fisheye(…, tol): the tolerance of calibrate's iteration", "graded": graded})
+        return out
 
     @classmethod
     def forward(cls, c, X):
@@ -79,8 +141,8 @@ class GTSAM:
         return out
 
     @classmethod
-    def backward(cls, c, uv, theta_max):
-        K = cls._cal(c)
+    def backward(cls, c, uv, theta_max, tol=None):
+        K = cls._cal(c, tol)
         out = np.full((len(uv), 2), np.nan)
         for i, q in enumerate(np.asarray(uv, float)):
             try:
@@ -95,6 +157,10 @@ class GTSAM:
 
 class COLMAP:
     name = "pycolmap"
+    REGISTRY = "PyPI"
+    # img_from_cam documents its cheirality check (no point behind the camera); cam_ray_from_img
+    # returns 3-D rays, documented to face backwards for omnidirectional cameras: it claims them
+    DOMAIN = {"forward": "front", "backward": "full"}
     api = "pycolmap.Camera(model='OPENCV_FISHEYE'): img_from_cam(points), cam_ray_from_img(pixels)"
     NOTES = ("COLMAP's pixel origin is the image corner: cx, cy + 0.5 in, pixels − 0.5 out; "
              "img_from_cam with its default cheirality check refuses points behind the camera (NaN)")
@@ -125,9 +191,24 @@ class COLMAP:
         ray = np.asarray(cls._cam(c).cam_ray_from_img(np.asarray(uv, float) + 0.5), float)
         return _theta_phi_from_ray(ray)
 
+    @classmethod
+    def probes(cls, c, case, variants: Path):
+        import pycolmap
+        try:
+            pycolmap.Camera(model="NOT_A_MODEL", width=64, height=64, params=[1.0] * 8)
+            unknown = "accepted"
+        except Exception as e:                                  # what it raises is the finding
+            unknown = f"refused: {type(e).__name__}: {str(e)[:80]}"
+        return [{"implementation": cls.name, "probe": "unknown model name", "result": f"Camera(model='NOT_A_MODEL') → {unknown}"},
+                _on_axis(cls.name, cls.forward(c, [[0.0, 0.0, 2.5]]), cls.backward(c, [[c["cx"], c["cy"]]], None), c),
+                {"implementation": cls.name, "probe": "tolerance and ε options",
+                 "result": "none in the Python API (the inverse's iteration limits are fixed)"}]
+
 
 class PoseLib:
     name = "poselib"
+    REGISTRY = "PyPI"
+    DOMAIN = {"forward": "front", "backward": "front"}
     api = "poselib.Camera('OPENCV_FISHEYE', params, w, h): project(x/z, y/z), unproject(pixels)"
     NOTES = ("COLMAP's camera models and pixel origin (the image corner: cx, cy + 0.5); project and "
              "unproject work on the plane Z = 1, so rays at or beyond 90° cannot be expressed")
@@ -160,9 +241,37 @@ class PoseLib:
         xy = np.asarray(cls._cam(c).unproject(np.asarray(uv, float) + 0.5), float)
         return theta_phi_from_plane(xy)
 
+    @classmethod
+    def probes(cls, c, case, variants: Path):
+        import poselib
+        params = [c["fx"], c["fy"], c["cx"] + 0.5, c["cy"] + 0.5, c["k1"], c["k2"], c["k3"], c["k4"]]
+        try:
+            cam = poselib.Camera("NOT_A_MODEL", params, 4096, 4096)
+            got = np.asarray(cam.project(np.array([[0.5, 0.25]])), float).ravel()
+            unknown = (f"accepted as model {cam.model_name()!r}; project((0.5, 0.25)) → {_pair(got)}"
+                       + (": subnormal numbers, memory never written" if np.any((got != 0) & (np.abs(got) < 2.2e-308)) else ""))
+            # graded like any output: kbref check's hint must name uninitialised memory
+            d = variants / cls.name / "NOT_A_MODEL"
+            d.mkdir(parents=True, exist_ok=True)
+            xy, front = _plane(case["points"])
+            out = np.full_like(xy, np.nan)
+            out[front] = np.asarray(cam.project(xy[front]), float) - 0.5
+            write_rows(d / f"{PROBE_FILE}.pixels.csv", ("u", "v"), out)
+            graded = [{"label": "model 'NOT_A_MODEL', forward", "dir": str(d), "file": PROBE_FILE, "what": "pixels",
+                       "domain": cls.DOMAIN["forward"]}]
+        except Exception as e:
+            unknown, graded = f"refused: {type(e).__name__}: {str(e)[:80]}", []
+        return [{"implementation": cls.name, "probe": "unknown model name",
+                 "result": f"Camera('NOT_A_MODEL', …) → {unknown}", "graded": graded},
+                _on_axis(cls.name, cls.forward(c, [[0.0, 0.0, 2.5]]), cls.backward(c, [[c["cx"], c["cy"]]], None), c),
+                {"implementation": cls.name, "probe": "tolerance and ε options",
+                 "result": "none in the Python API"}]
+
 
 class Aria:
     name = "projectaria-tools"
+    REGISTRY = "PyPI"
+    DOMAIN = {"forward": "full", "backward": "full"}
     api = ("projectaria_tools.core.calibration.CameraCalibration(KANNALA_BRANDT_K3, "
            "[fx, fy, cx, cy, k0..k3], …): project_no_checks, unproject_no_checks")
     NOTES = ("pixel (0, 0) is the centre of the top-left pixel, as kbref's; the _no_checks functions, since "
@@ -213,9 +322,20 @@ class Aria:
         tp[ok] = _theta_phi_from_ray(out[ok])
         return tp
 
+    @classmethod
+    def probes(cls, c, case, variants: Path):
+        tm = case["theta_max"]
+        return [{"implementation": cls.name, "probe": "unknown model name",
+                 "result": "a typed enum (CameraModelType.KANNALA_BRANDT_K3), no names"},
+                _on_axis(cls.name, cls.forward(c, [[0.0, 0.0, 2.5]], tm), cls.backward(c, [[c["cx"], c["cy"]]], tm), c),
+                {"implementation": cls.name, "probe": "tolerance and ε options",
+                 "result": "none in the Python API; max_solid_angle (θmax here) bounds only the checked project/unproject"}]
+
 
 class SymForce:
     name = "symforce"
+    REGISTRY = "PyPI"
+    DOMAIN = {"forward": "full", "backward": "full"}
     api = ("sym.SphericalCameraCal(focal_length, principal_point, critical_theta = θmax, "
            "[k1..k4, 0, 0]): pixel_from_camera_point(point, epsilon = sym.epsilon)")
     NOTES = ("the generated numeric class (package symforce-sym); tangential terms set to 0; epsilon "
@@ -243,8 +363,93 @@ class SymForce:
 
     backward = None
 
+    @classmethod
+    def probes(cls, c, case, variants: Path):
+        import sym
+        cal = sym.SphericalCameraCal([c["fx"], c["fy"]], [c["cx"], c["cy"]], float(case["theta_max"]),
+                                     [c["k1"], c["k2"], c["k3"], c["k4"], 0.0, 0.0])
+        res = []
+        for eps in (sym.epsilon, 0.0):
+            try:
+                with np.errstate(all="ignore"):
+                    uv, valid = cal.pixel_from_camera_point(np.array([0.0, 0.0, 2.5]), eps)
+                res.append(f"epsilon = {eps!r}: {_pair(uv)} (valid = {float(valid):g})")
+            except Exception as e:
+                res.append(f"epsilon = {eps!r}: {type(e).__name__}: {e}")
+        return [{"implementation": cls.name, "probe": "unknown model name", "result": "a class per model, no names"},
+                {"implementation": cls.name, "probe": "on-axis point",
+                 "result": f"pixel_from_camera_point((0, 0, 2.5), epsilon) with " + "; ".join(res)},
+                {"implementation": cls.name, "probe": "tolerance and ε options",
+                 "result": "epsilon (SymForce's own code passes sym.epsilon): it keeps the on-axis point finite; "
+                           "0 divides by zero there (above)"}]
 
-IMPLEMENTATIONS = (GTSAM, COLMAP, PoseLib, Aria, SymForce)
+
+class ViSP:
+    """Debian's libvisp-dev 3.5 through build/survey-visp (compare/survey/cpp/visp_kb4.cpp)."""
+    name = "visp"
+    REGISTRY = "Debian"
+    DOMAIN = {"forward": "front", "backward": "front"}
+    api = ("vpCameraParameters::initProjWithKannalaBrandtDistortion(px, py, u0, v0, {k1..k4}); "
+           "vpMeterPixelConversion::convertPoint(x/z, y/z), vpPixelMeterConversion::convertPoint(u, v)")
+    NOTES = ("C++ (Debian's libvisp-dev), driven through a small program; takes and returns points on the plane "
+             "Z = 1; pixel (0, 0) is the centre of the top-left pixel, as kbref's")
+    REPRO = {"setup": "// vpCameraParameters cam; cam.initProjWithKannalaBrandtDistortion({fx!r}, {fy!r}, {cx!r}, {cy!r},\n"
+                      "//     {{{k1!r}, {k2!r}, {k3!r}, {k4!r}}});",
+             "forward": "// double u, v; vpMeterPixelConversion::convertPoint(cam, {X!r} / {Z!r}, {Y!r} / {Z!r}, u, v);",
+             "backward": "// double x, y; vpPixelMeterConversion::convertPoint(cam, {u!r}, {v!r}, x, y);"
+                         "  // θ = atan(√(x² + y²))"}
+
+    @staticmethod
+    def version():
+        import subprocess
+        if not VISP_BIN.exists():
+            raise ImportError(f"{VISP_BIN} is not built (make survey builds it)")
+        return subprocess.run(["dpkg-query", "-W", "-f", "${Version}", "libvisp-dev"], capture_output=True,
+                              text=True, check=True).stdout.strip()
+
+    @staticmethod
+    def _run(c, xy, uv):
+        import subprocess
+        lines = [" ".join(repr(float(c[n])) for n in ("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4")),
+                 f"forward {len(xy)}", *(f"{a!r} {b!r}" for a, b in xy), f"backward {len(uv)}", *(f"{a!r} {b!r}" for a, b in uv)]
+        r = subprocess.run([str(VISP_BIN)], input="\n".join(lines) + "\n", capture_output=True, text=True, check=True)
+        vals = np.array([[float(t) for t in ln.split()] for ln in r.stdout.splitlines()]).reshape(-1, 2)
+        return vals[:len(xy)], vals[len(xy):]
+
+    @classmethod
+    def forward(cls, c, X):
+        xy, front = _plane(X)
+        out = np.full_like(xy, np.nan)
+        out[front] = cls._run(c, xy[front].tolist(), [])[0]
+        return out
+
+    @classmethod
+    def backward(cls, c, uv, theta_max):
+        return theta_phi_from_plane(cls._run(c, [], np.asarray(uv, float).tolist())[1])
+
+    @classmethod
+    def probes(cls, c, case, variants: Path):
+        import subprocess
+        r = subprocess.run([str(VISP_BIN), "--probe"], capture_output=True, text=True, check=True)
+        return [json.loads(ln) for ln in r.stdout.splitlines()]
+
+
+IMPLEMENTATIONS = (GTSAM, COLMAP, PoseLib, Aria, SymForce, ViSP)
+#: The crates driven by build/survey-rust (compare/survey/rust/src/main.rs), each with its API, notes and
+#: domain from its documentation; the binary writes their outputs and prints their probes.
+RUST_CRATES = {
+    "camera-intrinsic-model": {
+        "api": "camera_intrinsic_model::KannalaBrandt4::new([fx, fy, cx, cy, k1..k4], w, h): CameraModel::project_one, "
+               "unproject_one (project/unproject add image bounds)",
+        "notes": "Rust, crates.io; 3-D points in, unit rays out; pixel (0, 0) at the centre of the top-left pixel",
+        "domain": {"forward": "full", "backward": "full"}},
+    "apex-camera-models": {
+        "api": "apex_camera_models::KannalaBrandtCamera::new(PinholeParams, DistortionModel::KannalaBrandt): "
+               "CameraModel::project, unproject (Result)",
+        "notes": "Rust, crates.io; project documents PointBehindCamera for z < GEOMETRIC_PRECISION (front); unproject "
+                 "returns unit rays (full)",
+        "domain": {"forward": "front", "backward": "full"}},
+}
 
 
 def _dist_version(dist):
@@ -261,39 +466,82 @@ def write_rows(path: Path, cols, rows):
     path.write_text("\n".join(lines) + "\n")
 
 
+def _crate_versions() -> dict:
+    """name → version, from Cargo.lock (what cargo built)."""
+    text = RUST_LOCK.read_text() if RUST_LOCK.exists() else ""
+    found, name = {}, None
+    for ln in text.splitlines():
+        if ln.startswith("name = "):
+            name = ln.split('"')[1]
+        elif ln.startswith("version = ") and name in RUST_CRATES:
+            found[name] = ln.split('"')[1]
+    return found
+
+
+def run_rust(out: Path, files, versions: dict, probes: list) -> int:
+    if not RUST_BIN.exists():
+        for name in RUST_CRATES:
+            versions[name] = {"error": f"not built: {RUST_BIN} (make survey builds it with cargo)", "registry": "crates.io"}
+        return 1
+    import subprocess
+    r = subprocess.run([str(RUST_BIN), str(out), *map(str, files)], capture_output=True, text=True)
+    if r.returncode:
+        for name in RUST_CRATES:
+            versions[name] = {"error": f"{RUST_BIN} failed: {r.stderr.strip()[-200:]}", "registry": "crates.io"}
+        return 1
+    have = _crate_versions()
+    for name, info in RUST_CRATES.items():
+        versions[name] = {"version": have.get(name, "?"), "registry": "crates.io", "api": info["api"],
+                          "notes": info["notes"], "domain": info["domain"], "backward": True, "repro": None}
+    probes += [json.loads(ln) for ln in r.stdout.splitlines() if ln.startswith("{")]
+    print(f"survey: Rust crates {have}: {len(files)} files", file=sys.stderr)
+    return 0
+
+
 def run(out: Path, only=None) -> int:
-    files = sorted(CONFORMANCE.glob("*_kb4.json"))
+    files = survey_files()
     if not files:
-        print(f"survey: no *_kb4.json in {CONFORMANCE}", file=sys.stderr)
+        print(f"survey: no conformance files in {CONFORMANCE}", file=sys.stderr)
         return 2
-    versions, status = {}, 0
+    versions, probes, status = {}, [], 0
+    variants = out / "_variants"
     for impl in IMPLEMENTATIONS:
         if only and impl.name not in only:
             continue
         d = out / impl.name
         d.mkdir(parents=True, exist_ok=True)
         try:
-            versions[impl.name] = {"version": impl.version(), "api": impl.api, "notes": impl.NOTES,
-                                   "repro": impl.REPRO, "backward": impl.backward is not None}
+            versions[impl.name] = {"version": impl.version(), "registry": impl.REGISTRY, "api": impl.api,
+                                   "notes": impl.NOTES, "repro": impl.REPRO, "backward": impl.backward is not None,
+                                   "domain": impl.DOMAIN}
         except ImportError as e:
-            versions[impl.name] = {"error": f"not importable: {e}"}
-            print(f"survey: {impl.name}: not importable ({e})", file=sys.stderr)
+            versions[impl.name] = {"error": f"not available: {e}", "registry": impl.REGISTRY}
+            print(f"survey: {impl.name}: not available ({e})", file=sys.stderr)
             status = 1
             continue
         for f in files:
             case = json.loads(f.read_text())
-            c, tm = case["params"], case["theta_max"]
+            c, tm = kb4_params(case), case["theta_max"]
             try:
                 fwd = impl.forward(c, case["points"], tm) if impl in (Aria, SymForce) else impl.forward(c, case["points"])
                 write_rows(d / f"{f.stem}.pixels.csv", ("u", "v"), fwd)
                 if impl.backward is not None:
                     write_rows(d / f"{f.stem}.backward_exact.csv", ("theta", "phi"),
-                           impl.backward(c, case["query_pixels"], tm))
+                               impl.backward(c, case["query_pixels"], tm))
             except Exception:                                  # a library crash is a finding, recorded
                 versions[impl.name].setdefault("crashes", []).append(
                     f"{f.stem}: {traceback.format_exc().strip().splitlines()[-1]}")
+            if f.stem == PROBE_FILE:
+                try:
+                    probes += impl.probes(c, case, variants)
+                except Exception:
+                    probes.append({"implementation": impl.name, "probe": "probes",
+                                   "result": "crashed: " + traceback.format_exc().strip().splitlines()[-1]})
         print(f"survey: {impl.name} {versions[impl.name]['version']}: {len(files)} files", file=sys.stderr)
+    if not only or set(only) & set(RUST_CRATES):
+        status |= run_rust(out, files, versions, probes)
     (out / "versions.json").write_text(json.dumps(versions, indent=1) + "\n")
+    (out / "probes.json").write_text(json.dumps(probes, indent=1) + "\n")
     return status
 
 
