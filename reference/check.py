@@ -392,12 +392,28 @@ def _specific_hints(p, theta, out, px_exp, failed, refused, wrong, compared, wha
         if what == "pixels":
             odd |= np.any(a > HUGE_PIXEL, axis=1) | (np.all(out == 0, axis=1) & np.any(px_exp != 0, axis=1))
     odd &= wrong
-    if odd.sum() >= 2 or (odd.any() and odd.sum() == wrong.sum()):
-        i = np.flatnonzero(odd)[0]
-        hs.append(f"uninitialised memory? {int(odd.sum())} failing rows hold values no evaluation of the model "
-                  f"gives (row {i}: {_fmt(out[i])}; subnormal numbers, |pixel| > 1e30 or a row of zeros): the "
-                  "library probably left its output unwritten — an unknown model name accepted, or a failed "
-                  "call read as success; the differences' pattern means nothing until that is fixed")
+    # ... or one value for every input (a constant such as −0.5 survives a pixel-origin shift of garbage)
+    w = np.flatnonzero(wrong & np.all(np.isfinite(out), axis=1))
+    spread_exp = np.ptp(px_exp[w], axis=0).max() if w.size else 0.0
+    spread_got = np.ptp(out[w], axis=0).max() if w.size else 0.0
+    at_pp = what == "pixels" and w.size and np.all(np.abs(out[w] - [p.u0, p.v0]) <= 1e-6)   # an on-axis branch
+    constant = w.size >= 3 and spread_got <= 1e-9 and spread_exp > 1.0 and not at_pp
+    # pixels that all fall in a small span while the expected ones span the image
+    collapsed = (what == "pixels" and w.size >= 16 and spread_exp > 100.0 and spread_got < 0.05 * spread_exp
+                 and not at_pp)
+    if odd.sum() >= 2 or (odd.any() and odd.sum() == wrong.sum()) or constant or collapsed:
+        i = np.flatnonzero(odd)[0] if odd.any() else w[0]
+        if odd.any():
+            what_seen = (f"{int(odd.sum())} failing rows hold values no evaluation of the model gives (subnormal "
+                         "numbers, |pixel| > 1e30 or a row of zeros)")
+        elif constant:
+            what_seen = f"all {w.size} failing rows hold the same value whatever their input"
+        else:
+            what_seen = (f"all {w.size} failing pixels lie within {spread_got:.3g} px of each other while the "
+                         f"expected ones span {spread_exp:.4g} px")
+        hs.append(f"uninitialised memory? {what_seen} (row {i}: {_fmt(out[i])}): the library probably left its "
+                  "output unwritten — an unknown model name accepted, or a failed call read as success; the "
+                  "differences' pattern means nothing until that is fixed")
         return hs
     bad = failed
     if not bad.any():
@@ -423,6 +439,18 @@ def _specific_hints(p, theta, out, px_exp, failed, refused, wrong, compared, wha
                       f"θd = r(θ)/k1 (KB4: θ(1 + k1θ² + …)) exceeds π/2 ({int((bad & over).sum())} of "
                       f"{int(over.sum())} such rows; from θ = {onset:.6g}° on in this file): a domain check or "
                       "a clamp that compares θd, not θ, with π/2")
+    # refusals decided by Z, not by θ: every refused point in front of the camera is nearer the plane
+    # Z = 0 than every answered one
+    if what == "pixels" and inputs is not None:
+        ref_front = refused & (theta < _R90 - 1e-9)
+        answered = compared & ~refused & np.all(np.isfinite(out), axis=1)
+        if ref_front.any() and answered.any():
+            z_ref, z_ok = inputs[ref_front, 2].max(), inputs[answered, 2][inputs[answered, 2] > 0].min(initial=np.inf)
+            if 0 < z_ref < z_ok:
+                hs.append(f"threshold on Z: the {int(ref_front.sum())} points refused below 90° all have Z ≤ {z_ref:.3g} "
+                          f"and every point answered has Z ≥ {z_ok:.3g}, whatever its θ (θ from "
+                          f"{np.degrees(theta[ref_front].min()):.10g}°): a cheirality test with an absolute margin on Z "
+                          "instead of θ < 90° (or Z > 0)")
     # a threshold on the point's coordinates, not on θ
     if what == "pixels" and inputs is not None:
         rng = np.linalg.norm(inputs, axis=1)

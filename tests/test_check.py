@@ -190,3 +190,17 @@ def test_a_plane_based_api_gets_the_same_tier_verdicts_whatever_its_driver_feeds
                 # rounds just below θd(90°) is answered, with the opposite azimuth)
                 assert full["fed"]["kind"] == "wrong answer" and full["fed"]["refused"] == 0
                 assert full["marked"]["refused"] > 0 and full["marked"]["verdict"] == "fail"
+
+
+@pytest.mark.parametrize("garbage", ["subnormal", "constant"])
+def test_output_never_written_is_named_and_the_misleading_hints_are_not_given(tmp_path, garbage):
+    """Values no evaluation gives (subnormal numbers, as an unknown model name accepted by PoseLib
+    returns them: 3.68e-315), or one value for every input (the same garbage shifted by a driver's
+    −0.5 pixel origin): the hint says uninitialised memory, and only that (not the principal point
+    and focal lengths the differences would otherwise suggest)."""
+    n = len(_case()["pixels"])
+    rows = np.tile([3.68e-315, 0.0], (n, 1)) if garbage == "subnormal" else np.full((n, 2), -0.5)
+    f = tmp_path / "p.csv"
+    f.write_text("u,v\n" + "".join(f"{a!r},{b!r}\n" for a, b in rows))
+    r = check.check_file(CASE, f, "pixels")
+    assert r.verdict == "fail" and len(r.hints) == 1 and r.hints[0].startswith("uninitialised memory?"), r.hints
