@@ -391,6 +391,7 @@ def _specific_hints(p, theta, out, px_exp, failed, refused, wrong, compared, wha
         odd = np.any((a > 0) & (a < SUBNORMAL), axis=1)
         if what == "pixels":
             odd |= np.any(a > HUGE_PIXEL, axis=1) | (np.all(out == 0, axis=1) & np.any(px_exp != 0, axis=1))
+        odd |= np.isnan(out).any(axis=1) & ~np.isnan(out).all(axis=1)       # NaN in one cell, a number in the other
     odd &= wrong
     # ... or one value for every input (a constant such as −0.5 survives a pixel-origin shift of garbage)
     w = np.flatnonzero(wrong & np.all(np.isfinite(out), axis=1))
@@ -405,7 +406,7 @@ def _specific_hints(p, theta, out, px_exp, failed, refused, wrong, compared, wha
         i = np.flatnonzero(odd)[0] if odd.any() else w[0]
         if odd.any():
             what_seen = (f"{int(odd.sum())} failing rows hold values no evaluation of the model gives (subnormal "
-                         "numbers, |pixel| > 1e30 or a row of zeros)")
+                         "numbers, |pixel| > 1e30, a row of zeros, NaN beside a number)")
         elif constant:
             what_seen = f"all {w.size} failing rows hold the same value whatever their input"
         else:

@@ -192,14 +192,16 @@ def test_a_plane_based_api_gets_the_same_tier_verdicts_whatever_its_driver_feeds
                 assert full["marked"]["refused"] > 0 and full["marked"]["verdict"] == "fail"
 
 
-@pytest.mark.parametrize("garbage", ["subnormal", "constant"])
+@pytest.mark.parametrize("garbage", ["subnormal", "constant", "half-nan"])
 def test_output_never_written_is_named_and_the_misleading_hints_are_not_given(tmp_path, garbage):
     """Values no evaluation gives (subnormal numbers, as an unknown model name accepted by PoseLib
-    returns them: 3.68e-315), or one value for every input (the same garbage shifted by a driver's
-    −0.5 pixel origin): the hint says uninitialised memory, and only that (not the principal point
-    and focal lengths the differences would otherwise suggest)."""
+    returns them: 3.68e-315; NaN beside a number in every other row), or one value for every input
+    (the same garbage shifted by a driver's −0.5 pixel origin): the hint says uninitialised memory,
+    and only that (not the principal point and focal lengths the differences would otherwise suggest)."""
     n = len(_case()["pixels"])
-    rows = np.tile([3.68e-315, 0.0], (n, 1)) if garbage == "subnormal" else np.full((n, 2), -0.5)
+    rows = {"subnormal": np.tile([3.68e-315, 0.0], (n, 1)), "constant": np.full((n, 2), -0.5),
+            "half-nan": np.column_stack([np.array(_case()["pixels"])[:, 0] * np.nan ** (np.arange(n) % 2),
+                                         np.array(_case()["pixels"])[:, 1] * 0.3])}[garbage]
     f = tmp_path / "p.csv"
     f.write_text("u,v\n" + "".join(f"{a!r},{b!r}\n" for a, b in rows))
     r = check.check_file(CASE, f, "pixels")

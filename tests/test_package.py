@@ -210,7 +210,7 @@ def test_a_missing_peer_is_one_line_and_exit_2(wheel_env, tmp_path):
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "mrcal" in r.stderr, r.stderr
     assert not (tmp_path / "c").exists()
     info = _run([wheel_env.parent / "kbref", "info"]).stdout
-    assert "engine: c" in info and "mrcal: not found" in info and "30 files" in info
+    assert "engine: c" in info and "mrcal: not found" in info and f"{len(list((ROOT / 'fixtures' / 'conformance').glob('*.json')))} files" in info
 
 
 FOREIGN_KB4 = '''\

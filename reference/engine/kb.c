@@ -274,7 +274,7 @@ static double theta_of_r_from(const double *k, double theta_max, double rmax, do
 
 /* θ(r) for many radii with one r(θ) (NOT IN PAPER; speed only). A table holds θ at TABLE_N + 1
  * equally spaced radii on [0, r(θmax)] and dθ/dr = 1/r'(θ) there; cubic Hermite interpolation
- * between them starts each radius within 1.2e-11 to 7.2e-10 rad of its root (the six lenses of the
+ * between them starts each radius within 1.2e-11 to 7.2e-10 rad of its root (the six round-1 lenses of the
  * conformance files, measured), and one Newton step from there leaves an error of at most C δ², δ the
  * step and C ≥ |r''| / 2r' on the table (Newton's error bound, with a factor 2 for the gaps
  * between the nodes). When C δ² is below THETA_ACCEPT the step's result is the root to the
