@@ -27,6 +27,8 @@ SURVEY_APT  := libvisp-dev
 SURVEY_APT_STAMP := build/.kbref-survey-apt-done
 SURVEY_RUST := build/survey-rust/release/kbref-survey-rust
 SURVEY_VISP := build/survey-visp
+SURVEY_BUILD ?= build/survey
+SURVEY_RESULTS ?= results
 
 .PHONY: setup test tables bench bench-stream conformance fixtures parity survey docs mutants clean
 
@@ -115,9 +117,9 @@ $(SURVEY_RUST): compare/survey/rust/Cargo.toml compare/survey/rust/Cargo.lock co
 	@cargo build -q --release --locked --manifest-path compare/survey/rust/Cargo.toml --target-dir build/survey-rust
 
 survey: setup $(SURVEY_STAMP) $(SURVEY_RUST) $(SURVEY_VISP)
-	@rm -rf build/survey && mkdir -p build/survey
-	$(SURVEY_PY) compare/survey/drivers.py --out build/survey
-	$(PY) -m kbref.compare.studies.survey build/survey --out results
+	@rm -rf $(SURVEY_BUILD) && mkdir -p $(SURVEY_BUILD)
+	$(SURVEY_PY) compare/survey/drivers.py --out $(SURVEY_BUILD)
+	$(PY) -m kbref.compare.studies.survey $(SURVEY_BUILD) --out $(SURVEY_RESULTS)
 
 # The suite's mutation study: realistic bugs applied one at a time in scratch copies, each against
 # the tests that must catch it (tests/suite_mutants.py); prints the score and any survivor.

@@ -131,3 +131,29 @@ def test_the_survey_runs_in_its_own_environment():
     assert int(pins["numpy"].split(".")[0]) >= 2
     assert {"gtsam", "pycolmap", "poselib", "symforce-sym"} <= set(pins)
     assert np.__version__.startswith("1.")                              # .venv keeps Debian's numpy
+
+
+@pytest.mark.slow
+def test_make_survey_runs_and_finds_what_the_docs_report(tmp_path):
+    """`make survey` end to end (its environments built once, as from a clean clone: PyPI wheels in
+    .venv-survey, the crates by cargo, ViSP through apt), into a scratch folder. The findings are
+    the peers' own outputs graded in this run; docs/conformance.md#survey reports them."""
+    import subprocess
+    b, r = tmp_path / "build", tmp_path / "results"
+    p = subprocess.run(["make", "-s", "survey", f"SURVEY_BUILD={b}", f"SURVEY_RESULTS={r}"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=1800)
+    assert p.returncode == 0, p.stderr[-3000:]
+    with open(r / "survey.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert "tier" in rows[0] and "kind" in rows[0]
+    graded = {x["implementation"]: x["registry"] for x in rows if x["verdict"] in ("exact", "pass", "fail")}
+    assert sum(reg != "PyPI" for reg in graded.values()) >= 3, graded
+    fail = {(x["implementation"], x["lens"], x["direction"], x["tier"], x["kind"]) for x in rows if x["verdict"] == "fail"}
+    # OpenCV's clip of θd at π/2, below 90°, a silent wrong answer
+    assert ("opencv-python", "radius85", "backward", "front", "bug: silent wrong answer") in fail
+    # the plane-based APIs' tier past 90° is never graded, never failed
+    for impl in ("opencv-python", "opencv-cpp", "poselib", "gtsam", "visp"):
+        assert {x["verdict"] for x in rows if x["implementation"] == impl and x["tier"] == "back"} == {"not-graded"}
+    md = (r / "survey.md").read_text()
+    assert "## API probes" in md and "| poselib | unknown model name |" in md
+    assert "### camera-intrinsic-model backward" in md and "turning point" in md.split("### camera-intrinsic-model backward")[1][:1500]
