@@ -217,7 +217,8 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
         if stage == "p23":
             prior = None
             if step4 == "staged" and stage_fit is not None:   # the aspect prior, first against the previous stage's σ̂
-                sigma = fit_noise_sigma(result.rms_px, prob_fit.n_points, int(stage_fit.free.sum()) + 6 * len(poses))
+                sigma = fit_noise_sigma(unit_weight_rms(result, prob_fit.n_points), prob_fit.n_points,
+                                        int(stage_fit.free.sum()) + 6 * len(poses))
                 prior = models.aspect_prior(tmax, sigma)
             tried = _p23_stage(v, poses, prob_fit, tmax, p23_starts, max_nfev, say, record, prior)
             result = min(tried, key=lambda r: (not r.success, objective(r, prob_fit)))
@@ -246,7 +247,7 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
             say(f"    stage {model} (centroid refinement, Eq. 19): RMS {r.rms_px:.6f} px after {r.nfev} "
                 f"evaluations ({r.message})")
             refined.append(r)
-        result = min(refined, key=lambda r: (not r.success, r.rms_px))
+        result = min(refined, key=lambda r: (not r.success, unit_weight_rms(r, prob_fit.n_points)))
         v, poses = result.v, result.poses
     # a fit that "converged" onto degenerate geometry (image points on a line: mv → 0) shows it here
     check_camera(obs, model, v)
@@ -255,7 +256,8 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
     theta_result = result_theta_max(spec, v, theta_nominal)
     pred = predict(spec, v, poses, prob)
     more += coverage_warnings(obs, model, theta_result, theta_range(obs.views, poses), theta_nominal,
-                              [np.linalg.norm(pm - mm, axis=1) for pm, mm in zip(pred, prob.m)])
+                              [np.linalg.norm(pm - mm, axis=1) * (1.0 if w is None else w)      # on unit weight's scale
+                               for pm, mm, w in zip(pred, prob.m, prob.w or [None] * len(prob.m))])
     if spec.generic:
         from .result import IMAGE_COVERAGE_CELLS, IMAGE_COVERAGE_WARN, image_coverage
         frac, k, total = image_coverage(obs, P.Params(v), theta_result or np.pi)
@@ -319,9 +321,17 @@ def fit_noise_sigma(rms_px: float, n_points: int, n_unknown: int) -> float:
     return s if np.isfinite(s) else float(rms_px)
 
 
+def unit_weight_rms(r: StageResult, n_points: int) -> float:
+    """The fit's RMS per point on the scale of unit weight: √(Σ (w |r|)² / N) with point weights, the
+    plain RMS without. NOT IN PAPER (weights)."""
+    return r.rms_px if r.weighted_ssr is None else float(np.sqrt(r.weighted_ssr / n_points))
+
+
 def objective(r: StageResult, prob: Problem) -> float:
-    """What Step 4 minimised: Σ r² (Eq. 18) plus the prior's row squared, if any. NOT IN PAPER."""
-    return 2 * prob.n_points * r.rms_px ** 2 + (0.0 if r.prior is None else r.prior.residual(r.v) ** 2)
+    """What Step 4 minimised: Σ r² (Eq. 18; Σ (w r)² with point weights) plus the prior's row squared,
+    if any. NOT IN PAPER."""
+    data = 2 * prob.n_points * r.rms_px ** 2 if r.weighted_ssr is None else 2 * r.weighted_ssr
+    return data + (0.0 if r.prior is None else r.prior.residual(r.v) ** 2)
 
 
 #: ``reweight_prior``: at most this many refits, until the prior's weight moves by under PRIOR_REWEIGHT_TOL.
@@ -337,7 +347,7 @@ def reweight_prior(result: StageResult, prob: Problem, tmax: float, sigma: float
     n_unknown = int(p23.free(p23.gauge(result.v, tmax)[1]).sum()) + 6 * len(result.poses)
     refitted = False
     for _ in range(PRIOR_PASSES):
-        new = fit_noise_sigma(result.rms_px, prob.n_points, n_unknown)
+        new = fit_noise_sigma(unit_weight_rms(result, prob.n_points), prob.n_points, n_unknown)
         if abs(new - sigma) <= PRIOR_REWEIGHT_TOL * sigma:
             break
         sigma = new
@@ -468,7 +478,9 @@ def calibrate_robust(obs: Observations, model: str, threshold: float = 5.0, roun
     rejected: set = set()
     sigma = float("nan")
     for _ in range(rounds):
-        d = residual_norms(cal, obs)
+        # each point's residual norm times its weight (1 without weights): a point weighted 1/2 is
+        # expected to be twice as far off, and is judged on that scale
+        d = [dv * (1.0 if vw.weights is None else vw.weights) for dv, vw in zip(residual_norms(cal, obs), obs.views)]
         kept_d = np.concatenate([dv[[i for i in range(len(dv)) if (vw.id, i) not in rejected]]
                                  for dv, vw in zip(d, obs.views)])
         sigma = float(np.median(kept_d)) / RAYLEIGH_MEDIAN
@@ -481,7 +493,8 @@ def calibrate_robust(obs: Observations, model: str, threshold: float = 5.0, roun
             keep = np.array([(vw.id, i) not in rejected for i in range(len(vw.image_points))])
             if keep.sum():
                 views.append(View(vw.id, vw.object_points[keep], vw.image_points[keep],
-                                  None if vw.normals is None else vw.normals[keep]))
+                                  None if vw.normals is None else vw.normals[keep],
+                                  None if vw.weights is None else vw.weights[keep]))
         cal = calibrate(Observations(obs.name, obs.image_size, obs.target_type, obs.circle_radius,
                                      obs.nominal, views, obs.held_out), model, **kw)
     d = residual_norms(cal, obs.subset([p["id"] for p in cal.poses]))

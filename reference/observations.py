@@ -17,6 +17,12 @@ from .io import image_size, load_json, number as _num, number_rows as _array, qu
 from .projections import PROJECTIONS
 
 FORMAT = "kbref-observations-1"
+#: Per-point weights (a view's optional ``weights``): each point's residual in Step 4 is multiplied by
+#: its weight, so the cost is Σ (w |m − m̂|)², w = σ_ref/σ_i — mrcal's convention (its
+#: ``observations_board[..., 2]``), in which mrgingham's decimation level l gives w = 2^−l.
+#: NOT IN PAPER (Eq. 18 weighs every point alike). Only relative values matter: a common factor changes no
+#: estimate and no covariance (σ̂ is then the noise of unit weight).
+WEIGHTS = "weights"
 
 
 @dataclass
@@ -25,6 +31,7 @@ class View:
     object_points: np.ndarray      # (N, 3) target frame
     image_points: np.ndarray       # (N, 2) pixels, (0, 0) = centre of the top-left pixel
     normals: np.ndarray | None = None   # (N, 3) unit normals of the target surface (circles on non-planar targets)
+    weights: np.ndarray | None = None   # (N,) > 0: each point's residual is multiplied by its weight (``WEIGHTS``)
 
 
 @dataclass
@@ -60,6 +67,8 @@ class Observations:
             d = {"id": v.id, "object_points": v.object_points.tolist(), "image_points": v.image_points.tolist()}
             if v.normals is not None:
                 d["object_normals"] = v.normals.tolist()
+            if v.weights is not None:
+                d[WEIGHTS] = v.weights.tolist()
             views.append(d)
         d = {"format": FORMAT, "name": self.name, "image_size": list(self.image_size),
              "target": {"type": self.target_type, "circle_radius": self.circle_radius},
@@ -140,7 +149,18 @@ def parse(d, path="observations") -> Observations:
             if np.any(np.abs(norm - 1) > 1e-6):
                 i = int(np.argmax(np.abs(norm - 1)))
                 raise InputError(f"{where}.object_normals[{i}] has length {norm[i]:.6g}, expected a unit vector")
-        out.append(View(vid, X, m, normals))
+        weights = None
+        if v.get(WEIGHTS) is not None:
+            w = v[WEIGHTS]
+            if not isinstance(w, list) or len(w) != len(X):
+                raise InputError(f"{where}.{WEIGHTS}: expected a list of {len(X)} numbers (one per point), got "
+                                 f"{quote(w) if not isinstance(w, list) else f'{len(w)} values'}")
+            weights = np.array([_num(x, f"{where}.{WEIGHTS}[{i}]") for i, x in enumerate(w)])
+            if np.any(weights <= 0):
+                i = int(np.flatnonzero(weights <= 0)[0])
+                raise InputError(f"{where}.{WEIGHTS}[{i}] = {weights[i]!r}: weights must be > 0 (leave a point out "
+                                 "instead of weighting it 0)")
+        out.append(View(vid, X, m, normals, weights))
     span = max((float(np.ptp(v.object_points, axis=0).max()) for v in out), default=1.0)
     if not TARGET_SPAN[0] <= span <= TARGET_SPAN[1]:
         raise InputError(f"{path}: the target's points span {span:.3g} (in their own unit), outside "

@@ -34,6 +34,7 @@ class Problem:
     radius: float | None         # circle radius (centroid correction) or None (points)
     normals: list | None = None  # per view (N_j, 3) circle-plane normals, or None (planar views)
     K: int = BOUNDARY_SAMPLES
+    w: list | None = None        # per view (N_j,) point weights (observations.WEIGHTS), or None: all 1
     _Xb: list = field(default_factory=list, repr=False)
     _Xall: np.ndarray = field(default=None, repr=False)      # all target points (or boundary samples)
     _view: np.ndarray = field(default=None, repr=False)      # their view index
@@ -64,6 +65,18 @@ class Problem:
         return sum(len(m) for m in self.m)
 
     @property
+    def row_weights(self) -> np.ndarray | None:
+        """(2N,) each residual row's weight (a point's weight on both its rows), or None without weights."""
+        if self.w is None:
+            return None
+        return np.repeat(np.concatenate(self.w), 2)
+
+    def weighted_ssr(self, pred) -> float:
+        """Σ (w |m − m̂|)² over every point: the data part of Step 4's cost. NOT IN PAPER (weights)."""
+        d2 = np.concatenate([np.sum((p - m) ** 2, axis=1) for p, m in zip(pred, self.m)])
+        return float(np.sum(d2 if self.w is None else d2 * np.concatenate(self.w) ** 2))
+
+    @property
     def row_offsets(self) -> np.ndarray:
         """Where each view's rows of the flattened residuals start, and their end (2 rows a point)."""
         return np.cumsum([0] + [2 * len(m) for m in self.m])
@@ -72,9 +85,11 @@ class Problem:
 def problem_from(obs: Observations, centroid_correction: bool,
                  boundary_samples: int = BOUNDARY_SAMPLES) -> Problem:
     """The data of Eq. (18) from observations. NOT IN PAPER (interface)."""
+    weighted = any(v.weights is not None for v in obs.views)
+    w = [np.ones(len(v.image_points)) if v.weights is None else v.weights for v in obs.views] if weighted else None
     return Problem([v.object_points for v in obs.views], [v.image_points for v in obs.views],
                    obs.circle_radius if centroid_correction else None,
-                   [v.normals for v in obs.views], K=boundary_samples)
+                   [v.normals for v in obs.views], K=boundary_samples, w=w)
 
 
 def predict(model, v, poses, prob: Problem, jacobians: bool = False):
@@ -147,19 +162,28 @@ def jacobian_blocks(model, v, poses, prob: Problem, free, predict_fn=None):
     parameters ``free`` (indices) as A_j (2N_j, len(free)), and of the view's pose (w, t) as
     B_j (2N_j, 6), rows in the order of the flattened residuals. The block structure of Eq. (18)
     that the solver, the diagnosis and the uncertainty share; ``predict_fn`` computes m̂ (default
-    ``predict``, this module's reference; the callers pass ``compute.predict``). NOT IN PAPER (interface)."""
+    ``predict``, this module's reference; the callers pass ``compute.predict``). With point weights
+    (``Problem.w``) the rows of A_j and B_j are multiplied by them, as the residuals are: the blocks
+    are those of the weighted problem Step 4 solves. NOT IN PAPER (interface)."""
     out = []
-    for m, dp, dpose in (predict_fn or predict)(model, v, poses, prob, jacobians=True):
+    for j, (m, dp, dpose) in enumerate((predict_fn or predict)(model, v, poses, prob, jacobians=True)):
         A = dp[..., free].reshape(-1, len(free)) if len(free) else np.zeros((2 * len(dp), 0))
-        out.append((m, A, dpose.reshape(-1, 6)))
+        B = dpose.reshape(-1, 6)
+        if prob.w is not None:
+            rw = np.repeat(prob.w[j], 2)[:, None]
+            A, B = A * rw, B * rw
+        out.append((m, A, B))
     return out
 
 
 def stacked_blocks(model, v, poses, prob: Problem, free, predict_fn=None):
-    """``jacobian_blocks`` with every view's rows stacked: (r (2N,) = m − m̂ flattened, A (2N,
-    len(free)), B (2N, 6), each row's own view's pose columns). NOT IN PAPER (interface)."""
+    """``jacobian_blocks`` with every view's rows stacked: (r (2N,) = m − m̂ flattened (times the
+    row weights, if any), A (2N, len(free)), B (2N, 6), each row's own view's pose columns).
+    NOT IN PAPER (interface)."""
     bl = jacobian_blocks(model, v, poses, prob, free, predict_fn)
     r = np.concatenate([(meas - pred).ravel() for (pred, _, _), meas in zip(bl, prob.m)])
+    if prob.w is not None:
+        r = r * prob.row_weights
     return r, np.concatenate([a for _, a, _ in bl]), np.concatenate([b for _, _, b in bl])
 
 

@@ -106,6 +106,7 @@ class StageResult:
     message: str
     success: bool
     prior: object = None            # the FitSpec's prior (models.Prior), if any
+    weighted_ssr: float | None = None   # Σ (w |m − m̂|)² with point weights (Problem.w); None without
 
 
 def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = None,
@@ -130,6 +131,7 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
 
     from . import compute, engine as E
     compiled = compute.compiled(spec.model)
+    rw = prob.row_weights                  # point weights on both rows (observations.WEIGHTS), or None
     if compiled:
         inputs = engine_inputs(prob)
         m_all = np.concatenate(prob.m)
@@ -142,10 +144,12 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
 
     def data_resid(x):
         if compiled:                      # the poses straight from the state vector: (w, t) per view
-            return finite((E.predict(layout.intrinsics(x, v_base), x[nv:], *inputs) - m_all).ravel())
-        v, poses = layout.unpack(x, v_base)
-        pred = predict(spec.model, v, poses, prob)
-        return finite(np.concatenate([(p - m).ravel() for p, m in zip(pred, prob.m)]))
+            r = (E.predict(layout.intrinsics(x, v_base), x[nv:], *inputs) - m_all).ravel()
+        else:
+            v, poses = layout.unpack(x, v_base)
+            pred = predict(spec.model, v, poses, prob)
+            r = np.concatenate([(p - m).ravel() for p, m in zip(pred, prob.m)])
+        return finite(r if rw is None else r * rw)
 
     def resid(x):
         r = data_resid(x)
@@ -160,7 +164,7 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
 
     def normal(x, r):
         """The blocks of the normal equations at x (r: the residuals there, the prior's row last)."""
-        if compiled:
+        if compiled and rw is None:       # the engine's normal equations are unweighted
             Xt, first, K, D = inputs
             U, ga, V, W, gb = E.normal(layout.intrinsics(x, v_base), x[nv:], Xt, first, m_all, layout.free, K, D)[1:]
         else:
@@ -191,8 +195,9 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
     else:
         raise ValueError(f"unknown solver {solver!r}")
     v, poses = layout.unpack(x, v_base)
-    return StageResult(spec.name, v, poses, rms(predict(spec.model, v, poses, prob), prob), nfev, status,
-                       msg, success, spec.prior)
+    pred = predict(spec.model, v, poses, prob)
+    return StageResult(spec.name, v, poses, rms(pred, prob), nfev, status, msg, success, spec.prior,
+                       None if rw is None else prob.weighted_ssr(pred))
 
 
 def normal_equations(A, B, r, offsets):

@@ -42,8 +42,8 @@ def covariance(spec, v, poses, prob, theta_max: float, fixed=None, prior=None) -
     free = np.flatnonzero(spec.free(fixed))
     nv, nviews = len(free), len(poses)
     n = nv + 6 * nviews
-    bl = jacobian_blocks(spec, v, poses, prob, free, compute.predict)
-    ssr = sum(float(np.sum((meas - pred) ** 2)) for (pred, _, _), meas in zip(bl, prob.m))
+    bl = jacobian_blocks(spec, v, poses, prob, free, compute.predict)      # weighted rows, if weights
+    ssr = prob.weighted_ssr([pred for pred, _, _ in bl])                   # Σ (w r)²: σ̂ of unit weight
     m = 2 * sum(len(meas) for meas in prob.m)
     sigma = noise_sigma(ssr, m, n)
     factor = ReducedFactor([(A, B) for _, A, B in bl], None if prior is None else prior.gradient(v)[free])
