@@ -613,8 +613,15 @@ def cmd_observations(a) -> int:
     nominal = imp.parse_nominal(a.nominal)
     if a.format in ("mrgingham", "images") and (a.board is None or a.spacing is None):
         raise InputError(f"{a.format}: give --board NXxNY and --spacing S")
-    if (a.charuco or a.detector != "auto") and a.format != "images":
-        raise InputError(f"--charuco and --detector are for the images format, not {a.format}")
+    if (a.charuco or a.detector != "auto" or a.circle_grid or a.asymmetric) and a.format != "images":
+        raise InputError(f"--charuco, --circle-grid and --detector are for the images format, not {a.format}")
+    if a.circle_grid and a.charuco:
+        raise InputError("give --circle-grid or --charuco, not both")
+    if a.circle_grid and a.circle_radius is None:
+        raise InputError("--circle-grid: give --circle-radius R (the circles' radius, in the unit of --spacing: the "
+                         "centroid correction of Section 4.2 needs it)")
+    if a.asymmetric and not a.circle_grid:
+        raise InputError("--asymmetric is for --circle-grid")
     if a.format in ("mrgingham", "babelcalib", "opencv", "opencv-xml") and not a.image_size:
         raise InputError(f"{a.format}: give --image-size W H (the format does not hold it)")
     if a.format == "mrgingham":
@@ -642,8 +649,9 @@ def cmd_observations(a) -> int:
                 raise InputError("--charuco: give --marker-size M (the ArUco markers' side, in the unit of --spacing)")
             charuco = imp.charuco_board(a.board, a.spacing, a.marker_size, a.dictionary)
         detectors = imp.DETECTORS if a.detector == "auto" else (a.detector,)
+        circles = {"radius": a.circle_radius, "asymmetric": a.asymmetric} if a.circle_grid else None
         d = imp.from_images(a.inputs, a.board, a.spacing, nominal, a.name or "images", log=notes.append,
-                            detectors=detectors, charuco=charuco)
+                            detectors=detectors, charuco=charuco, circles=circles)
     write_output(a.out, json.dumps(d) + "\n")
     for note in notes:
         print(f"kbref observations: warning: {note}", file=sys.stderr)
@@ -667,6 +675,11 @@ def add_observations(sub) -> None:
                    help="images: the chessboard detector (auto: findChessboardCornersSB, then with its exhaustive "
                         "flags, then the classic findChessboardCorners with adaptive threshold)")
     o.add_argument("--charuco", action="store_true", help="images: a ChArUco board (cv2.aruco) instead of a chessboard")
+    o.add_argument("--circle-grid", action="store_true",
+                   help="images: a grid of NXxNY circles (--board) instead of a chessboard, found by cv2.findCirclesGrid; "
+                        "--spacing is the centres' distance, --circle-radius their radius (target type 'circles')")
+    o.add_argument("--asymmetric", action="store_true", help="--circle-grid: OpenCV's asymmetric grid layout")
+    o.add_argument("--circle-radius", type=positive_float, help="--circle-grid: the circles' radius (unit of --spacing)")
     o.add_argument("--marker-size", type=positive_float, help="--charuco: the markers' side (unit of --spacing)")
     o.add_argument("--dictionary", default="DICT_4X4_50", help="--charuco: the ArUco dictionary (default DICT_4X4_50)")
     o.add_argument("--spacing", type=positive_float, help="square size, in the unit of the result (mrgingham, images)")

@@ -22,11 +22,13 @@ def observations_dict(name, size, target, radius, nominal: dict | None, views):
     """A kbref-observations-1 object; ``nominal`` None leaves the lens to be estimated
     (``kbref.calibration.ensure_nominal``)."""
     out = []
-    for vid, X, m, *rest in views:
+    for vid, X, m, *rest in views:           # rest: normals, then weights (each optional, None for none)
         d = {"id": vid, "object_points": np.asarray(X, float).tolist(),
              "image_points": np.asarray(m, float).tolist()}
         if rest and rest[0] is not None:
             d["object_normals"] = np.asarray(rest[0], float).tolist()
+        if len(rest) > 1 and rest[1] is not None:
+            d["weights"] = np.asarray(rest[1], float).tolist()
         out.append(d)
     return {"format": FORMAT, "name": name, "image_size": list(size),
             "target": {"type": target, "circle_radius": radius},
@@ -421,13 +423,23 @@ def _validated(d: dict, where: str) -> dict:
     return d
 
 
+#: mrgingham's decimation level l → the point's weight 2^−l (mrcal's ``weight_column_kind='level'``): a
+#: corner found only at half resolution is known half as well. Level '-' or < 0: the corner was not
+#: detected (mrcal-cull-corners writes it so), and the point is left out.
+def level_weight(level: float) -> float:
+    return 0.5 ** level
+
+
 def from_mrgingham(vnl, corners, spacing: float, image_size, nominal: dict, name: str | None = None) -> dict:
     """mrgingham's ``corners.vnl`` (vnlog: ``filename x y [level]``, one row per corner, ``-`` for
     an image without a board) → kbref-observations-1. mrgingham reports the nx·ny corners of a
     square grid row by row in pixels whose (0, 0) is the centre of the top-left pixel (mrcal's
-    convention, kbref's too: no shift). Object points: ``synthetic.board_points`` order. The views come
-    in natural order of their file names (mrgingham writes them in the order its threads finish: the
-    same images give the same observations, and the same held-out views, on every run)."""
+    convention, kbref's too: no shift). Object points: ``synthetic.board_points`` order. With a
+    level column each point gets the weight ``level_weight(level)`` (observations ``weights``,
+    honoured by Step 4, the residuals and the uncertainty), and a corner whose level is ``-`` or
+    negative is left out. The views come in natural order of their file names (mrgingham writes
+    them in the order its threads finish: the same images give the same observations, and the same
+    held-out views, on every run)."""
     from .errors import InputError
     from .io import read_text
     from .synthetic import board_points
@@ -445,9 +457,13 @@ def from_mrgingham(vnl, corners, spacing: float, image_size, nominal: dict, name
         if cells[1] == "-":
             continue
         try:
-            by_image[cells[0]].append((float(cells[1]), float(cells[2])))
+            x, y = float(cells[1]), float(cells[2])
+            level = None if len(cells) < 4 else (-1.0 if cells[3] == "-" else float(cells[3]))
         except ValueError:
-            raise InputError(f"{vnl}: line {n}: x, y must be numbers, got {cells[1]!r} {cells[2]!r}") from None
+            raise InputError(f"{vnl}: line {n}: x, y (and level) must be numbers, got {' '.join(cells[1:4])!r}") from None
+        if level is not None and not np.isfinite(level):
+            raise InputError(f"{vnl}: line {n}: level {cells[3]!r} is not a finite number")
+        by_image[cells[0]].append((x, y, level))
     nx, ny = corners
     X = board_points(corners, spacing)
     views = []
@@ -458,7 +474,16 @@ def from_mrgingham(vnl, corners, spacing: float, image_size, nominal: dict, name
             continue                                    # mrgingham found no board in this image
         if len(pts) != nx * ny:
             raise InputError(f"{vnl}: image {img}: {len(pts)} corners, expected {nx}x{ny} = {nx * ny}")
-        views.append((Path(img).stem, X, np.array(pts)))
+        levels = [lv for _, _, lv in pts]
+        m = np.array([(x, y) for x, y, _ in pts])
+        if all(lv is None for lv in levels):
+            views.append((Path(img).stem, X, m))
+            continue
+        lv = np.array([0.0 if lv is None else lv for lv in levels])
+        keep = lv >= 0
+        if keep.sum() == 0:
+            continue                                    # every corner of this board culled
+        views.append((Path(img).stem, X[keep], m[keep], None, level_weight(lv[keep])))
     if not views:
         raise InputError(f"{vnl}: no image with a detected board")
     d = observations_dict(name or Path(vnl).stem, image_size, "chessboard", None, nominal, views)
@@ -472,11 +497,38 @@ MAX_IMAGE_SIDE_NOTE = (f"{MAX_IMAGE_PIXELS // 1_000_000} the chessboard detector
                        "there); downscale the images and the result's pixels with them")
 
 
+def circle_grid_points(grid: tuple[int, int], spacing: float, asymmetric: bool = False) -> np.ndarray:
+    """The centres of a circle grid of (n per row, n rows), row by row, in OpenCV's layout
+    (``findCirclesGrid``'s order): symmetric (i·s, j·s, 0); asymmetric ((2i + j mod 2)·s, j·s, 0),
+    s the distance between neighbours of a row's diagonal (OpenCV's sample calibration). NOT IN PAPER."""
+    nx, ny = grid
+    i, j = np.meshgrid(np.arange(nx), np.arange(ny))
+    x = (2 * i + j % 2) if asymmetric else i
+    return np.column_stack([x.ravel() * spacing, j.ravel() * spacing, np.zeros(i.size)])
+
+
+def detect_circle_grid(img, grid, asymmetric: bool = False):
+    """(centres (N, 2), detector) of a circle grid — ``cv2.findCirclesGrid`` with its default blob
+    detector, then with CALIB_CB_CLUSTERING (which copes with the perspective and distortion of
+    wide lenses) — or (None, None). The centres are the blobs' centroids: the image of a circle's
+    centroid, not of its centre, which the centroid correction of Section 4.2 (target type
+    "circles") accounts for. Pixel (0, 0) is the centre of the top-left pixel (OpenCV's and
+    kbref's). NOT IN PAPER."""
+    import cv2
+    base = cv2.CALIB_CB_ASYMMETRIC_GRID if asymmetric else cv2.CALIB_CB_SYMMETRIC_GRID
+    for label, flags in (("circles", base), ("circles-clustering", base | cv2.CALIB_CB_CLUSTERING)):
+        ok, c = cv2.findCirclesGrid(img, tuple(grid), flags=flags)
+        if ok and c is not None and len(c) == grid[0] * grid[1]:
+            return c.reshape(-1, 2).astype(float), label
+    return None, None
+
+
 def from_images(paths, corners, spacing: float, nominal: dict | None, name: str = "images", log=None,
-                detectors=DETECTORS, charuco=None) -> dict:
-    """Images of a chessboard (or, with ``charuco`` = ``charuco_board(...)``, of a ChArUco board) →
+                detectors=DETECTORS, charuco=None, circles=None) -> dict:
+    """Images of a chessboard (or, with ``charuco`` = ``charuco_board(...)``, of a ChArUco board;
+    with ``circles`` = {"radius", "asymmetric"}, of a circle grid of ``corners`` circles) →
     kbref-observations-1, the corners found by ``detect_chessboard`` with ``detectors`` in order
-    (or ``detect_charuco``). Images without a board are skipped; ``log`` gets one line per image
+    (or ``detect_charuco``, ``detect_circle_grid``). Images without a board are skipped; ``log`` gets one line per image
     (found by which detector, corners, sharpness — the variance of the image's Laplacian — or not
     found by any), and the observations' ``import_notes`` the same as records. All images must have
     one size. NOT IN PAPER."""
@@ -484,6 +536,8 @@ def from_images(paths, corners, spacing: float, nominal: dict | None, name: str 
     from .errors import InputError
     from .synthetic import board_points
     X = board_points(corners, spacing) if charuco is None else None
+    if circles is not None:
+        X = circle_grid_points(corners, spacing, circles.get("asymmetric", False))
     views, size, notes = [], None, []
     for path in sorted(map(str, paths)):
         img = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
@@ -497,14 +551,18 @@ def from_images(paths, corners, spacing: float, nominal: dict | None, name: str 
         elif size != (img.shape[1], img.shape[0]):
             raise InputError(f"{path}: {img.shape[1]}x{img.shape[0]} px, the other images are {size[0]}x{size[1]}")
         sharp = float(cv2.Laplacian(img, cv2.CV_64F).var())
-        if charuco is None:
+        if circles is not None:
+            c, det = detect_circle_grid(img, corners, circles.get("asymmetric", False))
+            Xv = X
+        elif charuco is None:
             c, _, det = detect_chessboard(img, corners, detectors=detectors)
             Xv = X
         else:
             c, Xv = detect_charuco(img, charuco)
             det = "charuco"
         if c is None:
-            tried = "ChArUco markers and corners" if charuco is not None else ", ".join(detectors)
+            tried = ("ChArUco markers and corners" if charuco is not None else
+                     "findCirclesGrid, then with clustering" if circles is not None else ", ".join(detectors))
             notes.append({"image": Path(path).name, "found": False, "tried": tried, "sharpness": round(sharp, 1)})
             if log:
                 log(f"{path}: no board found (tried {tried}; sharpness {sharp:.0f}); skipped")
@@ -515,11 +573,15 @@ def from_images(paths, corners, spacing: float, nominal: dict | None, name: str 
             log(f"{path}: {len(c)} corners by {det} (sharpness {sharp:.0f})")
         views.append((Path(path).stem, Xv, c))
     if not views:
-        what = "ChArUco board" if charuco is not None else f"{corners[0]}x{corners[1]} chessboard"
-        raise InputError(f"none of the {len(list(paths))} images shows a {what} (tried "
-                         f"{'the ChArUco detector' if charuco is not None else ', '.join(detectors)})")
+        what = ("ChArUco board" if charuco is not None else
+                f"{corners[0]}x{corners[1]} circle grid" if circles is not None else f"{corners[0]}x{corners[1]} chessboard")
+        tried = ("the ChArUco detector" if charuco is not None else
+                 "findCirclesGrid, with and without clustering" if circles is not None else ", ".join(detectors))
+        raise InputError(f"none of the {len(list(paths))} images shows a {what} (tried {tried})")
+    d_circle = None
     if nominal is None:
-        circle = image_circle([cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(map(str, paths))])
+        circle, why = find_image_circle([cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(map(str, paths))])
+        d_circle = {"found": circle is not None, "why": why}
         if circle is not None:
             # Step 1 with the image circle (Section 4.1): an equidistance lens of 180° whose circle
             # this is; Step 4 refines it. NOT IN PAPER: the paper measures the ellipse by hand.
@@ -527,51 +589,105 @@ def from_images(paths, corners, spacing: float, nominal: dict | None, name: str 
             nominal["image_circle"] = circle
             if log:
                 log(f"no --nominal: a circular fisheye, image circle centre ({circle['u0']:.1f}, {circle['v0']:.1f}), "
-                    f"semi-axes {circle['a']:.1f} x {circle['b']:.1f} px; nominal equidistance 180° from it")
+                    f"semi-axes {circle['a']:.1f} x {circle['b']:.1f} px ({why}); nominal equidistance 180° from it")
         elif log:
-            log("no --nominal and no image circle found (the corners of the images are not dark: a full-frame "
-                "lens, or a circle cut by the image's edges): kbref calibrate estimates the lens from the data")
-    d = observations_dict(name, size, "chessboard", None, nominal, views)
+            log(f"no --nominal and no image circle found: {why}; kbref calibrate estimates the lens from the data")
+    if circles is None:
+        d = observations_dict(name, size, "chessboard", None, nominal, views)
+    else:
+        d = observations_dict(name, size, "circles", float(circles["radius"]), nominal, views)
     d["import_notes"] = {"images": notes}
+    if d_circle is not None:
+        d["import_notes"]["image_circle"] = d_circle
     return _validated(d, name)
 
 
-#: ``image_circle``: the lit region must be one ellipse to within this fraction of its size, and
-#: cover between these fractions of the image (a full-frame lens lights everything).
+#: ``image_circle``: the lit region's boundary (where it is not the image's edge) must follow one
+#: axis-aligned ellipse to CIRCLE_FIT_TOL of its size (RMS, over the points kept), the region cover
+#: CIRCLE_AREA of the image (a full-frame lens lights everything), and at least CIRCLE_INLIERS of the
+#: boundary lie within CIRCLE_BAND of that ellipse, spread over CIRCLE_SPAN_DEG of its angle: the rest
+#: may be dents (a dark object at the rim) or a cut (the circle clipped by the image's edges).
 CIRCLE_FIT_TOL, CIRCLE_AREA = 0.01, (0.2, 0.92)
+CIRCLE_BAND, CIRCLE_INLIERS, CIRCLE_SPAN_DEG = 0.03, 0.6, 180.0
 
 
 def image_circle(images):
+    """``find_image_circle``'s ellipse, or None."""
+    return find_image_circle(images)[0]
+
+
+def find_image_circle(images):
     """The image circle of a circular fisheye — the ellipse ((u − u0)/a)² + ((v − v0)/b)² = 1 that
-    bounds the lit part of the images (Section 4.1, Step 1) — or None when the images do not show
-    one. The per-pixel maximum over the images, thresholded at a tenth of its range, its largest
-    region's boundary fitted by ``cv2.fitEllipse``; refused unless the region is an axis-aligned
-    ellipse to ``CIRCLE_FIT_TOL`` of its size and covers ``CIRCLE_AREA`` of the image. NOT IN PAPER
-    (the paper leaves how the ellipse is found open)."""
+    bounds the lit part of the images (Section 4.1, Step 1) — and why not, when the images do not
+    show one: (circle or None, reason). The per-pixel maximum over the images, thresholded at a tenth
+    of its range; its largest region's boundary, less the pixels on the image's edge (a circle cut by
+    the edges), fitted by ``cv2.fitEllipse`` and refitted to the points within CIRCLE_BAND of the fit
+    (dents: dark objects at the rim) until the set settles. NOT IN PAPER (the paper leaves how the
+    ellipse is found open)."""
     import cv2
     stack = np.max(np.stack([np.asarray(i, float) for i in images]), axis=0)
     lo, hi = np.percentile(stack, 1), np.percentile(stack, 99)
     if hi - lo < 10:
-        return None
+        return None, f"the images have almost no contrast (1st–99th percentile {lo:.0f}–{hi:.0f} of the per-pixel maximum)"
     mask = (stack > lo + 0.1 * (hi - lo)).astype(np.uint8)
+    H, W = mask.shape
+    ch, cw = max(1, H // 20), max(1, W // 20)
+    lit_corners = sum(float(np.mean(mask[sl])) > 0.5 for sl in ((slice(0, ch), slice(0, cw)), (slice(0, ch), slice(W - cw, W)),
+                                                               (slice(H - ch, H), slice(0, cw)), (slice(H - ch, H), slice(W - cw, W))))
+    if lit_corners >= 3:
+        return None, (f"{lit_corners} of the image's 4 corners are lit: no dark surround, a full-frame lens (or a circle "
+                      "larger than the image)")
     n, lab, stats, _ = cv2.connectedComponentsWithStats(mask)
     if n < 2:
-        return None
+        return None, "nothing is lit in the per-pixel maximum of the images"
     k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
     region = (lab == k).astype(np.uint8)
     frac = region.sum() / region.size
-    if not CIRCLE_AREA[0] <= frac <= CIRCLE_AREA[1]:
-        return None
+    if frac > CIRCLE_AREA[1]:
+        return None, (f"the lit region covers {100 * frac:.0f} % of the image (above {100 * CIRCLE_AREA[1]:.0f} %): no dark "
+                      "surround, a full-frame lens")
+    if frac < CIRCLE_AREA[0]:
+        return None, (f"the lit region covers only {100 * frac:.0f} % of the image (below {100 * CIRCLE_AREA[0]:.0f} %): "
+                      "too little to be an image circle")
     contours, _ = cv2.findContours(region, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     c = max(contours, key=len).reshape(-1, 2).astype(float)
-    H, W = region.shape
     inside = (c[:, 0] > 0) & (c[:, 1] > 0) & (c[:, 0] < W - 1) & (c[:, 1] < H - 1)   # not the image border
-    if inside.sum() < 50:
-        return None
-    (u0, v0), (d1, d2), ang = cv2.fitEllipse(c[inside].astype(np.float32))
-    a, b = (d1 / 2, d2 / 2) if abs(((ang + 45) % 180) - 45) < 45 else (d2 / 2, d1 / 2)
-    r = np.hypot((c[inside, 0] - u0) / a, (c[inside, 1] - v0) / b)
-    if np.max(np.abs(r - 1)) > CIRCLE_FIT_TOL * 10 or np.sqrt(np.mean((r - 1) ** 2)) > CIRCLE_FIT_TOL:
-        return None
+    c = c[inside]
+    if len(c) < 50:
+        return None, f"the lit region's boundary inside the image is only {len(c)} pixels long: the edges cut it away"
+    keep = np.ones(len(c), bool)
+    for _ in range(10):
+        (u0, v0), (d1, d2), ang = cv2.fitEllipse(c[keep].astype(np.float32))
+        a, b = (d1 / 2, d2 / 2) if abs(((ang + 45) % 180) - 45) < 45 else (d2 / 2, d1 / 2)
+        if not (np.all(np.isfinite([u0, v0, a, b])) and a > 1 and b > 1):
+            return None, "the lit region's boundary has no ellipse (a straight or degenerate edge)"
+        r = np.hypot((c[:, 0] - u0) / a, (c[:, 1] - v0) / b)
+        new = np.abs(r - 1) <= CIRCLE_BAND
+        if new.sum() < 5 or np.array_equal(new, keep):
+            break
+        keep = new
+    share = keep.mean()
+    ang_deg = np.degrees(np.arctan2((c[keep, 1] - v0) / b, (c[keep, 0] - u0) / a)) if keep.any() else np.zeros(0)
+    span = 360.0 - _largest_gap_deg(ang_deg)
+    rms = float(np.sqrt(np.mean((r[keep] - 1) ** 2))) if keep.any() else np.inf
+    if share < CIRCLE_INLIERS:
+        return None, (f"the lit region's boundary is not an ellipse: only {100 * share:.0f} % of it lies within "
+                      f"{100 * CIRCLE_BAND:.0f} % of the best one (at least {100 * CIRCLE_INLIERS:.0f} % needed)")
+    if span < CIRCLE_SPAN_DEG:
+        return None, (f"the ellipse-like part of the boundary spans only {span:.0f}° of the ellipse (at least "
+                      f"{CIRCLE_SPAN_DEG:.0f}° needed to fix it)")
+    if rms > CIRCLE_FIT_TOL:
+        return None, f"the boundary follows the best ellipse only to {100 * rms:.1f} % RMS (within {100 * CIRCLE_FIT_TOL:.0f} % needed)"
     # the region's boundary runs through the outermost lit pixel centres: half a pixel inside the edge
-    return {"u0": float(u0), "v0": float(v0), "a": float(a + 0.5), "b": float(b + 0.5)}
+    return {"u0": float(u0), "v0": float(v0), "a": float(a + 0.5), "b": float(b + 0.5)}, (
+        f"{100 * share:.0f} % of the boundary inside the image on the ellipse, over {span:.0f}°"
+        + (f"; the image's edges cut it" if (~inside).any() else ""))
+
+
+def _largest_gap_deg(angles) -> float:
+    """The largest angular gap (degrees) between sorted angles on the circle (360 for none)."""
+    if len(angles) == 0:
+        return 360.0
+    a = np.sort(np.mod(angles, 360.0))
+    gaps = np.diff(np.concatenate([a, [a[0] + 360.0]]))
+    return float(gaps.max())

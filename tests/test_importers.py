@@ -311,3 +311,47 @@ def test_each_chessboard_detector_alone_and_the_per_image_notes(rendered, tmp_pa
         assert len(notes) == 8 and all(n["found"] and n["detector"] == det and n["corners"] == 100 for n in notes)
         e, n_views = _errors(out, truth)
         assert n_views == 8 and np.sqrt((e ** 2).sum(1).mean()) < 0.1, (det, np.sqrt((e ** 2).sum(1).mean()))
+
+
+@pytest.mark.slow
+def test_circle_grid_images_calibrate_to_the_rendering_camera(tmp_path):
+    """Issue #27: circle grids. Rendered dark circles (radius 0.3 of their spacing, area-exact
+    supersampling: synthetic.render_circles) in 8 views through CAM; `kbref observations images
+    --circle-grid` finds them with cv2.findCirclesGrid, writes a 'circles' target with the radius,
+    and a p9 calibration with the centroid correction (Section 4.2) recovers CAM: the focal lengths
+    and principal point within 3 σ of its own covariance (mathematics: the renderer's camera)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from scipy import ndimage
+    grid, s, radius = (7, 6), 0.03, 0.009
+    from kbref.importers import circle_grid_points
+    X = circle_grid_points(grid, s)
+    rng = np.random.default_rng(5)
+    for k in range(8):
+        c = np.array([rng.uniform(-0.1, 0.1), rng.uniform(-0.07, 0.07), rng.uniform(0.3, 0.42)])
+        w = rng.uniform(-0.5, 0.5, 3) * np.array([1, 1, 0.3])
+        R = geometry.rotation_matrix(w)
+        t = c - R @ X.mean(axis=0)
+        frac = synthetic.render_circles(lambda uv: backward.ray(*compute.backproject(uv, CAM, 1.4, exact=True)),
+                                        R, t, X[:, :2], radius, (640, 480), supersample=6)
+        g = ndimage.gaussian_filter(1.0 - frac, 0.7)
+        plt.imsave(tmp_path / f"view{k}.png", np.clip(np.round(20 + 215 * g), 0, 255).astype(np.uint8), cmap="gray",
+                   vmin=0, vmax=255)
+    out = tmp_path / "obs.json"
+    r = kbref("observations", "images", *sorted(tmp_path.glob("view*.png")), "--board", "7x6", "--spacing", s,
+              "--circle-grid", "--circle-radius", radius, "--nominal", "equidistance:350:80", "--out", out)
+    assert r.returncode == 0, r.stderr
+    d = json.loads(out.read_text())
+    assert d["target"] == {"type": "circles", "circle_radius": radius} and len(d["views"]) >= 6, r.stderr
+    c = kbref("calibrate", out, "--model", "p9", "--out", tmp_path / "p9.json")
+    assert c.returncode == 0, c.stderr
+    fit = json.loads((tmp_path / "p9.json").read_text())
+    assert fit["centroid_correction"] is True
+    for k in ("mu", "mv", "u0", "v0"):
+        truth = getattr(CAM, k) * (CAM.k[0] / fit["params"]["k1"] if k in ("mu", "mv") else 1.0)
+        assert abs(fit["params"][k] - truth) <= 3 * fit["param_std"][k] + 1e-9, (k, fit["params"][k], truth, fit["param_std"][k])
+    # and a circle-grid option outside its format is refused in one line
+    r = kbref("observations", "mrgingham", out, "--board", "7x6", "--spacing", s, "--circle-grid", "--image-size", 640, 480,
+              "--out", tmp_path / "x.json")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--circle-grid" in r.stderr

@@ -285,6 +285,31 @@ def test_the_image_circle_of_a_circular_fisheye():
     assert image_circle([board]) is None
 
 
+def test_a_clipped_image_circle_with_a_dark_object_at_its_rim_is_found():
+    """Issue #27: a circle cut by the image's top and bottom edges, with a dark object covering part
+    of its rim (the rig's case), is still found — the ellipse fitted to the boundary left inside the
+    image, the dent dropped — to half a pixel of the truth (the lit pixels are exactly those inside
+    the ellipse: mathematics); and when no circle is found, the reason says which test failed."""
+    from kbref.importers import find_image_circle
+    W, H, u0, v0, a, b = 960, 600, 481.3, 298.6, 352.0, 347.5          # cut: v0 ± b leaves the image
+    u, v = np.meshgrid(np.arange(float(W)), np.arange(float(H)))
+    lit = ((u - u0) / a) ** 2 + ((v - v0) / b) ** 2 <= 1
+    rng = np.random.default_rng(3)
+    dark = np.hypot(u - (u0 + 0.93 * a * np.cos(0.6)), v - (v0 + 0.93 * b * np.sin(0.6))) < 40   # an object at the rim
+    imgs = [np.where(lit & ~dark, rng.uniform(60, 230, lit.shape), 3.0) for _ in range(3)]
+    c, why = find_image_circle(imgs)
+    assert c is not None, why
+    assert abs(c["u0"] - u0) < 0.5 and abs(c["v0"] - v0) < 0.5 and abs(c["a"] - a) < 0.5 and abs(c["b"] - b) < 0.5, c
+    assert "the image's edges cut it" in why
+    # the reasons when there is none
+    assert "full-frame lens" in find_image_circle([rng.uniform(60, 230, (H, W))])[1]      # lit to every corner
+    board = np.zeros((H, W))
+    board[100:400, 150:700] = 200.0
+    assert "not an ellipse" in find_image_circle([board])[1]
+    half = np.where(lit & (u < u0 - 0.5 * a), 200.0, 3.0)               # a sliver: too small
+    assert "covers only" in find_image_circle([half])[1]
+
+
 def test_compare_and_calibrate_hold_out_the_same_views_by_one_rule(tmp_path):
     # issue #27's "one split": kbref compare's default (every 5th view, ids in natural order) is
     # kbref calibrate --held-out-every 5: the same views, and p9's held-out RMS to 1e-9 px; a file
