@@ -355,3 +355,63 @@ def test_circle_grid_images_calibrate_to_the_rendering_camera(tmp_path):
     r = kbref("observations", "mrgingham", out, "--board", "7x6", "--spacing", s, "--circle-grid", "--image-size", 640, 480,
               "--out", tmp_path / "x.json")
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--circle-grid" in r.stderr
+
+
+def _edge_scenes(n_wanted):
+    """Boards near the rim of a 180°-class fisheye (θ 50–88°, 0.12–0.3 away, facing the camera then
+    tilted), blurred, vignetted and noisy, whole in the image: the scene generator of the detector
+    study below. Yields (index, image-maker, true corners) for accepted scenes; drawing the random
+    numbers of every scene but rendering only when asked keeps the sequence the same."""
+    from scipy import ndimage
+    cam = P.Params.from_named(k1=1.0, k2=-0.04, k3=0.001, mu=285.0, mv=285.0, u0=319.5, v0=239.5)
+    rng = np.random.default_rng(2)
+    S = 0.02
+    X = synthetic.board_points((7, 6), S)
+    ctr = X.mean(0)
+    u, v = np.meshgrid(np.arange(640.), np.arange(480.))
+    vig = 1 - 0.5 * (np.hypot(u - 319.5, v - 239.5) / 400) ** 2
+    k = 0
+    while k < n_wanted:
+        th, ph, d = np.radians(rng.uniform(50, 88)), rng.uniform(-np.pi, np.pi), rng.uniform(0.12, 0.3)
+        c = d * np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
+        z = -c / np.linalg.norm(c)
+        x = np.cross([0, 0, 1.0], z)
+        x /= np.linalg.norm(x)
+        R = np.column_stack([x, np.cross(z, x), z]) @ geometry.rotation_matrix(rng.uniform(-0.7, 0.7, 3) * [1, 1, 0.5])
+        t = c - R @ ctr
+        m = compute.project(X @ R.T + t, cam)
+        if not (np.all(m > 8) and np.all(m[:, 0] < 632) and np.all(m[:, 1] < 472)):
+            continue
+        k += 1
+        blur, lo, hi = rng.uniform(0.8, 2.0), rng.uniform(30, 80), rng.uniform(110, 200)
+        noise = rng.normal(0, 2, (480, 640))
+
+        def make(R=R, t=t, blur=blur, lo=lo, hi=hi, noise=noise):
+            g = synthetic.render_chessboard(lambda uv: backward.ray(*compute.backproject(uv, cam, 1.6, exact=True)),
+                                            R, t, (7, 6), S, (640, 480), supersample=4)
+            g = ndimage.gaussian_filter(g, blur)
+            return np.clip(np.round((lo + (hi - lo) * g) * vig + noise), 0, 255).astype(np.uint8)
+        yield k, make, m
+
+
+@pytest.mark.slow
+def test_a_board_at_the_fisheye_rim_that_sb_misses_is_found_by_the_fallback():
+    """Issue #27: in 60 rendered rim scenes (seed 2) findChessboardCornersSB found 56 and the classic
+    detector 52; scene 45 is one SB misses, with and without its exhaustive flags, and the classic
+    detector with adaptive threshold finds. The chain (importers.DETECTORS) returns it, and its
+    corners are the true ones (the renderer's camera: mathematics): each within half a pixel of its
+    own true corner, a tenth of the distance to the nearest other corner at most."""
+    from kbref.importers import DETECTORS, detect_chessboard
+    for k, make, truth in _edge_scenes(45):
+        if k != 45:
+            continue
+        img = make()
+        for det in ("sb", "sb-exhaustive"):
+            assert detect_chessboard(img, (7, 6), detectors=(det,))[0] is None, det
+        c, _, det = detect_chessboard(img, (7, 6), detectors=DETECTORS)
+        assert det == "classic" and c is not None and len(c) == 42
+        dist = np.linalg.norm(c[:, None] - truth[None], axis=2)
+        err = dist.min(axis=1)                                                 # either corner order
+        gap = np.sort(np.linalg.norm(truth[:, None] - truth[None], axis=2), axis=1)[:, 1].min()
+        assert err.max() < min(0.5, gap / 10), (err.max(), gap)
+        assert len(set(dist.argmin(axis=1))) == 42                             # every true corner, once
