@@ -48,6 +48,8 @@ PARTS = (
     ("synthetic", "Section 5.3: synthetic circle images, the centroid bias, Fig. 6", "paper.fig6", True),
     ("uncertainty", "Uncertainty: projection and parameter σ against Monte Carlo, maps of the real cameras "
      "(NOT IN PAPER)", _uncertainty, True),
+    ("collect", "Collecting data for a fisheye: views, tilt and reach against the error (NOT IN PAPER)",
+     "studies.data_collection", False),
 )
 
 
@@ -65,7 +67,8 @@ def _background(part, results, quick, conn):
     t0 = time.perf_counter()
     try:
         out = run_part(maker, takes_quick, results, quick, lambda s: print(f"  [{key}] {s.strip()}", flush=True))
-        conn.send(("ok", out or {}, time.perf_counter() - t0))
+        from kbref.compare.common.plotting import CHECKED
+        conn.send(("ok", dict(out or {}, _figure_checks=dict(CHECKED)), time.perf_counter() - t0))
     except KbrefError as e:
         conn.send(("error", str(e), time.perf_counter() - t0))
     except BaseException:  # noqa: BLE001 - a bug: its traceback goes to the parent, which exits 1
@@ -131,6 +134,8 @@ def main(argv=None) -> int:
         if status != "ok":
             print(f"make tables: error in {key}: {out}", file=sys.stderr)
             return 2 if status == "error" else 1
+        from kbref.compare.common.plotting import CHECKED
+        CHECKED.update(out.pop("_figure_checks", {}))                 # the background part's figures too
         summaries[key], timings[key] = out, seconds
         print(f"  [{key}] done in {seconds:.1f} s (in the background)", flush=True)
     timings = {k: timings[k] for k, *_ in selected if k in timings}       # paper order in the report

@@ -123,3 +123,48 @@ def test_an_opencv_assertion_is_diagnosed_and_the_run_without_its_view_shown():
     assert without["status"] == "ok" and abs(without["rms_px"] - direct.rms_px) < 1e-12
     seeded = by["OpenCV fisheye (KB4) seeded by kbref p9 (CALIB_USE_INTRINSIC_GUESS)"]
     assert seeded["status"] == "ok" and abs(seeded["rms_px"] - by["kbref p9"]["rms_px"]) < 1e-6
+
+
+def test_the_opening_table_has_a_row_for_every_number_the_paper_prints(tmp_path):
+    """43 result numbers: Table 1 (5 × 4), Table 2 (2 × 4), Table 3 (2 × 3), and Section 5's nine in
+    the text (two additional-image RMS values each for Sony and ORIFL, four backward-model errors,
+    the 0.45 px centroid bias). The transcriptions live once (reference/fits.py for Table 1,
+    compare/common/paper_values.py for the rest); every one of their values is a row here, and no
+    row is without a paper value. Agreement is by the paper's rounding: checked on
+    values constructed to sit just inside and outside it."""
+    from kbref.compare.common import paper_values as PV
+    from kbref.compare.paper import numbers
+    from kbref.fits import TABLE1_PAPER
+    rows = numbers.paper_numbers(tmp_path)                       # no results: every row still listed
+    assert len(rows) == 43
+    printed = [v for proj in TABLE1_PAPER.values() for v in proj.values()]
+    printed += [v for table in (PV.TABLE2, PV.TABLE3, PV.ADDITIONAL_IMAGE) for cam in table.values() for v in cam.values()]
+    printed += list(PV.TABLE2_BACKWARD.values()) + list(PV.TABLE3_BACKWARD.values()) + [PV.CENTROID_BIAS]
+    assert sorted(r["paper"] for r in rows) == sorted(printed)
+    assert all(r["note"] for r in rows if r.get("camera") in ("Sony", "Watec", "ORIFL"))
+    assert numbers.agrees("0.061", 0.0606) and not numbers.agrees("0.061", 0.0602)
+    assert numbers.agrees("2.1e-5", 2.14e-5) and not numbers.agrees("2.1e-5", 7.3e-6)
+    assert numbers.agrees("69", 68.58) and numbers.agrees("0.0", 0.029) and numbers.agrees("1.80", 1.7974) and not numbers.agrees("1.80", 1.794)
+    md = numbers.markdown(tmp_path)
+    assert md.count("\n| Table 1 |") == 20 and "camera not available" in md
+
+
+def test_figure_legibility_check_finds_what_a_reader_trips_over():
+    """compare/common/plotting.legibility on figures made here to have each fault, and one without."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from kbref.compare.common.plotting import legibility
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1])
+    assert legibility(fig) == ["'axes 0': no x-axis label", "'axes 0': no y-axis label"]
+    ax.set_xlabel("θ (°)")
+    ax.set_ylabel("error (px)")
+    ax.plot([0, 1], [1, 0], label="b")
+    ax.legend(loc="upper center")
+    assert legibility(fig) == []
+    ax.legend(loc=(0.0, -0.05))                                   # over the x tick labels
+    assert any("covers the tick label" in p for p in legibility(fig))
+    fig.suptitle("a title far too long for this canvas " * 6)
+    assert any("leaves the canvas" in p for p in legibility(fig))
+    plt.close("all")

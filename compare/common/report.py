@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import datetime
+import re
 import subprocess
 from pathlib import Path
 
@@ -57,7 +58,7 @@ SECTIONS = (
      "Command: `make tables` (part `table1`; code `reference/fits.py`, tabulated by `compare/paper/table1.py`). "
      "Fixture: none (the projections are analytic).",
      ("table1.md", ("figure", "Fig. 1(a)", "fig1a.png"), ("figure", "Fig. 2", "fig2.png"))),
-    ("toolbox", "The authors' toolbox, parity",
+    ("toolbox", "The authors' toolbox, parity (NOT IN PAPER)",
      "Command: `make tables` (part `toolbox`; `compare/paper/toolbox_parity.py`). Fixture: "
      "`fixtures/golden/kannala_toolbox` (README: provenance).",
      ("toolbox_parity.md",)),
@@ -80,23 +81,31 @@ SECTIONS = (
      "Command: `make tables` (part `robustness`; `compare/studies/robustness.py`, whose docstring says what each "
      "tool is given).",
      ("robustness.md",)),
-    ("atlas", "Behaviour atlas — what each tool does at the edges of the field",
+    ("atlas", "Behaviour atlas — what each tool does at the edges of the field (NOT IN PAPER)",
      "Command: `make tables` (part `atlas`; `compare/studies/atlas.py`). `value` = right, `wrong` = a finite "
      "but wrong answer (silent), `nan`, `error` = refused with a message (`results/atlas.csv` has the "
      "values and messages).",
      ("atlas.md", ("figure", "atlas", "atlas.png"))),
-    ("realdata", None, None,
+    ("realdata", "Every model on every camera, p23 against mrcal, OpenCV's undistortPoints (NOT IN PAPER)",
+     "Command: `make tables` (part `realdata`; `compare/studies/comparison.py`): kbref's models and the peers on "
+     "every data set, with held-out views; the field difference of p23 against p9 and against mrcal.",
      ("comparison.md",
       ("code", "OpenCV's `cv2.fisheye.undistortPoints` against kbref's exact inverse",
        "θ error of OpenCV's undistortion (Python wheel and C++ harness) for a 190° lens converted to KB4 "
        "(`results/opencv_undistort.csv`); not a pass/fail:", "opencv_undistort.csv"))),
     ("uncertainty", "Uncertainty — predicted against Monte Carlo (NOT IN PAPER)",
-     "Command: `make tables` (part `uncertainty`; `reference/uncertainty.py`, validated by "
+     "**Noise only.** Every σ below is what the image noise does to a calibration (first-order propagation "
+     "of the covariance, as mrcal's); it excludes the model's error, which `kbref diff` and `kbref crossvalidate` "
+     "measure (docs/model-error.md). Command: `make tables` (part `uncertainty`; `reference/uncertainty.py`, validated by "
      "`compare/studies/uncertainty_mc.py`, whose docstring gives the protocol). Tables: "
      "`uncertainty_montecarlo.csv` (the \"boards\" definition), `uncertainty_montecarlo_camera_frame.csv`, "
      "`uncertainty_montecarlo_params.csv`.",
      ("uncertainty_montecarlo.md", ("figure", "uncertainty against Monte Carlo", "uncertainty_montecarlo.png"),
       "uncertainty_maps.md", ("figures", "uncertainty map", "uncertainty_map_*.png"))),
+    ("collect", "Collecting data for a fisheye (NOT IN PAPER)",
+     "Command: `make tables` (part `collect`; `compare/studies/data_collection.py`, whose docstring gives the "
+     "set-up); the page docs/collecting-data.md reads it.",
+     ("data_collection.md",)),
 )
 
 
@@ -120,15 +129,40 @@ def write(results: Path, timings: dict, summaries: dict, total_s: float, quick: 
            "- wall time: " + "; ".join(f"{k} {t:.1f} s" for k, t in timings.items()) + f"; total {total_s:.1f} s",
            f"- mode: {'QUICK (reduced sweeps: not the paper in full)' if quick else 'full'}",
            "- made by: `make tables` (python -m kbref.compare.tables)", ""]
-    for part, title, intro, items in SECTIONS:
-        if part not in timings:
-            continue
-        if title:
-            out += [f"## {title}", "", intro, ""]
-        for item in items:
-            out += _item(results, item)
-    out += [report_section(results)]
+    from ..paper.numbers import markdown as at_a_glance
+    out += at_a_glance(results).splitlines() + [""]
+    paper = [sec for sec in SECTIONS if "NOT IN PAPER" not in (sec[1] or "")]
+    beyond = [sec for sec in SECTIONS if "NOT IN PAPER" in (sec[1] or "")]
+    for group, heading in ((paper, "The paper, section by section"),
+                           (beyond, "Beyond the paper — everything in this part is NOT IN PAPER")):
+        out += [f"# {heading}", ""]
+        for part, title, intro, items in group:
+            if part not in timings:
+                continue
+            if title:
+                out += [f"## {title}", "", intro, ""]
+            for item in items:
+                out += _item(results, item)
+        if group is beyond:
+            out += [report_section(results)]
+    out += figure_checks(results)
     atomic_write_text(results / "REPORT.md", "\n".join(out) + "\n")
+
+
+def figure_checks(results: Path) -> list[str]:
+    """REPORT.md's last part: every figure this run saved and what ``plotting.legibility`` found on it
+    (also results/figure_checks.md). NOT IN PAPER."""
+    from .plotting import CHECKED
+    lines = ["## Figure checks (NOT IN PAPER)", "",
+             "Each figure saved by this run, checked as laid out (`compare/common/plotting.legibility`): axis labels, "
+             "titles and legends inside the canvas, legends off the tick labels.", "",
+             "| figure | problems |", "|---|---|"]
+    for path, problems in sorted(CHECKED.items()):
+        lines.append(f"| {Path(path).name} | {'; '.join(problems) if problems else 'none'} |")
+    if not CHECKED:
+        lines.append("| — | no figure was saved in this run |")
+    atomic_write_text(results / "figure_checks.md", "\n".join(lines) + "\n")
+    return [""] + lines + [""]
 
 
 DOC_FIGURES = ("fig1a.png", "fig2.png", "fig3.png", "fig4.png", "fig5.png", "fig6.png", "atlas.png")
@@ -153,7 +187,8 @@ REPORT_HEADING = "## Conformance survey — other libraries' Kannala–Brandt (K
 def report_section(results: Path) -> str:
     """REPORT.md's survey section: results/survey.md when it exists, else how to make it."""
     md = results / "survey.md"
-    body = md.read_text().split("\n", 1)[1].strip() if md.exists() else (
+    # survey.md's own sections become subsections here
+    body = re.sub(r"^## ", "### ", md.read_text().split("\n", 1)[1].strip(), flags=re.M) if md.exists() else (
         "Not run. `make survey` builds each implementation in its own place (`.venv-survey` from PyPI: GTSAM, "
         "pycolmap, PoseLib, Project Aria tools, SymForce; two crates from crates.io with cargo in "
         "`build/survey-rust`; Debian's ViSP through apt) and writes `results/survey.csv` and `results/survey.md`, "

@@ -46,6 +46,7 @@ from kbref.prediction import problem_from
 from kbref.compute import predict
 from kbref.result import pose_pairs
 
+from ..common import paper_values
 from ..common.experiments import ROOT, field_error as field_error_of, process_pool, split_views
 from ..common.section53 import GRID, IMAGE_SIZE, RADIUS, THETA_LIMIT, TRUTH_FILE, load_truth, poses, target
 
@@ -61,7 +62,7 @@ K_TRUE = 64                              # ... and for the true centroids
 NOISE_LEVELS = tuple(range(16))
 TRIALS = 10
 QUICK_NOISE, QUICK_TRIALS = (0, 5, 10, 15), 2
-PAPER_RMS_BIAS_PX = 0.45
+PAPER_RMS_BIAS_PX = float(paper_values.CENTROID_BIAS)     # compare/common/paper_values.py
 
 
 # ---------------------------------------------------------------------------------------

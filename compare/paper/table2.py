@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 from pathlib import Path
 
 import numpy as np
@@ -17,14 +18,12 @@ from kbref import backward, calibration, models
 from kbref.io import atomic_write_json, atomic_write_text
 from kbref.result import data_theta_max
 
+from ..common import paper_values
 from ..common.experiments import all_image_points, load_fixture
 
 MODELS = models.names()           # δ8, p6, p9, p23: Table 2's columns
-#: Table 2 of the paper (RMS residual, px). Cosmicar is Heikkilä's data3d; Sony is not available.
-PAPER = {"Cosmicar": {"delta8": "0.061", "p6": "0.107", "p9": "0.055", "p23": "0.052"},
-         "Sony": {"delta8": "0.124", "p6": "0.234", "p9": "0.092", "p23": "0.057"}}
-#: Section 5.1: p23 backward-model error (maximum displacement, px)
-PAPER_BACKWARD = {"Cosmicar": "2.1e-5", "Sony": "4.6e-4"}
+#: Table 2 of the paper and its backward-model errors (compare/common/paper_values.py).
+PAPER, PAPER_BACKWARD = paper_values.TABLE2, paper_values.TABLE2_BACKWARD
 CAMERAS = [("Cosmicar", "heikkila-cosmicar"), ("Pulnix (Heikkilä's planar set; not in the paper)", "heikkila-pulnix"),
            ("Bouguet (calib_example, our detected corners; not in the paper)", "bouguet-detected")]
 
@@ -108,7 +107,8 @@ def write(results: Path, log=print, quick=False) -> dict:
                     continue
                 a_, b_ = out[(model, True, step4)].rms_px, out[(model, False, step4)].rms_px
                 cells.append(f"**{a_:.4f}** ({b_:.4f})" + (f" / {paper}" if paper else ""))
-            md.append(f"| {label} | {'as printed' if step4 == 'paper' else 'kbref staged'} | " + " | ".join(cells) + " |")
+            how = "as printed (kbref's gauge and start, errata E2)" if step4 == "paper" else "kbref staged"
+            md.append(f"| {label} | {how} | " + " | ".join(cells) + " |")
     md.append("| Sony DFW-VL500 + wide-angle converter | — | not available / 0.124 | not available / 0.234 | "
               "not available / 0.092 | not available / 0.057 |")
     cos = cals["Cosmicar"]
@@ -117,16 +117,22 @@ def write(results: Path, log=print, quick=False) -> dict:
              f"({rms[m] - float(PAPER['Cosmicar'][m]):+.4f} px)" for m in MODELS]
     gap = {m: abs(cos[1][(m, True, "paper")].rms_px - rms[m]) for m in ("p9", "p23")}
     md += ["", "**Where we differ (Cosmicar, with the correction):** " + "; ".join(diffs) + ".", "",
-           "The paper's claims, one by one: p23 has the smallest residual — "
-           + ("holds" if rms["p23"] == min(rms.values()) else "does NOT hold") + "; the centroid correction lowers every "
-           "model's RMS — " + ("holds" if all(cos[1][(m, True, "staged")].rms_px < cos[1][(m, False, "staged")].rms_px
-                                            for m in MODELS) else "does NOT hold")
+           "The paper's claims, one by one (all of them, with the other sections', in REPORT.md's opening table): p23 "
+           "has the smallest residual — " + ("holds" if rms["p23"] == min(rms.values()) else "does NOT hold")
            + "; p9 gives slightly smaller residuals than δ8 (the paper: 0.055 against 0.061) — "
            + ("holds" if rms["p9"] < rms["delta8"] else f"does NOT hold here: p9 {rms['p9']:.4f} against δ8 "
-              f"{rms['delta8']:.4f} px. kbref's p9 is not a local minimum (perturbed restarts reach the same RMS to "
-              "1e-11 px; docs/section5.md), and the paper's δ8 figure is reproduced within 0.001 px, so the gap is in "
-              "p9: the paper may have dropped points or modelled the circles of the two-plane target otherwise; "
-              "neither can be checked from the printed text."), "",
+              f"{rms['delta8']:.4f} px. kbref's p9 is a minimum of Eq. (18) on these data (perturbed restarts reach "
+              "the same RMS to 1e-11 px; docs/section5.md); p6 and p23 also come out above the paper while δ8 comes "
+              "out below, so the cause is more likely shared by the Kannala–Brandt fits or the data than in p9 "
+              "alone — unexplained: the printed text does not let us check the paper's data or its circle model."),
+           "",
+           "NOT IN PAPER (kbref's own inference, not a claim of the paper): does the centroid correction lower every "
+           "model's RMS? " + "; ".join(
+               f"{label}: " + ("yes" if all(out[(m, True, 'staged')].rms_px < out[(m, False, 'staged')].rms_px for m in MODELS)
+                               else "no (" + ", ".join(f"{'δ8' if m == 'delta8' else m} "
+                                                       f"{out[(m, True, 'staged')].rms_px - out[(m, False, 'staged')].rms_px:+.5f} px"
+                                                       for m in MODELS) + ")")
+               for label, (_, out) in cals.items() if (MODELS[0], True, "staged") in out) + ".", "",
            f"Step 4 as printed against kbref's staging on Cosmicar: p9 differs by {gap['p9']:.1e} px and p23 by "
            f"{gap['p23']:.1e} px (with the gauge re-chosen during the run, errata E2, the single zero-start run reaches "
            "the staged minimum here; on the fisheyes of Table 3 it does not).", "",
@@ -153,7 +159,21 @@ def fig3(results: Path, obs, out) -> None:
     that its best p9 fit cannot absorb (``common.experiments.beyond_p9``; errata E7: the raw
     terms are dominated by a near-gauge with the aspect ratio). Vectors ×150, in pixels."""
     from ..common.plotting import distortion_figure
+    from kbref.calibration import residual_norms
     W, H = obs.image_size
+    # where the residuals are largest (the paper: "in the lower right corner", Fig. 3b), for the claims table;
+    # image v grows downwards, so "lower" is v > H/2
+    cal = out[("p23", True, "staged")]
+    d = np.concatenate(residual_norms(cal, obs))
+    m = np.concatenate([vw.image_points for vw in obs.views])
+    quad = np.where(m[:, 1] > H / 2, "lower ", "upper ").astype(object) + np.where(m[:, 0] > W / 2, "right", "left")
+    names = ("upper left", "upper right", "lower left", "lower right")
+    means = {q: float(d[quad == q].mean()) for q in names if np.any(quad == q)}
+    n = max(10, len(d) // 20)
+    top = np.argsort(-d)[:n]
+    atomic_write_text(results / "fig3_residuals.json", json.dumps({
+        "quadrant_mean_px": means, "worst_quadrant": max(means, key=means.get), "n_largest": int(n),
+        "largest_by_quadrant": ", ".join(f"{q} {int(np.sum(quad[top] == q))}" for q in names)}, indent=1) + "\n")
     uu, vv = np.meshgrid(np.linspace(20, W - 20, 25), np.linspace(20, H - 20, 19))
     distortion_figure(results / "figures" / "fig3.png", obs, out[("p23", True, "staged")],
                       np.stack([uu.ravel(), vv.ravel()], -1), "Fig. 3: Heikkilä's calibration data (Cosmicar), vectors ×150")

@@ -19,13 +19,12 @@ from kbref import backward, calibration, forward
 from kbref.io import atomic_write_json, atomic_write_text
 from kbref.result import data_theta_max
 
+from ..common import paper_values
 from ..common.experiments import all_image_points
 
 
-#: Table 3 of the paper (RMS residual, px): cameras we do not have.
-PAPER_TABLE3 = {"Watec": {"p6": "0.146", "p9": "0.094", "p23": "0.089"},
-                "ORIFL": {"p6": "0.491", "p9": "0.167", "p23": "0.137"}}
-PAPER_BACKWARD = {"Watec": "9.7e-6", "ORIFL": "3.4e-3"}
+#: Table 3 of the paper and its backward-model errors: cameras we do not have (compare/common/paper_values.py).
+PAPER_TABLE3, PAPER_BACKWARD = paper_values.TABLE3, paper_values.TABLE3_BACKWARD
 #: The fisheye cameras of ours, by their comparison label.
 FISHEYES = ("OpenCV JY left", "OpenCV JY right", "BabelCalib OV")
 
@@ -61,10 +60,13 @@ def write(results: Path, kb: dict, log=print) -> dict:
            "kbref's staged Step 4 (NOT IN PAPER; the other tables use it) and with Step 4 as printed (one "
            "Levenberg–Marquardt run of the model from Steps 1–3, the terms beyond p6 at zero; p6 is the same run "
            "either way). The θ range the data cover (`theta_data_max` of the staged p23 result) is beside it: "
-           "a model is only tested there.", "",
-           "| camera | Step 4 | p6 | p9 | p23 | p23 held-out | data reach θ ≤ |", "|---|---|---|---|---|---|---|"]
+           "a model is only tested there. Our stand-ins are chessboards, so no centroid correction applies; the "
+           "paper's are circle grids with it (Watec: 12 views, 680 points; ORIFL: 12 views, 1,780 points).", "",
+           "| camera | Step 4 | p6 | p9 | p23 | p23 held-out | data reach θ ≤ | fit views, points (target) |",
+           "|---|---|---|---|---|---|---|---|"]
     for cam, vals in PAPER_TABLE3.items():
-        md3.append(f"| {cam} (paper; not available) | as printed | {vals['p6']} | {vals['p9']} | {vals['p23']} | — | — |")
+        md3.append(f"| {cam} (paper; not available) | as printed | {vals['p6']} | {vals['p9']} | {vals['p23']} | — | — | "
+                   f"{'12, 680' if cam == 'Watec' else '12, 1,780'} (circles) |")
         for m in ("p6", "p9", "p23"):
             rows3.append([cam, m, False, "", "", vals[m]])
     for label in FISHEYES:
@@ -75,9 +77,12 @@ def write(results: Path, kb: dict, log=print) -> dict:
         reach = f"{np.degrees(res['p23'].theta_data_max):.1f}°" if "p23" in res and res["p23"].theta_data_max else "—"
         for step4, cals in (("staged", res), ("paper", printed.get(label, {}))):
             held = _fmt(rr.get('kbref p23', {}).get('heldout_rms_px')) if step4 == "staged" else "—"
-            md3.append(f"| {label} | {'kbref staged' if step4 == 'staged' else 'as printed'} | "
+            p23 = res.get("p23")
+            counts = f"{p23.n_views}, {p23.n_points:,} ({obs.target_type})" if p23 is not None else "—"
+            how = "kbref staged" if step4 == "staged" else "as printed (kbref's gauge and start, errata E2)"
+            md3.append(f"| {label} | {how} | "
                        + " | ".join(_fmt(cals[m].rms_px) if m in cals else "—" for m in ("p6", "p9", "p23"))
-                       + f" | {held} | {reach} |")
+                       + f" | {held} | {reach} | {counts} |")
             for m in ("p6", "p9", "p23"):
                 if m in cals:
                     rows3.append([label, m, False, step4, f"{cals[m].rms_px:.6f}", ""])
