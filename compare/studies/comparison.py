@@ -184,6 +184,15 @@ def compare_camera(obs: Observations, held_out_ids=None, wide: bool = False, log
         if (r["status"] == "ok" and np.isfinite(best) and r["rms_px"] > DIVERGED_FACTOR * best
                 and r["rms_px"] > DIVERGED_MIN_PX):
             r["status"] = f"diverged: returned without error, RMS {r['rms_px']:.3g} px"
+    # ... and one whose held-out RMS is absurd beside the best held-out RMS does not predict: not "ok" either
+    held = [r.get("heldout_rms_px") for r in rows if r["status"] == "ok"]
+    best_held = min((h for h in held if h is not None and np.isfinite(h)), default=np.nan)
+    for r in rows:
+        h = r.get("heldout_rms_px")
+        if (r["status"] == "ok" and h is not None and np.isfinite(best_held) and np.isfinite(h)
+                and h > DIVERGED_FACTOR * best_held and h > DIVERGED_MIN_PX):
+            r["status"] = (f"does not predict: held-out RMS {h:.3g} px, {h / best_held:.0f} × the best "
+                           f"({best_held:.3g} px)")
     return rows
 
 

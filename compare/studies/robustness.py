@@ -160,6 +160,11 @@ def _attempt(fn, o, pp, ref):
     return rms, bool(ok and np.isfinite(ref) and rms <= ref * 1.01 + 1e-4), err
 
 
+#: A tool whose own nominal-start RMS is this many times the best tool's on the same fixture has no sensible
+#: minimum to return to: its "ok" says so (OpenCV's fisheye baseline at 32.8 px on a set others fit to 0.3 px).
+BASELINE_ABSURD_FACTOR = 10
+
+
 def init_rows(log=print):
     """Rows (fixture, perturbation, tool, rms, reference rms, success, error, success on the
     jittered data)."""
@@ -293,6 +298,10 @@ def markdown(irows, orows) -> str:
            f"{JITTER_PX:g} px; **(flips)** marks a verdict that differs between the two: chaos, not the start.", "",
            "| fixture | perturbation | " + " | ".join(tools) + " |", "|---|---|" + "---|" * len(tools)]
     keys = list(dict.fromkeys((r[0], r[1]) for r in irows))
+
+    def best_ref(fx):
+        """The lowest nominal-start RMS of any tool on this fixture (px)."""
+        return min((r[4] for r in irows if r[0] == fx and np.isfinite(r[4])), default=np.inf)
     for fx, lab in keys:
         cells = []
         for t in tools:
@@ -301,6 +310,8 @@ def markdown(irows, orows) -> str:
                 cells.append("—")
             else:
                 cell = "ok" if r[0][5] else (r[0][6].split(":")[0] if r[0][6] else f"{r[0][3]:.3g} px")
+                if r[0][5] and np.isfinite(r[0][4]) and r[0][4] > BASELINE_ABSURD_FACTOR * best_ref(fx):
+                    cell = f"ok, its own minimum being {r[0][4]:.3g} px"      # "ok" is relative to an absurd baseline
                 cells.append(cell + ("" if r[0][5] == r[0][7] else " (flips)"))
         out.append(f"| {fx} | {lab} | " + " | ".join(cells) + " |")
     pert = [r for r in irows if r[1] != "baseline"]
