@@ -38,7 +38,7 @@ from .errors import DegenerateError, InputError, KbrefError
 from .observations import Observations, View
 from .prediction import BOUNDARY_SAMPLES, Problem, problem_from
 from .compute import predict
-from .result import (RAYLEIGH_MEDIAN, Calibration, check_camera, check_in_front, coverage_warnings, determined,
+from .result import (COND_REFUSE, COND_WARN, RAYLEIGH_MEDIAN, Calibration, check_camera, check_in_front, coverage_warnings, determined,
                      undetermined, undetermined_warning,
                      diagnose, pose_list, theta_range)
 from .solver import EVALUATIONS_PER_UNKNOWN, StageResult, fit_spec, optimise
@@ -251,7 +251,10 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
         v, poses = result.v, result.poses
     # a fit that "converged" onto degenerate geometry (image points on a line: mv → 0) shows it here
     check_camera(obs, model, v)
-    more = determined(obs, model, v, poses, tmax, "solution")
+    condition = []
+    more = determined(obs, model, v, poses, tmax, "solution", condition)
+    say(f"    condition number of the column-scaled Jacobian at the solution: {condition[0]:.3g} "
+        f"(warned above {COND_WARN:g}, refused above {COND_REFUSE:g})")
     more = [w for w in more if not any(x.startswith(f"model {model} is poorly determined") for x in warnings)]
     theta_result = result_theta_max(spec, v, theta_nominal)
     pred = predict(spec, v, poses, prob)
@@ -292,7 +295,7 @@ def calibrate(obs: Observations, model: str = "p9", centroid_correction: bool | 
                        theta_data_max=theta_range(obs.views, poses), noise_sigma_px=unc["noise_sigma_px"],
                        param_std=unc["param_std"], param_correlation=unc["param_correlation"],
                        nominal_estimated=estimated, undetermined=found, backward_error_px=backward_error,
-                       priors=priors,
+                       priors=priors, condition_number=condition[0],
                        previous_stage=None if len(stage_vectors) < 2 else
                        {"model": spec.stages[-2], "params": models.get(spec.stages[-2]).to_dict(stage_vectors[-2])})
 

@@ -268,7 +268,8 @@ def cmd_uncertainty(a) -> int:
         std = projection_uncertainty(cal, fitted, X, a.frame, at_infinity=True)        # the pixels' directions
         text = format_csv(("u", "v", "std_px"), np.column_stack([uv, std]))
     write_output(a.out, text)
-    print(f"kbref uncertainty: {len(std)} directions, σ of the projection {std.min():.3g} … {std.max():.3g} px "
+    print(f"kbref uncertainty: {len(std)} {'points' if a.points is not None else 'directions (at infinity)'}, "
+          f"σ of the projection {std.min():.3g} … {std.max():.3g} px "
           f"(noise σ̂ {cal.noise_sigma_px if cal.noise_sigma_px is not None else float('nan'):.3g} px per coordinate"
           + "".join(f"; with the result's {pr['name']} prior, σ {pr['sigma']:g}: the posterior of the MAP fit, not the "
                     "data alone" for pr in cal.priors) + "; noise only, not model error)", file=sys.stderr)
@@ -401,11 +402,14 @@ def build_parser(more_commands=()) -> argparse.ArgumentParser:
     sp.add_argument("--out", type=output_path, help="write the report (JSON) here; default stdout")
     sp.set_defaults(func=cmd_evaluate)
 
-    sp = sub.add_parser("uncertainty", help="how far a calibration's pixel may be from the true camera's, per "
-                                            "direction (camera frame) or over a grid of pixels")
+    sp = sub.add_parser("uncertainty", help="how far a calibration's pixel may be from the true camera's, from the "
+                                            "noise only (not model error: kbref diff, crossvalidate), per "
+                                            "camera-frame point or over a grid of pixels")
     sp.add_argument("result", help="RESULT.json of kbref calibrate (p6, p9, p23)")
     sp.add_argument("observations", help="the OBS.json it was calibrated on")
-    sp.add_argument("points", nargs="?", help="CSV X,Y,Z of camera-frame directions (or use --grid N)")
+    sp.add_argument("points", nargs="?", help="CSV X,Y,Z of camera-frame points, σ at their range (a near point "
+                                                "and its direction at infinity differ: the poses' uncertainty moves "
+                                                "near points; or use --grid N)")
     sp.add_argument("--grid", type=positive_int, help="an N x N grid of pixels inside the field of view (their "
                                                       "directions, at infinity)")
     sp.add_argument("--frame", choices=("boards", "camera"), default="boards",

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kbref import backward, models, observations, params as P, radial
+from kbref import backward, forward, models, observations, params as P, radial
 from kbref.errors import InputError, KbrefError
 from kbref.io import (MAX_IMAGE_SIDE, check_output, image_size as checked_size, load_json, open_output, quote,
                           read_text, write_output)
@@ -101,8 +101,27 @@ def _cv_matrix(name, M):
             f"   data: [ {data} ]\n")
 
 
-def opencv_yaml(model, v, size, source="") -> str:
-    """OpenCV FileStorage YAML: fisheye (p6/p9) or the standard model (δ8)."""
+def validity(theta_max, theta_data) -> dict:
+    """The range a result is valid over, as exports carry it: θmax (the model's field, where r(θ) is
+    monotonic) and the largest θ its calibration data reached (beyond it the model extrapolates),
+    in degrees; None for what the result does not hold. NOT IN PAPER."""
+    return {"theta_max_deg": None if theta_max is None else float(np.degrees(theta_max)),
+            "theta_data_max_deg": None if theta_data is None else float(np.degrees(theta_data))}
+
+
+def _validity_comment(val: dict) -> str:
+    parts = []
+    if val.get("theta_max_deg") is not None:
+        parts.append(f"theta_max = {val['theta_max_deg']:.3f} deg (the model's field)")
+    if val.get("theta_data_max_deg") is not None:
+        parts.append(f"the calibration data reach theta = {val['theta_data_max_deg']:.3f} deg (extrapolated beyond)")
+    return ("# valid: " + "; ".join(parts) + "\n") if parts else ""
+
+
+def opencv_yaml(model, v, size, source="", val: dict | None = None) -> str:
+    """OpenCV FileStorage YAML: fisheye (p6/p9) or the standard model (δ8); with ``val``
+    (``validity``) the range as a comment and as keys kbref_theta_max_deg, kbref_theta_data_max_deg,
+    which cv2.FileStorage reads and OpenCV's own readers ignore."""
     W, H = size
     if not models.get(model).generic:
         K, D = conversions.delta8_to_opencv(v)
@@ -112,10 +131,13 @@ def opencv_yaml(model, v, size, source="") -> str:
         K, D = conversions.p9_to_opencv_fisheye(P.Params(v))
         D = D.reshape(1, 4)
         kind = "fisheye (cv::fisheye, D = k1 k2 k3 k4)"
+    val = val or {}
+    keys = "".join(f"kbref_{k}: {val[k]!r}\n" for k in ("theta_max_deg", "theta_data_max_deg") if val.get(k) is not None)
     return ("%YAML:1.0\n---\n"
             f"# kbref export {source}\n# OpenCV camera model: {kind}; pixel (0, 0) = centre of the top-left pixel\n"
+            + _validity_comment(val) +
             f"image_width: {W}\nimage_height: {H}\nmodel: {'fisheye' if models.get(model).generic else 'standard'}\n"
-            + _cv_matrix("camera_matrix", K) + _cv_matrix("distortion_coefficients", D))
+            + _cv_matrix("camera_matrix", K) + _cv_matrix("distortion_coefficients", D) + keys)
 
 
 def _yaml_float(x) -> str:
@@ -125,11 +147,11 @@ def _yaml_float(x) -> str:
     return (mant if "." in mant else mant + ".0") + (e + ex if e else "")
 
 
-def kalibr_yaml(p: P.Params, size, source="") -> str:
+def kalibr_yaml(p: P.Params, size, source="", val: dict | None = None) -> str:
     K, D = conversions.p9_to_opencv_fisheye(p)
     W, H = size
     f = lambda xs: "[" + ", ".join(_yaml_float(x) for x in xs) + "]"
-    return (f"# kbref export {source} (Kalibr pinhole-equi = OpenCV fisheye)\n"
+    return (f"# kbref export {source} (Kalibr pinhole-equi = OpenCV fisheye)\n" + _validity_comment(val or {}) +
             "cam0:\n  camera_model: pinhole\n"
             f"  intrinsics: {f([K[0, 0], K[1, 1], K[0, 2], K[1, 2]])}\n"
             "  distortion_model: equidistant\n"
@@ -137,11 +159,12 @@ def kalibr_yaml(p: P.Params, size, source="") -> str:
             f"  resolution: [{W}, {H}]\n")
 
 
-def colmap_line(p: P.Params, size, camera_id: int = 1) -> str:
+def colmap_line(p: P.Params, size, camera_id: int = 1, val: dict | None = None) -> str:
     K, D = conversions.p9_to_opencv_fisheye(p)
     W, H = size
     vals = [K[0, 0], K[1, 1], K[0, 2] + conversions.COLMAP_PIXEL_OFFSET, K[1, 2] + conversions.COLMAP_PIXEL_OFFSET, *D]
     return (f"# Camera list with one line of data per camera: CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n"
+            + _validity_comment(val or {}) +
             f"{camera_id} OPENCV_FISHEYE {W} {H} " + " ".join(repr(float(x)) for x in vals) + "\n")
 
 
@@ -204,7 +227,18 @@ def levenberg_marquardt(resid, normal, x0, tol: float = 1e-12, max_iter: int = 2
     return x
 
 
-def write_mrcal(model, v, theta_max, size, out: Path, source=""):
+def data_region(p: P.Params, theta_data: float, size, n: int = 72):
+    """The image region the calibration data reached — the pixels of rays at θ = ``theta_data``, at
+    ``n`` azimuths, clipped to the image — as a closed polygon (n + 1, 2): mrcal's
+    ``valid_intrinsics_region``. NOT IN PAPER."""
+    phi = np.linspace(-np.pi, np.pi, n, endpoint=False)
+    uv = forward.project_directions(np.full(n, theta_data), phi, p)
+    W, H = size
+    uv = np.column_stack([np.clip(uv[:, 0], -0.5, W - 0.5), np.clip(uv[:, 1], -0.5, H - 0.5)])
+    return np.vstack([uv, uv[:1]])
+
+
+def write_mrcal(model, v, theta_max, size, out: Path, source="", theta_data=None):
     import mrcal
     W, H = size
     if not models.get(model).generic:
@@ -216,7 +250,12 @@ def write_mrcal(model, v, theta_max, size, out: Path, source=""):
         note = (f"kbref export {source}: kbref {model} FITTED by {lens.split('_order')[0]} over the image "
                 f"(pixels every 8 px inside {100 * MRCAL_FIT_RADIUS_FRACTION:g} % of r(theta_max = {np.degrees(tm):.2f} deg)): "
                 f"reprojection error max {emax:.4f} px, RMS {erms:.4f} px")
-    m = mrcal.cameramodel(intrinsics=(lens, intr), imagersize=np.array([W, H]), extrinsics_rt_fromref=np.zeros(6))
+    region = None
+    if theta_data is not None and models.get(model).generic:
+        region = data_region(P.Params(v), theta_data, size)
+        note += f"; valid_intrinsics_region: where the calibration data reach, theta <= {np.degrees(theta_data):.2f} deg"
+    m = mrcal.cameramodel(intrinsics=(lens, intr), imagersize=np.array([W, H]), extrinsics_rt_fromref=np.zeros(6),
+                          valid_intrinsics_region=region)
     with open_output(out) as f:
         m.write(f, note=note)
     return note
@@ -228,6 +267,9 @@ def export(path, fmt: str, out, image_size=None) -> str:
         raise InputError(f"--to: unknown format {fmt!r}, expected one of {', '.join(FORMATS)}")
     check_output(out)
     model, v, tm, size = load_calibration(path)
+    td = load_json(path, "calibration or model JSON").get("theta_data_max")      # validated: a result's field
+    td = float(td) if isinstance(td, (int, float)) and not isinstance(td, bool) and np.isfinite(td) else None
+    val = validity(tm, td)
     size = checked_size(list(image_size), "--image-size") if image_size else size
     size = _size(size, path)
     out = Path(out)
@@ -235,15 +277,15 @@ def export(path, fmt: str, out, image_size=None) -> str:
     if fmt == "opencv":
         if models.get(model).generic:
             _p9(model, v, path, "the OpenCV fisheye export")
-        write_output(out, opencv_yaml(model, v, size, src))
+        write_output(out, opencv_yaml(model, v, size, src, val))
         return f"wrote {out} (OpenCV {'fisheye' if models.get(model).generic else 'standard'} model)"
     if fmt == "mrcal":
-        return f"wrote {out}: " + write_mrcal(model, v, tm, size, out, src)
+        return f"wrote {out}: " + write_mrcal(model, v, tm, size, out, src, td)
     p = _p9(model, v, path, f"the {fmt} export")
     if fmt == "kalibr":
-        write_output(out, kalibr_yaml(p, size, src))
+        write_output(out, kalibr_yaml(p, size, src, val))
     else:
-        write_output(out, colmap_line(p, size))
+        write_output(out, colmap_line(p, size, val=val))
     return f"wrote {out} ({fmt}, from {model})"
 
 

@@ -93,7 +93,7 @@ def _check_fields(d: dict) -> None:
                                                 and all(isinstance(r, list) and all(x is None or _finite_number(x) for x in r)
                                                         for r in pc["matrix"]))):
         bad("'param_correlation'", "{\"names\": [...], \"matrix\": [[...], ...]}", pc)
-    for name in ("theta_data_max", "heldout_rms_px", "noise_sigma_px"):
+    for name in ("theta_data_max", "heldout_rms_px", "noise_sigma_px", "condition_number"):
         v = d.get(name)
         if v is not None and not _finite_number(v):
             bad(f"'{name}'", "a finite number or null", v)
@@ -153,6 +153,7 @@ class Calibration:
     backward_error_px: dict | None = None            # p23: Eq. (16)'s error inside the control points' hull and over the field
     priors: list = field(default_factory=list)       # [models.Prior.to_json()]: the priors Step 4 added to Eq. (18)
     previous_stage: dict | None = None               # staged Step 4: {"model", "params"[, "heldout_rms_px"]} of the stage before the last
+    condition_number: float | None = None            # of the column-scaled Jacobian of Eq. (18) at the solution (conditioning)
 
     @classmethod
     def from_json(cls, d: dict) -> "Calibration":
@@ -171,7 +172,7 @@ class Calibration:
                    param_correlation=dict(d.get("param_correlation", {}) or {}),
                    nominal_estimated=d.get("nominal_estimated"), undetermined=list(d.get("undetermined", []) or []),
                    backward_error_px=d.get("backward_error_px"), priors=list(d.get("priors", []) or []),
-                   previous_stage=d.get("previous_stage"))
+                   previous_stage=d.get("previous_stage"), condition_number=d.get("condition_number"))
 
     def to_json(self) -> dict:
         return {"model": self.model, "params": self.params, "theta_max": self.theta_max,
@@ -185,7 +186,8 @@ class Calibration:
                 "noise_sigma_px": self.noise_sigma_px, "param_std": self.param_std,
                 "param_correlation": self.param_correlation, "nominal_estimated": self.nominal_estimated,
                 "undetermined": self.undetermined, "backward_error_px": self.backward_error_px,
-                "priors": self.priors, "previous_stage": self.previous_stage}
+                "priors": self.priors, "previous_stage": self.previous_stage,
+                "condition_number": self.condition_number}
 
     # -- the camera and poses, read back once here ------------------------------------------
     @property
@@ -262,12 +264,15 @@ def conditioning(obs: Observations, model: str, v, poses, theta_max: float):
 CONDITIONING_RIDGE = 1e-13
 
 
-def determined(obs: Observations, model: str, v, poses, theta_max: float, when: str) -> list[str]:
+def determined(obs: Observations, model: str, v, poses, theta_max: float, when: str, condition: list | None = None) -> list[str]:
     """Refuse (DegenerateError) when the data cannot determine the model at (v, poses) —
     ``when`` is "start" (Steps 1–3) or "solution" (after Step 4) — and return a warning when they
     determine it poorly (``COND_REFUSE``, ``COND_WARN``). The message names the unknowns of the
-    weakest direction (intrinsics, or the views whose pose it moves). NOT IN PAPER."""
+    weakest direction (intrinsics, or the views whose pose it moves). ``condition``, a list, gets
+    the condition number appended (the result stores it). NOT IN PAPER."""
     cond, weak = conditioning(obs, model, v, poses, theta_max)
+    if condition is not None:
+        condition.append(float(cond))
     what = ", ".join(n for n, w in weak if w > 0.05) or weak[0][0]
     place = "at the start" if when == "start" else "at the fitted solution"
     if not cond < COND_REFUSE:

@@ -206,3 +206,32 @@ def test_bad_interchange_input_exits_2_with_one_line(tmp_path, verb, kind, flag,
     assert "Traceback" not in r.stderr and message in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert not out.exists() and not list(tmp_path.glob("*.tmp"))
+
+
+def test_exports_carry_the_validity_range(tmp_path):
+    """Issue #32: an export says where the model holds — θmax and the θ its data reached — in every
+    format that can: keys cv2.FileStorage reads back (OpenCV), comments (Kalibr, COLMAP), and mrcal's
+    valid_intrinsics_region, whose corners unproject to θ = theta_data_max (mathematics: the polygon
+    is that ring of rays projected) wherever the image does not clip it."""
+    import cv2
+    mrcal = pytest.importorskip("mrcal")
+    case = json.loads((CONFORMANCE / "fisheye190_p9.json").read_text())
+    td = np.radians(80.0)
+    res = tmp_path / "res.json"
+    res.write_text(json.dumps({"model": "p9", "params": case["params"], "theta_max": case["theta_max"],
+                               "theta_data_max": td, "image_size": [1024, 768]}))
+    assert run("export", res, "--to", "opencv", tmp_path / "cv.yaml").returncode == 0
+    fs = cv2.FileStorage(str(tmp_path / "cv.yaml"), cv2.FILE_STORAGE_READ)
+    assert fs.getNode("kbref_theta_max_deg").real() == pytest.approx(np.degrees(case["theta_max"]), rel=1e-15)
+    assert fs.getNode("kbref_theta_data_max_deg").real() == pytest.approx(80.0, rel=1e-15)
+    assert fs.getNode("camera_matrix").mat().shape == (3, 3)                  # the model itself still reads
+    for fmt in ("kalibr", "colmap"):
+        assert run("export", res, "--to", fmt, tmp_path / f"x.{fmt}").returncode == 0
+        assert "the calibration data reach theta = 80.000 deg" in (tmp_path / f"x.{fmt}").read_text()
+    assert run("export", res, "--to", "mrcal", tmp_path / "m.cameramodel").returncode == 0
+    region = mrcal.cameramodel(str(tmp_path / "m.cameramodel")).valid_intrinsics_region()
+    assert region is not None and np.allclose(region[0], region[-1])
+    p = P.Params.from_dict(case["params"], "p9")
+    inside = (region[:, 0] > -0.5) & (region[:, 0] < 1023.5) & (region[:, 1] > -0.5) & (region[:, 1] < 767.5)
+    theta, _ = compute.backproject(region[inside], p, case["theta_max"], exact=True)
+    np.testing.assert_allclose(theta, td, atol=1e-9)
