@@ -6,12 +6,63 @@ from pathlib import Path
 from kbref.io import open_output
 
 
+#: Every figure saved in this process and what ``legibility`` found on it: {path: [problems]}
+#: (make tables writes it to results/figure_checks.md).
+CHECKED: dict = {}
+
+
+def legibility(fig) -> list[str]:
+    """What a reader would trip over, checked on the laid-out figure (NOT IN PAPER; issue #32):
+    an axes with data but no x or y label (image panels, with an aspect of 1 and no ticks labelled,
+    excepted); a title or suptitle that leaves the canvas; a legend that leaves the canvas or covers
+    the axes' tick labels. Returns one line per problem."""
+    out = []
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    canvas = fig.bbox
+
+    def outside(bb):
+        return bb.x0 < canvas.x0 - 1 or bb.y0 < canvas.y0 - 1 or bb.x1 > canvas.x1 + 1 or bb.y1 > canvas.y1 + 1
+
+    if fig._suptitle is not None and fig._suptitle.get_text() and outside(fig._suptitle.get_window_extent(r)):
+        out.append(f"the title {fig._suptitle.get_text()[:40]!r} leaves the canvas")
+    def labelled(ax, which):
+        """The axis has a label, or shares its scale with an axes that has one (subplots(sharey=True))."""
+        group = ax.get_shared_x_axes() if which == "x" else ax.get_shared_y_axes()
+        return any((a.get_xlabel() if which == "x" else a.get_ylabel()) for a in group.get_siblings(ax))
+
+    for k, ax in enumerate(fig.axes):
+        if not ax.get_visible() or not ax.axison or ax.get_label() == "<colorbar>":
+            continue
+        name = (ax.get_title() or f"axes {k}").split("\n")[0]
+        has_data = bool(ax.lines or ax.collections or ax.patches or ax.images)
+        if has_data and not ax.images:
+            if not labelled(ax, "x"):
+                out.append(f"{name!r}: no x-axis label")
+            if not labelled(ax, "y"):
+                out.append(f"{name!r}: no y-axis label")
+        t = ax.title
+        if t.get_text() and outside(t.get_window_extent(r)):
+            out.append(f"{name!r}: its title leaves the canvas")
+        leg = ax.get_legend()
+        if leg is not None:
+            lb = leg.get_window_extent(r)
+            if outside(lb):
+                out.append(f"{name!r}: its legend leaves the canvas")
+            for lab in ax.get_xticklabels() + ax.get_yticklabels():
+                if lab.get_text() and lab.get_visible() and lb.overlaps(lab.get_window_extent(r)):
+                    out.append(f"{name!r}: its legend covers the tick label {lab.get_text()!r}")
+                    break
+    return out
+
+
 def save_figure(fig, path: Path, dpi: int = 110) -> None:
     """Lay out and save a figure as PNG through the one writer (atomic, folders created), then
-    close it."""
+    close it; what ``legibility`` finds is kept in ``CHECKED``."""
     import matplotlib.pyplot as plt
     try:
         fig.tight_layout()
+        CHECKED[str(path)] = legibility(fig)
         with open_output(Path(path), binary=True, create_parents=True) as f:
             fig.savefig(f, dpi=dpi, format="png")
     finally:
@@ -56,7 +107,7 @@ def distortion_figure(path: Path, obs, cal, uv, suptitle: str, size=(18, 5.4)) -
         ax.set_xlim(0, W)
         ax.set_ylim(H, 0)
         ax.set_xlabel("u (px)")
-    axes[0].set_ylabel("v (px)")
+        ax.set_ylabel("v (px)")
     fig.suptitle(suptitle)
     save_figure(fig, path)
 

@@ -102,6 +102,7 @@ def _figures(folder: Path, t) -> None:
         ax.set_title(f"({EQ[name]}) {name}")
         ax.set_xlabel("θ (deg)")
         ax.legend(fontsize=7)
-    axes[0].set_ylabel("r (px)")
+    for ax in axes:
+        ax.set_ylabel("r (px)")
     fig.suptitle("Fig. 2: approximations (f = 200 px)")
     save_figure(fig, folder / "fig2.png")
