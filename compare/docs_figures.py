@@ -163,10 +163,11 @@ def asymmetric_gallery(path):
         ax.set_ylim(SIZE[1], 0)
         ax.set_aspect("equal")
         ax.set_title(f"{title}\n{what}", fontsize=8.5)
-        ax.set_xticks([])
-        ax.set_yticks([])
+        ax.set_xlabel("u (px)", fontsize=8)
+        ax.set_ylabel("v (px)", fontsize=8)
+        ax.tick_params(labelsize=7)
     fig.suptitle("The asymmetric terms of p23, each alone (its polynomial 0.02·θ³, factor 1; arrows ×8, "
-                 f"max {np.abs(d).max():.1f} px): Δr moves points along the radius, Δt across it; none twists "
+                 f"max {np.abs(d).max():.1f} px):\nΔr moves points along the radius, Δt across it; none twists "
                  "(a constant Δt would be a rotation about the axis, which the pose absorbs)", fontsize=9.5)
     save_figure(fig, path)
 
@@ -214,8 +215,9 @@ def centroid_bias(path, tilt_deg: float = 45.0):
     a2.set_title(f"the worst circle, zoomed: {np.hypot(*bias[k]):.2f} px apart", fontsize=10)
     a2.legend(fontsize=8, loc="lower right")
     a2.set_xlabel("u (px)")
-    fig.suptitle(f"Why Eq. (19): circles of radius 0.06 on a board tilted {tilt_deg:g}° (equidistance fisheye, "
-                 f"f = {F_PX:g} px)", fontsize=10)
+    a2.set_ylabel("v (px)")
+    fig.suptitle(f"Why Eq. (19): circles of radius 0.06 m, 0.25 m apart, on a board tilted {tilt_deg:g}° at 0.8 m "
+                 f"(equidistance fisheye, f = {F_PX:g} px)", fontsize=10)
     save_figure(fig, path)
     return rms, mx
 

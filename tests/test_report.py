@@ -1,4 +1,6 @@
 """The comparison machinery of make tables on a small synthetic camera (fast), and the report."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -168,3 +170,14 @@ def test_figure_legibility_check_finds_what_a_reader_trips_over():
     fig.suptitle("a title far too long for this canvas " * 6)
     assert any("leaves the canvas" in p for p in legibility(fig))
     plt.close("all")
+
+
+def test_every_docs_figure_passes_the_legibility_check(tmp_path):
+    """The teaching figures of docs/figures (make docs), drawn here into a scratch folder and
+    checked as laid out; REPORT.md's figures are checked by every make tables run (its last part)."""
+    from kbref.compare import docs_figures
+    from kbref.compare.common import plotting
+    plotting.CHECKED.clear()
+    docs_figures.main(["--out", str(tmp_path)])
+    assert set(Path(p).name for p in plotting.CHECKED) == set(docs_figures.FIGURES)
+    assert {Path(p).name: v for p, v in plotting.CHECKED.items() if v} == {}
