@@ -203,12 +203,11 @@ def open_output(path, binary: bool = False, create_parents: bool = False):
         _replaceable(path, target, st)
     mode = stat.S_IMODE(st.st_mode) if st is not None else 0o666 & ~_umask()
     tmp = parent / f".kbref-{os.getpid()}-{next(_COUNTER)}.tmp"
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-    except OSError as e:
-        raise _os_error(path, e) from None
+    # registered before it exists, and created inside the try: a signal that lands between the
+    # creation and the registration (Python runs handlers between bytecodes) left the file behind
     _TEMPORARIES.add(tmp)
     try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
         with os.fdopen(fd, "wb" if binary else "w") as f:
             yield f
             f.flush()
