@@ -33,10 +33,13 @@ TABLE1_PAPER = {
 
 
 def printed_decimals(s: str) -> int:
-    """Number of decimals a printed table value carries ("1.80" → 2, "69" → 0).
+    """Number of decimals a printed table value carries ("1.80" → 2, "69" → 0; a power of ten
+    counts: "2.1e-5", the paper's 2.1 · 10⁻⁵, → 6).
 
     NOT IN PAPER (reading the table's rounding)."""
-    return len(s.split(".")[1]) if "." in s else 0
+    mant, _, exp = s.lower().partition("e")
+    d = len(mant.split(".")[1]) if "." in mant else 0
+    return d - int(exp) if exp else d
 
 
 def agrees_with_printed(value: float, printed: str) -> bool:

@@ -16,7 +16,7 @@ import json
 import math
 from pathlib import Path
 
-from kbref.fits import TABLE1_PAPER
+from kbref.fits import TABLE1_PAPER, agrees_with_printed
 from ..common import paper_values as PV
 
 TABLE2_PAPER, TABLE2_BACKWARD = PV.TABLE2, PV.TABLE2_BACKWARD
@@ -62,20 +62,12 @@ def _float(x):
 
 
 def agrees(paper: str, ours: float | None) -> bool | None:
-    """Ours rounded as the paper prints its number — to its decimals ("0.33": 2), or to its
-    significant digits when it prints a power of ten ("2.1e-5": 2) — equals the paper's; None
-    when we have no value."""
+    """Ours rounds to the number as the paper prints it — to its decimals ("0.33": 2), or, for a
+    power of ten, to its significant digits ("2.1e-5") — by ``fits.agrees_with_printed``, the rule
+    Table 1 uses; None when we have no value."""
     if ours is None or not math.isfinite(ours):
         return None
-    p = float(paper)
-    if "e" in paper.lower():
-        digits = len(paper.lower().split("e")[0].replace(".", "").replace("-", "").lstrip("0"))
-        if ours == 0:
-            return p == 0
-        exp = math.floor(math.log10(abs(ours)))
-        return round(ours, -exp + digits - 1) == p
-    decimals = len(paper.split(".")[1]) if "." in paper else 0
-    return round(ours, decimals) == round(p, decimals)
+    return agrees_with_printed(ours, paper)
 
 
 def _fmt(x) -> str:
@@ -145,10 +137,6 @@ def _notes(results: Path) -> dict:
     return out
 
 
-def _t(results: Path, name: str) -> list[dict]:
-    return _csv(results, name)
-
-
 def paper_claims(results: Path) -> list[dict]:
     """Every result claim of the paper, with the outcome here: holds / does not hold / not testable
     here / not reproduced, and the evidence (from the same results)."""
@@ -157,7 +145,7 @@ def paper_claims(results: Path) -> list[dict]:
     def add(where, claim, verdict, evidence):
         claims.append(dict(where=where, claim=claim, verdict=verdict, evidence=evidence))
 
-    t1 = {(r["projection"], r["model"]): _float(r["max_error_px"]) for r in _t(results, "table1.csv")}
+    t1 = {(r["projection"], r["model"]): _float(r["max_error_px"]) for r in _csv(results, "table1.csv")}
     if t1:
         worst = {m: max(t1[(p, m)] for p in PROJECTIONS) for m in TABLE1_MODELS}
         best2 = min(("M1", "M2", "P3"), key=lambda m: worst[m])
@@ -168,7 +156,7 @@ def paper_claims(results: Path) -> list[dict]:
         add("§3, Table 1", "sub-pixel accuracy for all five projections requires the five-parameter P9",
             "holds" if sub["P9"] and not any(sub[m] for m in ("M1", "M2", "P3")) else "does not hold",
             f"P9's worst error {_fmt(worst['P9'])} px; each two-parameter model exceeds 1 px on some projection")
-    t2 = {(r["camera"], r["model"]): _float(r["rms_px"]) for r in _t(results, "table2.csv")
+    t2 = {(r["camera"], r["model"]): _float(r["rms_px"]) for r in _csv(results, "table2.csv")
           if r["centroid_correction"] == "True" and r["step4"] == "staged"}
     if t2:
         d8, p9, p23, p6 = (t2.get(("Cosmicar", m)) for m in ("delta8", "p9", "p23", "p6"))
@@ -188,8 +176,8 @@ def paper_claims(results: Path) -> list[dict]:
             f"mean residual of Cosmicar p23 by image quadrant: "
             + ", ".join(f"{q} {v:.4f} px" for q, v in f3["quadrant_mean_px"].items())
             + f"; the largest {f3['n_largest']} residuals: {f3['largest_by_quadrant']}")
-    back = {r["camera"]: r for r in _t(results, "backward_error_table2.csv")}
-    back_fe = {r["camera"]: r for r in _t(results, "backward_error.csv")}
+    back = {r["camera"]: r for r in _csv(results, "backward_error_table2.csv")}
+    back_fe = {r["camera"]: r for r in _csv(results, "backward_error.csv")}
     if back:
         worst = max(_float(r["max_displacement_px"]) or 0 for r in back.values())
         add("§5.1–5.2", "the backward-model error of p23 (Eq. 16's first-order inverse) is small enough to ignore",
@@ -197,7 +185,7 @@ def paper_claims(results: Path) -> list[dict]:
             "max displacement over the image: " + ", ".join(
                 f"{c} {_fmt(_float(r['max_displacement_px']))} px" for c, r in {**back, **back_fe}.items()
                 if _float(r["max_displacement_px"]) is not None))
-    t3 = [r for r in _t(results, "table3.csv") if r["rms_px"] and r["step4"] == "staged"]
+    t3 = [r for r in _csv(results, "table3.csv") if r["rms_px"] and r["step4"] == "staged"]
     if t3:
         cams = sorted({r["camera"] for r in t3})
         ok = []
@@ -222,7 +210,7 @@ def paper_claims(results: Path) -> list[dict]:
             f"noise-free synthetic calibration: RMS estimation error {w.get('rms_estimation_px', float('nan')):.4f} px "
             f"with the correction, {wo.get('rms_estimation_px', float('nan')):.4f} px without; centroid bias "
             f"{d.get('rms_bias_px', float('nan')):.3f} px RMS (paper 0.45)")
-    f6 = _t(results, "fig6.csv")
+    f6 = _csv(results, "fig6.csv")
     if f6:
         noise = sorted({float(r["noise_std"]) for r in f6})
         gaps, est = [], []
