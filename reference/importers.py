@@ -501,10 +501,11 @@ def circle_grid_points(grid: tuple[int, int], spacing: float, asymmetric: bool =
     """The centres of a circle grid of (n per row, n rows), row by row, in OpenCV's layout
     (``findCirclesGrid``'s order): symmetric (i·s, j·s, 0); asymmetric ((2i + j mod 2)·s, j·s, 0),
     s the distance between neighbours of a row's diagonal (OpenCV's sample calibration). NOT IN PAPER."""
-    nx, ny = grid
-    i, j = np.meshgrid(np.arange(nx), np.arange(ny))
-    x = (2 * i + j % 2) if asymmetric else i
-    return np.column_stack([x.ravel() * spacing, j.ravel() * spacing, np.zeros(i.size)])
+    from .synthetic import board_points
+    X = board_points(grid, spacing)                         # (i·s, j·s, 0), row by row: the symmetric grid
+    if asymmetric:
+        X[:, 0] = 2 * X[:, 0] + (np.rint(X[:, 1] / spacing) % 2) * spacing
+    return X
 
 
 def detect_circle_grid(img, grid, asymmetric: bool = False):

@@ -26,8 +26,8 @@ def grid_target(nx: int, ny: int, spacing: float):
 
 
 def covering_poses(n_views: int, theta_max: float, distance: float, seed: int = 0,
-                   tilt: float = 0.6):
-    """Poses (w, t) whose target centres are spread over the field of view (θ up to 0.8·θmax,
+                   tilt: float = 0.6, reach: float = 0.8):
+    """Poses (w, t) whose target centres are spread over the field of view (θ up to reach·θmax,
     every azimuth) at ``distance``, with random tilts up to ``tilt`` rad.
 
     NOT IN PAPER: the paper's synthetic views copy a real set-up it does not list.
@@ -35,7 +35,7 @@ def covering_poses(n_views: int, theta_max: float, distance: float, seed: int = 
     rng = np.random.default_rng(seed)
     poses = []
     for j in range(n_views):
-        th = 0.8 * theta_max * np.sqrt((j + rng.uniform()) / n_views)
+        th = reach * theta_max * np.sqrt((j + rng.uniform()) / n_views)
         ph = 2 * np.pi * j * 0.618034 + rng.uniform(-0.3, 0.3)
         c = np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)]) * distance
         # face the target roughly towards the camera, then tilt it
@@ -88,13 +88,14 @@ def observe(project, poses, X, image_size, theta_max=None, radius=None, K: int =
 
 def synthetic_observations(project, theta_max, image_size, nominal: Nominal, n_views=8,
                            grid=(12, 12), spacing=0.05, distance=0.5, radius=None, seed=0,
-                           noise_px: float = 0.0, name="synthetic"):
-    """A complete ``Observations`` of a planar target (chessboard points or circles).
+                           noise_px: float = 0.0, name="synthetic", tilt: float = 0.6, reach: float = 0.8):
+    """A complete ``Observations`` of a planar target (chessboard points or circles), the views
+    from ``covering_poses`` (``tilt``, ``reach``).
 
     NOT IN PAPER as a function; Section 5.3's set-up in miniature (tests use it).
     """
     X = grid_target(*grid, spacing)
-    views = observe(project, covering_poses(n_views, theta_max, distance, seed), X, image_size,
+    views = observe(project, covering_poses(n_views, theta_max, distance, seed, tilt, reach), X, image_size,
                     theta_max, radius)
     if noise_px:
         rng = np.random.default_rng(seed + 1000)

@@ -27,7 +27,7 @@ from kbref import backward, calibration, compute, params as P
 from kbref.io import atomic_write_text
 from kbref.observations import Nominal
 from kbref.prediction import problem_from
-from kbref.synthetic import covering_poses, grid_target, observe
+from kbref.synthetic import synthetic_observations
 from kbref.uncertainty import covariance, projection_std
 
 from ..common.experiments import ROOT
@@ -49,14 +49,9 @@ SETS = (
 
 
 def one_set(n_views, tilt, reach, seed):
-    X = grid_target(12, 12, 0.05)
-    poses = covering_poses(n_views, THETA_MAX * reach / 0.8, 0.5, seed, tilt=tilt)
-    views = observe(lambda Xc: compute.project(Xc, TRUTH), poses, X, SIZE, THETA_MAX)
-    rng = np.random.default_rng(seed + 1000)
-    for v in views:
-        v.image_points = v.image_points + rng.normal(scale=NOISE_PX, size=v.image_points.shape)
-    from kbref.observations import Observations
-    obs = Observations("collect", SIZE, "chessboard", None, Nominal("equidistance", 220.0, 95.0), views)
+    obs = synthetic_observations(lambda Xc: compute.project(Xc, TRUTH), THETA_MAX, SIZE,
+                                 Nominal("equidistance", 220.0, 95.0), n_views=n_views, seed=seed,
+                                 noise_px=NOISE_PX, name="collect", tilt=tilt, reach=reach)
     cal = calibration.calibrate(obs, "p9")
     phi = np.radians(np.arange(0, 360, 10.0))
     err, sig = [], []
