@@ -197,7 +197,8 @@ class Report:
 
 
 def tier_of(theta):
-    """The tier key of every θ (radians): "axis" (θ = 0), "front" (θ < 90° − 1e-9 rad), "back"."""
+    """The tier key of every θ (radians): "axis" (θ = 0), "front" (θ < 90° − 1e-9 rad), "back".
+    NOT IN PAPER (the grading's domain tiers)."""
     theta = np.asarray(theta, float)
     return np.where(theta == 0, "axis", np.where(theta < _R90 - 1e-9, "front", "back"))
 

@@ -115,7 +115,9 @@ def optimise(spec: FitSpec, v0, poses0, prob: Problem, max_nfev: int | None = No
 
     Paper: Section 4.1, Step 4, Eq. (18) ("using the Levenberg–Marquardt algorithm").
 
-    Deviations from the paper: None in the cost; see the module docstring for the two solvers.
+    Deviations from the paper: with point weights (``Problem.w``, observations ``weights``, NOT IN
+    PAPER) each point's residual is multiplied by its weight, Σ (w_i |m_i − m̂_i|)²; without them
+    none in the cost. See the module docstring for the two solvers.
     Raises DegenerateError when there are fewer equations than unknowns.
     """
     layout = StateLayout(np.flatnonzero(spec.free), len(poses0))

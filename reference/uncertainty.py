@@ -34,8 +34,9 @@ def covariance(spec, v, poses, prob, theta_max: float, fixed=None, prior=None) -
     the poses), "factor" the ReducedFactor (``propagate`` uses it for the poses' share), "free"
     (indices into v), "sigma" σ̂ (px per image coordinate), "dof"}. ``fixed``: the gauge (the names
     held fixed), by default the one ``models`` chooses at v. ``prior``: the fit's prior row
-    (``models.Prior``), part of JᵀJ as in Step 4 (the covariance of the MAP estimate). NOT IN PAPER
-    (module docstring).
+    (``models.Prior``), part of JᵀJ as in Step 4 (the covariance of the MAP estimate). With point
+    weights (``Problem.w``) J's rows and the residuals carry them, so σ̂ is the noise of unit weight
+    and the covariance that of the weighted problem. NOT IN PAPER (module docstring).
     """
     if fixed is None:
         _, fixed = spec.gauge(v, theta_max)

@@ -154,6 +154,8 @@ def edge_points(theta_max: float):
       0.99·θmax, at 4 azimuths, each at both ``EDGE_RANGES`` (1e-6 and 1e6);
     - for lenses reaching past 90°, rays within 1e-7 rad of 90° on either side
       (``NEAR_90_OFFSETS``), at 4 azimuths, range 1.
+
+    NOT IN PAPER (test inputs).
     """
     az = np.radians(np.arange(4) * 90.0 + 31.0)
     ladder = [t for t in (1e-4, np.radians(10), np.radians(45), np.radians(80)) if t < theta_max] + [0.99 * theta_max]
