@@ -423,10 +423,15 @@ def _validated(d: dict, where: str) -> dict:
     return d
 
 
-#: mrgingham's decimation level l → the point's weight 2^−l (mrcal's ``weight_column_kind='level'``): a
-#: corner found only at half resolution is known half as well. Level '-' or < 0: the corner was not
-#: detected (mrcal-cull-corners writes it so), and the point is left out.
+#: mrgingham's decimation levels run from 0 (full resolution) to a few; above this a level is not one
+#: (2^−60 is below every weight ratio a fit can use).
+MAX_LEVEL = 60
+
+
 def level_weight(level: float) -> float:
+    """mrgingham's decimation level l → the point's weight 2^−l (mrcal's ``weight_column_kind='level'``):
+    a corner found only at half resolution is known half as well. Level '-' or < 0: the corner was
+    not detected (mrcal-cull-corners writes it so), and the point is left out. NOT IN PAPER."""
     return 0.5 ** level
 
 
@@ -461,8 +466,9 @@ def from_mrgingham(vnl, corners, spacing: float, image_size, nominal: dict, name
             level = None if len(cells) < 4 else (-1.0 if cells[3] == "-" else float(cells[3]))
         except ValueError:
             raise InputError(f"{vnl}: line {n}: x, y (and level) must be numbers, got {' '.join(cells[1:4])!r}") from None
-        if level is not None and not np.isfinite(level):
-            raise InputError(f"{vnl}: line {n}: level {cells[3]!r} is not a finite number")
+        if level is not None and not (np.isfinite(level) and level <= MAX_LEVEL):
+            raise InputError(f"{vnl}: line {n}: level {cells[3]!r} is not a decimation level (a number from 0 to "
+                             f"{MAX_LEVEL}, or '-' for a corner not detected)")
         by_image[cells[0]].append((x, y, level))
     nx, ny = corners
     X = board_points(corners, spacing)

@@ -21,7 +21,8 @@ FORMAT = "kbref-observations-1"
 #: its weight, so the cost is Σ (w |m − m̂|)², w = σ_ref/σ_i — mrcal's convention (its
 #: ``observations_board[..., 2]``), in which mrgingham's decimation level l gives w = 2^−l.
 #: NOT IN PAPER (Eq. 18 weighs every point alike). Only relative values matter: a common factor changes no
-#: estimate and no covariance (σ̂ is then the noise of unit weight).
+#: estimate and no covariance; Step 4 divides them by the largest (``prediction.problem_from``), so σ̂ is
+#: the noise of the best-weighted points.
 WEIGHTS = "weights"
 
 

@@ -87,6 +87,9 @@ def problem_from(obs: Observations, centroid_correction: bool,
     """The data of Eq. (18) from observations. NOT IN PAPER (interface)."""
     weighted = any(v.weights is not None for v in obs.views)
     w = [np.ones(len(v.image_points)) if v.weights is None else v.weights for v in obs.views] if weighted else None
+    if w is not None:               # only ratios matter: the largest weight becomes 1 (no overflow of (w r)²)
+        top = max(float(x.max()) for x in w)
+        w = [x / top for x in w]
     return Problem([v.object_points for v in obs.views], [v.image_points for v in obs.views],
                    obs.circle_radius if centroid_correction else None,
                    [v.normals for v in obs.views], K=boundary_samples, w=w)

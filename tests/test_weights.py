@@ -31,12 +31,17 @@ def _fit(obs):
     return calibration.calibrate(obs, "p9")
 
 
-def test_a_common_factor_on_the_weights_changes_nothing():
+@pytest.mark.parametrize("factor", [3.0, 1e250, 1e-250])
+def test_a_common_factor_on_the_weights_changes_nothing(factor):
+    # 1e250 and 1e-250: (w r)² would overflow or vanish; only the ratios may count
     plain = _fit(_obs())
-    scaled = _fit(_obs(lambda v: [3.0] * len(v["image_points"])))
-    # to the solver's stopping tolerance (the two runs take different LM steps: the cost is 9× larger)
-    np.testing.assert_allclose(scaled.vector, plain.vector, rtol=1e-6, atol=1e-10)
+    scaled = _fit(_obs(lambda v: [factor] * len(v["image_points"])))
+    # the same minimum, reached by other LM steps (the weighted problem goes through the numpy normal
+    # equations, the plain one through the compiled engine's): the cost to 1e-9, each parameter within
+    # 1e-3 of its own σ (the stopping point may slide along a flat valley by far less than σ)
     assert scaled.rms_px == pytest.approx(plain.rms_px, rel=1e-9)          # the RMS stays unweighted
+    for k, x in plain.params.items():
+        assert abs(scaled.params[k] - x) <= 1e-3 * plain.param_std[k] + 1e-12, k
     for k, s in plain.param_std.items():
         assert scaled.param_std[k] == pytest.approx(s, rel=1e-6, abs=1e-15), k
 
@@ -87,3 +92,6 @@ def test_mrgingham_levels_become_weights_and_culled_corners_are_left_out(tmp_pat
     assert a["weights"] == [1.0] * 6
     assert b["weights"] == [1.0, 0.5, 0.25, 1.0, 0.5] and len(b["object_points"]) == 5
     assert importers.level_weight(1) == 0.5                        # mrcal: weight = 1/2^level
+    vnl.write_text("\n".join(rows).replace("a.png 100", "a.png 100", 1).replace(" 2\n", " 1e300\n", 1) + "\n")
+    with pytest.raises(InputError, match="is not a decimation level"):
+        importers.from_mrgingham(vnl, (3, 2), 0.05, (640, 480), None)
