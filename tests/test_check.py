@@ -165,6 +165,8 @@ def test_a_plane_based_api_gets_the_same_tier_verdicts_whatever_its_driver_feeds
         fed_uv, _ = cv2.fisheye.projectPoints(X.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, D)
         xy = cv2.fisheye.undistortPoints(q.reshape(-1, 1, 2), K, D).reshape(-1, 2)
         fed_tp = np.stack([np.arctan(np.hypot(*xy.T)), np.arctan2(xy[:, 1], xy[:, 0])], -1)
+        # the driver decides what it cannot express as a user would, from KB4's formula written out here
+        # (on purpose independent of kbref's): θd of each pixel against θd(90°)
         td = np.hypot((q[:, 0] - p["cx"]) / p["fx"], (q[:, 1] - p["cy"]) / p["fy"])
         t90 = np.pi / 2 * (1 + sum(D[n] * (np.pi / 2) ** (2 * n + 2) for n in range(4)))
         verdicts = {}

@@ -16,6 +16,7 @@ import json
 import math
 from pathlib import Path
 
+from kbref import models, projections
 from kbref.fits import TABLE1_PAPER, agrees_with_printed
 from ..common import paper_values as PV
 
@@ -24,10 +25,10 @@ TABLE3_PAPER, TABLE3_BACKWARD = PV.TABLE3, PV.TABLE3_BACKWARD
 
 #: Table 1's rows (1)–(5) are these projections (Section 3, Eqs. 1–5); the tables as printed are
 #: transcribed once, where each part of ``make tables`` uses them.
-PROJECTIONS = ("perspective", "stereographic", "equidistance", "equisolid", "orthogonal")
-TABLE1_MODELS = ("M1", "M2", "P3", "P9")
-TABLE2_MODELS = ("delta8", "p6", "p9", "p23")
-TABLE3_MODELS = ("p6", "p9", "p23")
+PROJECTIONS = projections.PROJECTIONS
+TABLE1_MODELS = tuple(TABLE1_PAPER["perspective"])          # M1, M2, P3, P9: the table's columns
+TABLE2_MODELS = models.names()                               # δ8, p6, p9, p23
+TABLE3_MODELS = models.names(generic=True)                   # p6, p9, p23
 #: Section 5's numbers in the text beside the tables: (where, what, as printed, camera). The backward-model
 #: errors and the centroid bias come from the transcriptions above.
 TEXT_NUMBERS = (

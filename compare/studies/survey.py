@@ -32,6 +32,7 @@ from kbref.compare.common.experiments import ROOT
 from kbref.compare.common.report import REPORT_HEADING, report_section
 from kbref.compare.survey.drivers import PROBE_FILE, survey_files, theta_phi_from_plane, write_rows
 from kbref import check
+from kbref.vectors import all_cases
 from kbref.io import atomic_write_text
 
 CONFORMANCE = ROOT / "fixtures" / "conformance"
@@ -111,12 +112,12 @@ def _opencv_probes(peer, out: Path) -> list:
              "result": "undistortPoints(…, criteria): the iteration's termination", "graded": graded}]
 
 
+#: stem → (lens, model, convention), as reference/vectors.py names its files
+CASES = {name: (lens, model, convention) for name, lens, model, convention in all_cases()}
+
+
 def _lens_model(stem: str):
-    parts = stem.split("_")
-    convention = "kb4" if parts[-1] == "kb4" else "paper"
-    if convention == "kb4":
-        parts = parts[:-1]
-    return "_".join(parts[:-1]), parts[-1], convention
+    return CASES[stem]
 
 
 def grade(out: Path, versions: dict) -> tuple[list[dict], list[dict]]:
