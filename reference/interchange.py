@@ -267,8 +267,11 @@ def export(path, fmt: str, out, image_size=None) -> str:
         raise InputError(f"--to: unknown format {fmt!r}, expected one of {', '.join(FORMATS)}")
     check_output(out)
     model, v, tm, size = load_calibration(path)
-    td = load_json(path, "calibration or model JSON").get("theta_data_max")      # validated: a result's field
-    td = float(td) if isinstance(td, (int, float)) and not isinstance(td, bool) and np.isfinite(td) else None
+    td = load_json(path, "calibration or model JSON").get("theta_data_max")      # a result's field, or absent
+    if td is not None:
+        if isinstance(td, bool) or not isinstance(td, (int, float)) or not np.isfinite(td) or td <= 0:
+            raise InputError(f"{path}: field 'theta_data_max' must be a positive number (radians), got {quote(td)}")
+        td = float(td) if tm is None else min(float(td), tm)        # the data cannot reach past the field
     val = validity(tm, td)
     size = checked_size(list(image_size), "--image-size") if image_size else size
     size = _size(size, path)

@@ -235,3 +235,8 @@ def test_exports_carry_the_validity_range(tmp_path):
     inside = (region[:, 0] > -0.5) & (region[:, 0] < 1023.5) & (region[:, 1] > -0.5) & (region[:, 1] < 767.5)
     theta, _ = compute.backproject(region[inside], p, case["theta_max"], exact=True)
     np.testing.assert_allclose(theta, td, atol=1e-9)
+    res.write_text(json.dumps({"model": "p9", "params": case["params"], "theta_max": case["theta_max"],
+                               "theta_data_max": "far", "image_size": [1024, 768]}))
+    r = run("export", res, "--to", "opencv", tmp_path / "bad.yaml")
+    assert r.returncode == 2 and "theta_data_max" in r.stderr and r.stderr.count("\n") == 1
+    assert not (tmp_path / "bad.yaml").exists()
