@@ -635,6 +635,9 @@ def find_image_circle(images):
     stack = np.max(np.stack([np.asarray(i, float) for i in images]), axis=0)
     lo, hi = np.percentile(stack, 1), np.percentile(stack, 99)
     if hi - lo < 10:
+        if lo > 127:                                  # bright everywhere: lit to the corners
+            return None, (f"the per-pixel maximum of the images is bright everywhere ({lo:.0f}–{hi:.0f}, 1st–99th "
+                          "percentile): no dark surround, a full-frame lens")
         return None, f"the images have almost no contrast (1st–99th percentile {lo:.0f}–{hi:.0f} of the per-pixel maximum)"
     mask = (stack > lo + 0.1 * (hi - lo)).astype(np.uint8)
     H, W = mask.shape

@@ -303,6 +303,7 @@ def test_a_clipped_image_circle_with_a_dark_object_at_its_rim_is_found():
     assert "the image's edges cut it" in why
     # the reasons when there is none
     assert "full-frame lens" in find_image_circle([rng.uniform(60, 230, (H, W))])[1]      # lit to every corner
+    assert "full-frame lens" in find_image_circle([np.full((H, W), 235.0)])[1]              # white everywhere (a circle grid)
     board = np.zeros((H, W))
     board[100:400, 150:700] = 200.0
     assert "not an ellipse" in find_image_circle([board])[1]
