@@ -186,15 +186,13 @@ def cmd_calibrate(a) -> int:
     held = (f"; held-out RMS {cal.heldout_rms_px:.6f} px over {len(cal.held_out_views)} view(s) "
             f"({_some_ids(cal.held_out_views)})"
             if cal.heldout_rms_px is not None else "")
+    from .result import COND_REFUSE, COND_WARN
+    more = (f"; condition number {cal.condition_number:.3g} (warned above {COND_WARN:g}, refused above {COND_REFUSE:g})"
+            if cal.condition_number is not None else "")
+    more += (f"; the data reach θ = {np.degrees(cal.theta_data_max):.1f}° of θmax = {np.degrees(cal.theta_max):.1f}° "
+             "(the model extrapolates beyond)" if cal.theta_data_max is not None and cal.theta_max is not None else "")
     print(f"kbref calibrate: {a.model} on {a.observations}: RMS {cal.rms_px:.6f} px over {cal.n_points} points "
-          f"in {cal.n_views} view(s){held}, {status} ({cal.termination}), {cal.wall_s:.2f} s", file=sys.stderr)
-    if cal.condition_number is not None:
-        from .result import COND_REFUSE, COND_WARN
-        reach = (f"; the data reach θ = {np.degrees(cal.theta_data_max):.1f}° of θmax = "
-                 f"{np.degrees(cal.theta_max):.1f}° (the model extrapolates beyond)"
-                 if cal.theta_data_max is not None and cal.theta_max is not None else "")
-        print(f"kbref calibrate: condition number {cal.condition_number:.3g} (warned above {COND_WARN:g}, refused above "
-              f"{COND_REFUSE:g}){reach}", file=sys.stderr)
+          f"in {cal.n_views} view(s){held}, {status} ({cal.termination}), {cal.wall_s:.2f} s{more}", file=sys.stderr)
     if cal.backward_error_px:
         b = cal.backward_error_px
         print(f"kbref calibrate: Eq. (16) backward-model error: max {b['hull']['max_px']:.2e} px inside the control "
