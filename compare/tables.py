@@ -90,6 +90,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m kbref.compare.tables")
     ap.add_argument("--quick", type=int, default=0, help="1: reduced sweeps")
     ap.add_argument("--results", default="results")
+    ap.add_argument("--no-doc-figures", action="store_true",
+                    help="leave docs/figures as they are (a full run copies its figures there)")
     ap.add_argument("--only", nargs="*", help="run only these parts: " + ", ".join(k for k, *_ in PARTS))
     a = ap.parse_args(argv)
     results = Path(a.results)
@@ -141,7 +143,7 @@ def main(argv=None) -> int:
     timings = {k: timings[k] for k, *_ in selected if k in timings}       # paper order in the report
     from kbref.compare.common import report
     report.write(results, timings, summaries, time.perf_counter() - t_all, bool(a.quick))
-    if not a.quick:
+    if not a.quick and not a.no_doc_figures:
         copied = report.copy_doc_figures(results, Path(__file__).resolve().parents[1] / "docs" / "figures",
                                          since=t_wall0)
         if copied:

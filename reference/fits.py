@@ -19,6 +19,9 @@ from . import radial
 
 #: Section 3: f = 200 px; θmax per projection (degrees) in the order of Eqs. (1)–(5).
 TABLE1_F = 200.0
+#: Step 1's fit of k1θ + k2θ³ to a perspective nominal lens stops at this θ (tan 90° is infinite):
+#: ``nominal_k1k2``, errata E8. NOT IN PAPER.
+PERSPECTIVE_FIT_MAX_DEG = 89.0
 TABLE1_THETA_MAX_DEG = {"perspective": 60.0, "stereographic": 110.0, "equidistance": 110.0,
                         "equisolid": 110.0, "orthogonal": 90.0}
 #: Table 1 as printed (px, as strings: the printed digits carry the paper's rounding),
@@ -185,7 +188,7 @@ def initial_k(projection: str, f: float, theta_max: float, step_deg: float = 0.1
     view θmax"). Deviations from the paper: the fit uses the 0.1° grid of Section 3; for the
     perspective projection θmax is capped at 89° (tan θ is infinite at 90°) — NOT IN PAPER.
     """
-    tmax = min(theta_max, np.radians(89.0)) if projection == "perspective" else theta_max
+    tmax = min(theta_max, np.radians(PERSPECTIVE_FIT_MAX_DEG)) if projection == "perspective" else theta_max
     tmax = min(tmax, pr.THETA_LIMIT[projection])
     theta = theta_grid(tmax, step_deg)
     k = np.zeros(5)

@@ -19,10 +19,10 @@ from .reduced import ReducedFactor
 
 #: The data cannot determine the model when the column-scaled Jacobian of Eq. (18) — at the
 #: start of Step 4, or at its solution — has a condition number above COND_REFUSE (numerically
-#: rank-deficient: one view of a plane for δ8, measured 2e16; image points on one line, mv → 0);
-#: they determine it poorly above COND_WARN (one fronto-parallel view for p9: 7e5). Measured on
-#: the real fixtures: 46 to 3,350 at the start, 26 to 2.6e4 at the solution, every model; one
-#: oblique view of a plane: p9 550–1,230 (docs/section4.md).
+#: rank-deficient: one view of a plane for δ8; image points on one line, mv → 0);
+#: they determine it poorly above COND_WARN (one fronto-parallel view for p9). The values measured
+#: on the real fixtures and on these cases are in docs/section4.md (checked against a fresh run by
+#: tests/test_doc_numbers.py).
 COND_REFUSE, COND_WARN = 1e10, 1e5
 #: The median of |d| / σ for 2-D Gaussian residuals d (the Rayleigh distribution's median).
 RAYLEIGH_MEDIAN = float(np.sqrt(2 * np.log(2)))
@@ -284,7 +284,8 @@ def determined(obs: Observations, model: str, v, poses, theta_max: float, when: 
                         if not models.get(model).generic else "") + ", or use a model with fewer parameters")
     if cond > COND_WARN:
         return [f"model {model} is poorly determined by these views (condition number {cond:.2g} of the "
-                f"column-scaled Jacobian {place}, against 26–3,350 on the real fixtures); the weakest direction "
+                f"column-scaled Jacobian {place}, above {COND_WARN:.0e}; the real fixtures' calibrations are far "
+                f"below, docs/section4.md); the weakest direction "
                 f"is mostly {what}"]
     return []
 
@@ -363,12 +364,18 @@ def check_in_front(obs: Observations, model: str, poses, stage: str) -> None:
                               "use a Kannala–Brandt model (p6, p9, p23) for this lens")
 
 
+#: ``coverage_warnings``: the data should reach this share of the nominal θmax, or the model is
+#: tested only up to where they stop.
+THETA_COVERAGE_WARN = 0.8
+
+
 def coverage_warnings(obs: Observations, model: str, cal_theta_max, theta_data, theta_nominal: float,
                       residual_norms) -> list[str]:
     """Warnings on what a fitted camera can be trusted for. NOT IN PAPER:
     - the fitted r(θ) stops increasing below the nominal θmax: the model cannot describe the lens
       beyond (backproject refuses pixels there);
-    - the control points cover much less than the lens (θ of the data below 80 % of the nominal):
+    - the control points cover much less than the lens (θ of the data below ``THETA_COVERAGE_WARN``
+      of the nominal):
       the model is tested only there;
     - the RMS is far above what the median residual predicts for Gaussian noise (RMS/median > 3 ×
       √2/√(2 ln 2)): a few large residuals dominate (outliers) or the model misses distortion."""
@@ -378,7 +385,7 @@ def coverage_warnings(obs: Observations, model: str, cal_theta_max, theta_data, 
                    f"θmax = {np.degrees(theta_nominal):.0f}°: model {model} cannot describe the lens beyond it, and "
                    f"backproject refuses pixels there (the control points reach {np.degrees(theta_data):.1f}°; views "
                    "that reach further out are needed)")
-    elif theta_data < 0.8 * theta_nominal:
+    elif theta_data < THETA_COVERAGE_WARN * theta_nominal:
         out.append(f"the control points reach θ = {np.degrees(theta_data):.1f}° of the nominal {np.degrees(theta_nominal):.0f}°: "
                    f"model {model} is tested only up to there and extrapolates beyond (theta_data_max in the result)")
     d = np.concatenate(residual_norms)

@@ -108,6 +108,16 @@ KB4_MODELS = ("p6", "p9")
 ACOS_THETA = 1e-8
 #: Random query pixels are drawn inside this fraction of r(θmax) (``sample_query_pixels``).
 QUERY_RADIUS_FRACTION = 0.98
+#: ``sample_points``: azimuths of the θ ladder, its last rung below θmax, the ring near the axis,
+#: the random directions and the ranges of the points (the published files' values).
+LADDER_AZIMUTHS, LADDER_RIM, AXIS_RING, RANDOM_DIRECTIONS, RANGES = 16, 1e-9, 1e-7, 120, (0.1, 10.0)
+#: ``edge_points``: the θ ladder of the edge rows (radians; those inside the field), its rung at
+#: the rim as a share of θmax, and their azimuths.
+EDGE_THETAS, EDGE_RIM, EDGE_AZIMUTHS = (1e-4, float(np.radians(10)), float(np.radians(45)), float(np.radians(80))), 0.99, 4
+#: ``sample_query_pixels``: the forward pixels of the rays up to this share of θmax are query
+#: pixels (beyond, Eq. 16's first-order inverse can land just outside r's range), and this many
+#: random pixels.
+QUERY_THETA_FRACTION, RANDOM_PIXELS = 0.998, 200
 MODEL_NAMES = models.names(generic=True)      # p6, p9, p23: the registry's Kannala–Brandt models
 
 
@@ -125,12 +135,12 @@ def sample_points(theta_max: float, seed: int):
     quadrants), plus 120 random directions, at ranges 0.1 … 10."""
     rng = np.random.default_rng(seed)
     ladder = np.concatenate([np.linspace(0, theta_max, 31)[1:-1],
-                             theta_max * np.array([0.999, 1 - 1e-9]), [1e-7]])
-    az = np.radians(np.arange(16) * 22.5 + 7.5)
+                             theta_max * np.array([0.999, 1 - LADDER_RIM]), [AXIS_RING]])
+    az = np.radians(np.arange(LADDER_AZIMUTHS) * (360.0 / LADDER_AZIMUTHS) + 7.5)
     T, A = np.meshgrid(ladder, az, indexing="ij")
-    theta = np.concatenate([[0.0], T.ravel(), rng.uniform(0, theta_max, 120)])
-    phi = np.concatenate([[0.0], A.ravel(), rng.uniform(-np.pi, np.pi, 120)])
-    rng_ = rng.uniform(0.1, 10.0, theta.size)
+    theta = np.concatenate([[0.0], T.ravel(), rng.uniform(0, theta_max, RANDOM_DIRECTIONS)])
+    phi = np.concatenate([[0.0], A.ravel(), rng.uniform(-np.pi, np.pi, RANDOM_DIRECTIONS)])
+    rng_ = rng.uniform(*RANGES, theta.size)
     X = backward.ray(theta, phi) * rng_[:, None]
     X[0] = [0.0, 0.0, 2.5]                     # exactly on the optical axis
     return np.concatenate([X, extra_points(theta_max)])
@@ -157,8 +167,8 @@ def edge_points(theta_max: float):
 
     NOT IN PAPER (test inputs).
     """
-    az = np.radians(np.arange(4) * 90.0 + 31.0)
-    ladder = [t for t in (1e-4, np.radians(10), np.radians(45), np.radians(80)) if t < theta_max] + [0.99 * theta_max]
+    az = np.radians(np.arange(EDGE_AZIMUTHS) * (360.0 / EDGE_AZIMUTHS) + 31.0)
+    ladder = [t for t in EDGE_THETAS if t < theta_max] + [EDGE_RIM * theta_max]
     T, A = np.meshgrid(ladder, az, indexing="ij")
     unit = np.concatenate([[[0.0, 0.0, 1.0]], backward.ray(T.ravel(), A.ravel())])
     rows = [unit * r for r in EDGE_RANGES]
@@ -176,15 +186,15 @@ def sample_query_pixels(p: P.Params, theta_max: float, X, pixels, seed: int):
     not an in-field test: the Taylor inverse needs room at the edge)."""
     rng = np.random.default_rng(seed + 1)
     rmax = radial.r_of_theta(theta_max, p.k)
-    rad = QUERY_RADIUS_FRACTION * rmax * np.sqrt(rng.uniform(0, 1, 200))
-    ang = rng.uniform(-np.pi, np.pi, 200)
+    rad = QUERY_RADIUS_FRACTION * rmax * np.sqrt(rng.uniform(0, 1, RANDOM_PIXELS))
+    ang = rng.uniform(-np.pi, np.pi, RANDOM_PIXELS)
     th = radial.theta_of_r(rad, p.k, theta_max)
     rand = forward.project_directions(th, ang, p)
     theta, _ = forward.directions(X)
     # exact 90° rays: their pixels too, but where θmax = 90° only without asymmetric terms (at the
     # rim the first-order inverse of Eq. 16 lands just outside r's range, beyond θmax)
     rim_ok = theta_max > np.pi / 2 or not p.has_asymmetric
-    keep = (theta <= 0.998 * theta_max) | ((theta == np.pi / 2) & rim_ok)
+    keep = (theta <= QUERY_THETA_FRACTION * theta_max) | ((theta == np.pi / 2) & rim_ok)
     return np.concatenate([pixels[keep], [[p.u0, p.v0]], rand])
 
 

@@ -5,7 +5,7 @@ command; the lines after it, up to the next command, are what it prints. The tes
 command (``kbref`` is this checkout's ``python -m kbref.cli``, ``python`` this interpreter)
 in a scratch folder where ``fixtures/`` and ``docs/`` point at the repository, and requires
 every printed line of the page to be a line of the command's output, in order, except lines
-holding an ellipsis (``…`` or ``...``), which stand for lines left out. A command that the
+that are only an ellipsis (``…`` or ``...``), which stand for lines left out. A command that the
 page shows failing is marked with a trailing ``# exit N``.
 """
 from __future__ import annotations
@@ -65,7 +65,7 @@ def check_page(page: Path, tmp_path: Path, minimum: int = 1):
         got = [ln.rstrip() for ln in (r.stdout + r.stderr).splitlines()]
         pos = 0
         for want in expected:
-            if "…" in want or "..." in want or not want.strip():
+            if want.strip() in ("…", "...", ""):
                 continue
             try:
                 pos = got.index(want.rstrip(), pos) + 1

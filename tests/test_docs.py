@@ -172,30 +172,3 @@ def test_parameter_page_follows_the_layout():
     for (name, symbol, unit, in6, in9, in23), spec in zip(rows, P.LAYOUT):
         assert symbol == spec.symbol and unit.strip() == spec.unit, name
         assert (bool(in6), bool(in9), bool(in23)) == tuple(bool(P.MASKS[m][P.INDEX[name]]) for m in ("p6", "p9", "p23"))
-
-
-@pytest.mark.slow
-def test_collecting_data_page_quotes_its_study():
-    """docs/collecting-data.md: every number it quotes is what compare/studies/data_collection.py
-    gives now (run here), so a quoted value cannot drift from its study."""
-    from kbref.compare.studies import data_collection as dc
-    rows = {r["setting"]: r for r in dc.run(lambda s: None)}
-    page = (ROOT / "docs" / "collecting-data.md").read_text()
-    g = lambda x: f"{x:.3g}"                                                     # noqa: E731
-    for share, key in (("0.3·θmax", "views up to 0.3·θmax"), ("0.55·θmax", "views up to 0.55·θmax"),
-                       ("0.8·θmax", "views up to 0.8·θmax")):
-        r = rows[key]
-        assert (f"| {share} | {r['theta_data_deg']:.1f}° | {g(r['error_80_px'])} px | {g(r['error_90_px'])} px | "
-                f"{g(r['sigma_90_px'])} px |") in page, key
-    for label in ("6°", "17°", "34°"):
-        r = rows[f"tilt ≤ {label}"]
-        assert f"| up to {label} | {g(r['error_50_px'])} px | {g(r['error_90_px'])} px | {g(r['sigma_90_px'])} px |" in page
-    for n in (4, 8, 16, 32):
-        r = rows[f"{n} views"]
-        assert (f"| {n} | {r['points']:.0f} | {g(r['error_20_px'])} px | {g(r['error_90_px'])} px | "
-                f"{g(r['sigma_90_px'])} px |") in page, n
-    near, far = rows["views up to 0.3·θmax"], rows["views up to 0.8·θmax"]
-    assert f"{near['error_90_px'] / far['error_90_px']:.0f} times worse" in page
-    assert f"({near['rms_px']:.3f} px in all three)" in page
-    flat = rows["tilt ≤ 6°"]
-    assert f"({g(flat['error_90_px'])}\nagainst {g(flat['sigma_90_px'])} px)" in page

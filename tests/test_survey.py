@@ -156,4 +156,7 @@ def test_make_survey_runs_and_finds_what_the_docs_report(tmp_path):
         assert {x["verdict"] for x in rows if x["implementation"] == impl and x["tier"] == "back"} == {"not-graded"}
     md = (r / "survey.md").read_text()
     assert "## API probes" in md and "| poselib | unknown model name |" in md
+    # every figure docs/conformance.md quotes from the survey is this run's (tests/doc_numbers.py)
+    from tests import doc_numbers
+    assert not doc_numbers.check_survey(r), "\n".join(doc_numbers.check_survey(r))
     assert "### camera-intrinsic-model backward" in md and "turning point" in md.split("### camera-intrinsic-model backward")[1][:1500]

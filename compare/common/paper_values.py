@@ -17,3 +17,9 @@ TABLE3_BACKWARD = {"Watec": "9.7e-6", "ORIFL": "3.4e-3"}
 ADDITIONAL_IMAGE = {"Sony": {"p23": "0.049", "p9": "0.071"}, "ORIFL": {"p23": "0.13", "p9": "0.16"}}
 #: Section 5.3: RMS distance between the projected circles' centroids and the projected centres (px).
 CENTROID_BIAS = "0.45"
+#: Set-up numbers the paper prints (the experiments' inputs, not results), for the pages that quote
+#: them (tests/doc_numbers.py): Section 5.2's one-view example and view/point counts, Section 5.3's
+#: synthetic set-up.
+SETUP = {"fig4_control_points": "60", "table3_views": "12", "watec_points": "680", "orifl_points": "1,780",
+         "section53_points": "680", "section53_views": "12", "section53_gray_levels": ("180", "5"),
+         "section53_blur_sigma_px": "1", "section53_trials": "10", "section53_noise_max": "15"}

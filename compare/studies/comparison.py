@@ -241,8 +241,20 @@ def camera_csv(label: str, rows) -> str:
     return buf.getvalue()
 
 
-def camera_markdown(label: str, rows) -> list[str]:
-    md = [f"## {label}", "", "| model | params | RMS (px) | held-out RMS (px) | wall time (s) | status | "
+def views_line(obs: Observations, train: Observations) -> str:
+    """Which views the rows below were fitted to and which held out: a table of every view (Tables
+    2 and 3) and this one differ when views are held out."""
+    held = [v.id for v in obs.views if v.id not in {t.id for t in train.views}]
+    if not held:
+        return f"Fitted to all {len(obs.views)} views ({obs.n_points} points); none held out."
+    shown = ", ".join(held[:4]) + (f" and {len(held) - 4} more" if len(held) > 4 else "")
+    return (f"Fitted to {len(train.views)} of the {len(obs.views)} views ({train.n_points} of {obs.n_points} points); "
+            f"held out: {len(held)} ({shown}). Tables 2 and 3 fit all {len(obs.views)}, so their RMS differs from the "
+            "column *RMS* here.")
+
+
+def camera_markdown(label: str, rows, views: str = "") -> list[str]:
+    md = [f"## {label}", "", *([views, ""] if views else []), "| model | params | RMS (px) | held-out RMS (px) | wall time (s) | status | "
           "undetermined (kbref's covariance) |", "|---|---|---|---|---|---|---|"]
     notes = []
     for r in rows:
@@ -277,7 +289,7 @@ def run_camera(obs: Observations, wide: bool, log=print, precomputed=None):
 
 def write(results: Path, log=print, quick=False) -> dict:
     """Every camera of ``CAMERAS``: {label: (training Observations, kbref results, rows)}."""
-    out = {}
+    out, fixtures_obs = {}, {}
     cams = CAMERAS if not quick else [c for c in CAMERAS if c[1] in QUICK_CAMERAS]
     for label, fixture, wide in cams:
         obs = load_fixture(fixture)
@@ -294,10 +306,11 @@ def write(results: Path, log=print, quick=False) -> dict:
             d["observations"] = f"fixtures/observations/{fixture}.json"
             atomic_write_json(results / "calibrations" / fixture / f"{model}_train.json", d)
         out[label] = (train, res, rows)
+        fixtures_obs[label] = obs
         atomic_write_text(results / f"comparison_{fixture}.csv", camera_csv(label, rows))
     md = ["# Every model on every camera", "", INTRO, ""]
-    for label, (_, _, rows) in out.items():
-        md += camera_markdown(label, rows)
+    for label, (train, _, rows) in out.items():
+        md += camera_markdown(label, rows, views_line(fixtures_obs[label], train))
     diff = p23_against_mrcal(out)
     if diff:
         md += ["## kbref p23 against kbref p9 and mrcal's best model, across the image", "", DIFF_INTRO, ""] + diff
@@ -325,7 +338,7 @@ def write_user_camera(obs: Observations, out_dir: Path, label: str, wide: bool, 
         per_view += [f"{model},{v['id']},{int(v['held_out'])},{v['n_points']},{v['rms_px']:.6f}" for v in ev["per_view"]]
         residual_figure(fitted_views(c, train), c, out_dir / "figures" / f"residuals_{model}.png", f"kbref {model}")
     write_output(out_dir / "per_view.csv", "\n".join(per_view) + "\n")
-    md = [f"# kbref compare: {label}", "", INTRO, ""] + camera_markdown(label, rows)
+    md = [f"# kbref compare: {label}", "", INTRO, ""] + camera_markdown(label, rows, views_line(obs, train))
     diff = p23_against_mrcal({label: (train, res, rows)})
     if diff:
         md += ["## kbref p23 against kbref p9 and mrcal's best model, across the image", "", DIFF_INTRO, ""] + diff + [""]

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from kbref import compute
-from kbref import backward, calibration, forward, geometry, initialization, radial, vectors
+from kbref import calibration, forward, geometry, initialization, radial, vectors
 from kbref.io import atomic_write_text
 from kbref.observations import Nominal, Observations, View
 from kbref.synthetic import synthetic_observations
@@ -275,16 +275,27 @@ def outlier_rows(log=print):
     return rows
 
 
+def _csv(header, rows) -> str:
+    """CSV text by the csv module: labels such as "pp +50,+50" are quoted, not split into columns."""
+    import csv
+    import io
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    return buf.getvalue()
+
+
 def write(results: Path, log=print, quick: bool = False) -> dict:
     results = Path(results)
     irows = init_rows(log)
-    text = "fixture,perturbation,tool,rms_px,reference_rms_px,success,error,success_jittered\n" + "".join(
-        f"{a},{b},{c},{d:.6f},{e:.6f},{int(f)},\"{g}\",{int(h)}\n" for a, b, c, d, e, f, g, h in irows)
-    atomic_write_text(results / "init_robustness.csv", text)
+    atomic_write_text(results / "init_robustness.csv", _csv(
+        ("fixture", "perturbation", "tool", "rms_px", "reference_rms_px", "success", "error", "success_jittered"),
+        [(a, b, c, f"{d:.6f}", f"{e:.6f}", int(f), g, int(h)) for a, b, c, d, e, f, g, h in irows]))
     orows = outlier_rows(log)
-    text = "tool,clean_rms_px,field_error_max_px,rejected,injected_found,injected\n" + "".join(
-        f"\"{a}\",{b:.6f},{c:.6f},{d},{e},{f}\n" for a, b, c, d, e, f in orows)
-    atomic_write_text(results / "outliers.csv", text)
+    atomic_write_text(results / "outliers.csv", _csv(
+        ("tool", "clean_rms_px", "field_error_max_px", "rejected", "injected_found", "injected"),
+        [(a, f"{b:.6f}", f"{c:.6f}", d, e, f) for a, b, c, d, e, f in orows]))
     atomic_write_text(results / "robustness.md", markdown(irows, orows))
     rate = {t: np.mean([r[5] for r in irows if r[2] == t and r[1] != "baseline"]) for t, _ in TOOLS}
     return {"success_rate": rate}
