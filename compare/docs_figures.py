@@ -11,7 +11,9 @@ NOT IN PAPER as code; Fig. 1(b) is the paper's, redrawn. Each figure is computed
   of directions;
 - ``centroid_bias.png``: Eq. 19's correction — the image of a circle's centre against the
   centroid of the circle's image, over a board tilted 45°, and one circle zoomed;
-- ``tutorial_residuals.png``: the residuals of docs/tutorial.md's calibration.
+- ``tutorial_residuals.png``: the residuals of docs/tutorial.md's calibration;
+- ``residual_patterns.png``: the residuals of a model too lean for a fisheye (δ8) against p9's,
+  by distance from the principal point.
 """
 from __future__ import annotations
 
@@ -48,7 +50,7 @@ def fig1b(path):
     ax.plot_wireframe(*np.moveaxis(backward.ray(a, b), -1, 0), color="0.8", lw=0.5)
     s = 2.3
     ax.plot_surface(np.array([[-s, s], [-s, s]]), np.array([[-s, -s], [s, s]]), np.ones((2, 2)), color="C0", alpha=0.08)
-    ax.text(-s, -s, 1.02, "image plane (z = f = 1)", fontsize=7, color="C0")
+    ax.text(-1.3, 1.9, 1.02, "image plane (z = f = 1)", fontsize=7, color="C0")
     ax.plot([0, 0], [0, 0], [0, 2.2], "k-", lw=1)
     ax.text(0, 0, 2.3, "optical axis Z", fontsize=8)
     ax.plot([0, 1.9], [0, 0], [1, 1], "k:", lw=0.8)
@@ -67,17 +69,19 @@ def fig1b(path):
     ax.plot(*arc.T, "k-", lw=0.8)
     ax.text(*(0.5 * backward.ray(theta / 2, phi)), "θ", fontsize=11)
     # p (fish-eye, r = θ with f = 1) and p' (pinhole, r = tan θ) on the image plane, azimuth φ
-    for r, name, c, dz in ((theta, "p (fish-eye: r = f·θ)", "C2", -0.35), (np.tan(theta), "p′ (pinhole: r = f·tan θ)", "C1", 0.15)):
+    # each label beside its dot, clear of the ray to P: p's above and to the left, p′'s below and to the right
+    for r, name, c, ha, dz in ((theta, "p (fish-eye: r = f·θ)", "C2", "right", 0.12),
+                               (np.tan(theta), "p′ (pinhole: r = f·tan θ)", "C1", "left", -0.22)):
         q = np.array([r * np.cos(phi), r * np.sin(phi), 1.0])
         ax.scatter(*q, color=c)
         ax.plot([0, q[0]], [0, q[1]], [1, 1], color=c, lw=1)
-        ax.text(*(q + [0.1, -0.1, dz]), name, color=c, fontsize=8)
+        ax.text(*(q + [0.0, 0.0, dz]), name, color=c, fontsize=8, ha=ha)
     ax.plot([0, np.tan(theta) * np.cos(phi)], [0, np.tan(theta) * np.sin(phi)], [0, 1], "C1--", lw=0.8)
     t = np.linspace(0, phi, 20)
     ax.plot(0.5 * np.cos(t), 0.5 * np.sin(t), np.ones_like(t), "k-", lw=0.8)
     ax.text(0.6 * np.cos(phi / 2), 0.6 * np.sin(phi / 2), 1, "φ", fontsize=11)
     ax.text(0.05, 0, -0.1, "O (camera centre)", fontsize=8)
-    ax.set_box_aspect((1, 1, 1))
+    ax.set_box_aspect((1, 1, 1), zoom=1.25)
     ax.set_xlim(-1.5, 2.3)
     ax.set_ylim(-1.5, 2.3)
     ax.set_zlim(-0.2, 2.8)
@@ -146,18 +150,23 @@ GALLERY = (
 
 def asymmetric_gallery(path):
     """Each Fourier term of Eqs. 8–9 alone (polynomial 0.02·θ³, i.e. l2 or m2 = 0.02 with the
-    factor 1), on a grid of directions θ ≤ 80°: arrows from the symmetric p9 pixel to the p23 one."""
+    factor 1), at the directions of an even grid of pixels (θ ≤ 80°): arrows from the symmetric p9
+    pixel to the p23 one, one scale for every panel."""
     plt = _plt()
     base = dict(k1=1.0, mu=F_PX, mv=F_PX, u0=SIZE[0] / 2 - 0.5, v0=SIZE[1] / 2 - 0.5)
-    th, ph = np.meshgrid(np.radians(np.linspace(10, 80, 8)), np.radians(np.arange(0, 360, 20)))
-    th, ph = th.ravel(), ph.ravel()
     p0 = P.Params.from_named(**base)
+    # an even grid of pixels of the symmetric camera, as directions (its exact inverse), θ ≤ 80°
+    uu, vv = np.meshgrid(np.linspace(80, SIZE[0] - 80, 11), np.linspace(70, SIZE[1] - 70, 8))
+    th, ph = backward.backproject(np.stack([uu.ravel(), vv.ravel()], -1), p0, np.pi, exact=True)
+    th, ph = th[th <= np.radians(80)], ph[th <= np.radians(80)]
     m0 = forward.project_directions(th, ph, p0)
+    from kbref.compare.common.plotting import fitting_scale
+    shifts = [forward.project_directions(th, ph, P.Params.from_named(**base, **{f"{poly}2": 0.02, coef: 1.0})) - m0
+              for _, poly, coef, _ in GALLERY]
+    scale = min(fitting_scale(m0, d, SIZE) for d in shifts)        # one scale: the panels compare
     fig, axes = plt.subplots(2, 4, figsize=(13, 6.6))
-    for ax, (title, poly, coef, what) in zip(axes.ravel(), GALLERY):
-        p = P.Params.from_named(**base, **{f"{poly}2": 0.02, coef: 1.0})
-        d = forward.project_directions(th, ph, p) - m0
-        ax.quiver(m0[:, 0], m0[:, 1], d[:, 0], d[:, 1], angles="xy", scale_units="xy", scale=1 / 8, width=0.004)
+    for ax, (title, poly, coef, what), d in zip(axes.ravel(), GALLERY, shifts):
+        ax.quiver(m0[:, 0], m0[:, 1], scale * d[:, 0], scale * d[:, 1], angles="xy", scale_units="xy", scale=1, width=0.004)
         ax.plot(*m0.T, ".", ms=2, color="0.6")
         ax.set_xlim(0, SIZE[0])
         ax.set_ylim(SIZE[1], 0)
@@ -166,8 +175,8 @@ def asymmetric_gallery(path):
         ax.set_xlabel("u (px)", fontsize=8)
         ax.set_ylabel("v (px)", fontsize=8)
         ax.tick_params(labelsize=7)
-    fig.suptitle("The asymmetric terms of p23, each alone (its polynomial 0.02·θ³, factor 1; arrows ×8, "
-                 f"max {np.abs(d).max():.1f} px):\nΔr moves points along the radius, Δt across it; none twists "
+    fig.suptitle(f"The asymmetric terms of p23, each alone (its polynomial 0.02·θ³, factor 1; arrows ×{scale:g}, "
+                 f"max {max(np.hypot(*d.T).max() for d in shifts):.1f} px):\nΔr moves points along the radius, Δt across it; none twists "
                  "(a constant Δt would be a rotation about the axis, which the pose absorbs)", fontsize=9.5)
     save_figure(fig, path)
 
@@ -197,14 +206,10 @@ def centroid_bias(path, tilt_deg: float = 45.0):
     rms, mx = float(np.sqrt(np.mean(np.sum(bias ** 2, 1)))), float(np.hypot(*bias.T).max())
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.8), gridspec_kw={"width_ratios": [1.5, 1]})
     from kbref.compare.common.plotting import vector_panel
-    vector_panel(a1, centres, bias, 200, "px", f"centroid − image of the centre, ×200 (RMS {rms:.2f} px, max {mx:.2f} px)")
+    vector_panel(a1, centres, bias, "px", f"centroid − image of the centre\nRMS {rms:.2f} px, max {mx:.2f} px", SIZE)
     for k in range(len(X0)):
         b = project(centroid.boundary_points(X0[k:k + 1], radius, 64)[0] @ R.T + t)
         a1.plot(*np.vstack([b, b[:1]]).T, "-", color="0.75", lw=0.6)
-    a1.set_xlim(0, SIZE[0])
-    a1.set_ylim(SIZE[1], 0)
-    a1.set_xlabel("u (px)")
-    a1.set_ylabel("v (px)")
     k = int(np.argmax(np.hypot(*bias.T)))
     b = project(centroid.boundary_points(X0[k:k + 1], radius, 256)[0] @ R.T + t)
     a2.fill(*b.T, color="#dde8f5", ec="C0")
@@ -238,8 +243,52 @@ def tutorial_residuals(path):
     residual_figure(fitted_views(cal, train), cal, path, "OpenCV JY left, p9 (docs/tutorial.md)")
 
 
+def residual_patterns(path):
+    """What a too-lean model's residuals look like, against the distance from the principal point:
+    δ8 (a pinhole with radial and tangential terms, which cannot follow a fisheye) and p9, fitted to
+    the tutorial's views of JY left; (a) the RMS |residual| per ring of radius, (b) the mean radial
+    component (outwards > 0), where a model too short for the lens leaves a signed wave and a right
+    one only noise around 0."""
+    plt = _plt()
+    from kbref.compare.common.experiments import load_fixture, residuals
+    from kbref.evaluation import fitted_views
+    from kbref import calibration
+    obs = load_fixture("opencv-jy-left")
+    train = obs.subset([v.id for v in obs.views if v.id not in TUTORIAL_HELD_OUT])
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for model, colour in (("delta8", "C3"), ("p9", "C0")):
+        cal = calibration.calibrate(train, model)
+        r, m = residuals(fitted_views(cal, train), cal)
+        r, m = np.concatenate(r), np.concatenate(m)
+        c = forward.project_directions(np.zeros(1), np.zeros(1), cal.camera)[0] if model != "delta8" else \
+            np.array([cal.params["cx"], cal.params["cy"]])
+        d = np.hypot(*(m - c).T)
+        radial = np.sum(r * (m - c) / d[:, None], axis=1)
+        edges = np.linspace(0, d.max() + 1e-9, 13)
+        k = np.digitize(d, edges) - 1
+        mid = 0.5 * (edges[1:] + edges[:-1])
+        ok = np.bincount(k, minlength=12)[:12] >= 5
+        rms = np.array([np.sqrt(np.mean(np.hypot(*r[k == i].T) ** 2)) if ok[i] else np.nan for i in range(12)])
+        mean = np.array([np.mean(radial[k == i]) if ok[i] else np.nan for i in range(12)])
+        label = f"{model} (RMS {cal.rms_px:.3f} px)"
+        a1.plot(mid, rms, "o-", color=colour, label=label)
+        a2.plot(mid, mean, "o-", color=colour, label=label)
+    a2.axhline(0, color="0.5", lw=0.8)
+    a1.set_title("(a) RMS |residual| per ring", fontsize=10)
+    a2.set_title("(b) mean radial component (outwards > 0)", fontsize=10)
+    for ax in (a1, a2):
+        ax.set_xlabel("distance from the principal point (px)")
+        ax.set_ylabel("px")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper left")
+    fig.suptitle("Residuals of a model too lean for the lens (δ8) and of one that fits (p9): OpenCV JY left, "
+                 "the tutorial's 28 views", fontsize=10)
+    save_figure(fig, path)
+
+
 FIGURES = {"fig1b.png": fig1b, "pipeline.png": pipeline, "asymmetric_gallery.png": asymmetric_gallery,
-           "centroid_bias.png": centroid_bias, "tutorial_residuals.png": tutorial_residuals}
+           "centroid_bias.png": centroid_bias, "tutorial_residuals.png": tutorial_residuals,
+           "residual_patterns.png": residual_patterns}
 
 
 def main(argv=None) -> int:

@@ -583,7 +583,9 @@ def add_residuals(sub) -> None:
     r.add_argument("result", help="RESULT.json of kbref calibrate")
     r.add_argument("observations", help="the OBS.json it was fitted to (its views matched by id)")
     r.add_argument("--out", required=True, type=output_path, help="the plot, PNG")
-    r.add_argument("--scale", type=positive_float, default=100.0, help="vectors drawn ×SCALE (default 100)")
+    r.add_argument("--scale", type=positive_float, default=None,
+                   help="vectors drawn ×SCALE (default: the largest 1, 2 or 5 × 10^k that keeps neighbouring arrows "
+                        "apart and every tip inside the image; the title says which)")
     r.set_defaults(func=cmd_residuals)
 
 

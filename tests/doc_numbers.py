@@ -1060,7 +1060,7 @@ QUOTES += [
       code(lambda: shown(TU, r"^p23 [\d.]+ ([\d.]+)")() - shown(TU, r"^p9  [\d.]+ ([\d.]+)")(), ".3f")),
     q(TU, "p23 is {} px better held out", code(lambda: shown(TU, r"^kbref p9 +[\d.]+ ([\d.]+)")() -
                                               shown(TU, r"^kbref p23 +[\d.]+ ([\d.]+)")(), ".3f")),
-    q(TU, "On this equidistance fisheye (f = {} px) a board of circles of radius {} tilted {}° is\nbiased by {} px RMS and up to {} px",
+    q(TU, "On this equidistance fisheye (f = {} px) a board of circles of radius {} m tilted {}° is\nbiased by {} px RMS and up to {} px",
       code(attr("kbref.compare.docs_figures", "F_PX"), "g"), given("input: kbref.compare.docs_figures.centroid_bias's circles"),
       code(lambda: inspect_default("kbref.compare.docs_figures", "centroid_bias", "tilt_deg"), "g"),
       checked("tests/test_docs_pages.py::test_the_centroid_bias_the_tutorial_quotes"),
@@ -1607,4 +1607,43 @@ QUOTES += [
       survey(survey_md(r"\(the default\): FAIL, max error [\d.e+-]+ px \((\d+) rows refused"))),
     q(CF, "**PoseLib** passes every graded tier (≤ {} px)", survey(survey_worst(implementation="poselib"), bound(2))),
     q(CF, "subnormal numbers (below {}, a different\none each run)", code(attr("kbref.check", "SUBNORMAL"), ".2g")),
+]
+
+
+T3 = "kbref.compare.paper.table3"
+QUOTES += [
+    q(S5, "(a fish-eye calibrated from one view of the plane, p6 and {} points)", paper()),
+    q(S5, "rendered view of a {} × {} grid seen through JY left's p23 with {} px of noise", code(attr(T3, "FIG4_GRID", lambda v: v[0])),
+      code(attr(T3, "FIG4_GRID", lambda v: v[1])), code(attr(T3, "FIG4_NOISE_PX"), "g")),
+    q(S5, "p6 from those {} points reaches RMS {} px, and the image corrected to a pinhole\nwith that p6 has the board's lines "
+          "straight to {} px",
+      result(rjson("fig4.json", "n_points")), result(rjson("fig4.json", "rms_px"), ".3f"), result(rjson("fig4.json", "worst_px"), ".2f")),
+]
+
+
+QUOTES += [
+    q(FM_, "the same p9 on the same camera gives {}° on\nthe tutorial's {} views", code(shown(TU, r"theta_max ([\d.]+)$"), ".1f"),
+      code(shown(TU, r"^kbref residuals: (\d+) views"))),
+    q(FM_, "{}° on all 34\n([from-mrcal.md](from-mrcal.md)) and {}° on the comparison's 28 (above), because the data stop at\n"
+          "about {}°",
+      code(shown("from-mrcal.md", r"r\(theta_max = ([\d.]+) deg\)"), ".2f"),
+      result(calfile("opencv-jy-left", "p9_train", "theta_max"), lambda v: f"{math.degrees(v):.1f}"),
+      result(calfile("opencv-jy-left", "p9_train", "theta_data_max"), lambda v: f"{math.degrees(v):.0f}")),
+]
+
+
+def shown_range(page, first):
+    """The range ‖X‖ of a point printed on a checked transcript line starting with ``first``."""
+    def get():
+        from tests.doc_transcripts import transcripts
+        for _, _, out in transcripts(ROOT / "docs" / page):
+            for line in out:
+                if line.startswith(first):
+                    return math.hypot(*(float(x) for x in line.split(",")[:3]))
+        raise AssertionError(f"{page}: no checked line starts with {first!r}")
+    return get
+
+
+QUOTES += [
+    q(TU, "px at {} m, 0.340 px at {} m, for one pixel", code(shown_range(TU, "0.2999"), ".2f"), code(shown_range(TU, "300,100"), ".0f")),
 ]

@@ -136,3 +136,14 @@ def test_quoted_results_are_what_make_tables_prints_now(results):
                     if not D.same(written, got):
                         bad.append(f"{quote.page}: {quote.template!r}: the page says {written}, the run gives {got}")
     assert not bad, "\n".join(bad)
+
+
+@pytest.mark.slow
+def test_every_figure_of_the_run_passes_the_legibility_check(results):
+    """REPORT.md's figures, as the same full run saved them: each plot is in figure_checks.md with no
+    problem (compare/common/plotting.legibility), and no plot escaped the check (only the rendered
+    sample images of Section 5.3, raw pixels, are not plots)."""
+    rows = dict(re.findall(r"^\| (\S+\.png) \| (.*) \|$", (results / "figure_checks.md").read_text(), re.M))
+    saved = {p.name for p in (results / "figures").glob("*.png") if not p.name.startswith("section53_view")}
+    assert saved and saved <= set(rows), saved - set(rows)
+    assert {k: v for k, v in rows.items() if v != "none"} == {}

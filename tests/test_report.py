@@ -172,6 +172,50 @@ def test_figure_legibility_check_finds_what_a_reader_trips_over():
     plt.close("all")
 
 
+def test_legibility_check_finds_arrows_texts_and_unlabelled_images():
+    """The checks added for issue #32's figures, each on a figure made here to have the fault: a
+    quiver whose arrows leave the axes, one whose arrows are longer than their spacing (a tangle),
+    a text placed off the canvas (2-D and 3-D), an image panel without axis labels; and
+    ``fitting_scale``'s scale passes both arrow checks on the same data (mathematics: its rule)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from kbref.compare.common.plotting import fitting_scale, legibility, vector_panel
+
+    def quiver(scale):
+        fig, ax = plt.subplots()
+        g = np.stack(np.meshgrid(np.arange(10, 100, 10.0), np.arange(10, 100, 10.0)), -1).reshape(-1, 2)
+        v = np.column_stack([np.ones(len(g)), np.zeros(len(g))])                  # 1 unit to the right
+        ax.quiver(g[:, 0], g[:, 1], scale * v[:, 0], scale * v[:, 1], angles="xy", scale_units="xy", scale=1)
+        ax.set_xlim(0, 100), ax.set_ylim(0, 100), ax.set_xlabel("u"), ax.set_ylabel("v")
+        return fig, g, v
+    fig, g, v = quiver(5.0)                        # 5 units long, 10 apart, the last column's tips at 95
+    assert legibility(fig) == []
+    fig, *_ = quiver(15.0)                         # 15 long: tips beyond 100, and longer than the spacing
+    probs = legibility(fig)
+    assert any("9 arrow(s) leave the axes" in p for p in probs) and any("a tangle" in p for p in probs)
+    assert fitting_scale(g, v, (100, 100)) == 5.0  # 0.8 × 10 = 8, the tips' room 10 → the nice 5
+    fig, ax = plt.subplots()
+    vector_panel(ax, g, v * 3.0, "px", "t", (100, 100))
+    assert legibility(fig) == [] and "×2" in ax.get_title()
+    fig, ax = plt.subplots()
+    ax.imshow(np.zeros((4, 4)))
+    assert legibility(fig) == ["'axes 0': no x-axis label", "'axes 0': no y-axis label"]
+    ax.axis("off")
+    ax.text(5.0, 2.0, "a label beyond the right edge", transform=ax.transAxes)
+    assert legibility(fig) == ["the text 'a label beyond the right edge' leaves the canvas"]
+    fig = plt.figure()
+    ax = fig.add_subplot(projection="3d")
+    ax.plot([0, 1], [0, 1], [0, 1])
+    ax.set_axis_off()
+    ax.text(0.5, 0.5, 0.5, "inside")
+    assert legibility(fig) == []
+    ax.text(40.0, 40.0, 0.5, "far outside")
+    assert legibility(fig) == ["the text 'far outside' leaves the canvas"]
+    plt.close("all")
+
+
 def test_every_docs_figure_passes_the_legibility_check(tmp_path):
     """The teaching figures of docs/figures (make docs), drawn here into a scratch folder and
     checked as laid out; REPORT.md's figures are checked by every make tables run (its last part)."""

@@ -71,8 +71,9 @@ SECTIONS = (
      "Command: `make tables` (part `realdata`; `compare/paper/table3.py` on the calibrations of "
      "`compare/studies/comparison.py`). Fixtures: `fixtures/real/opencv-fisheye-jy` (OpenCV's fisheye test data), "
      "`fixtures/real/babelcalib-ov-plane` (BabelCalib's OV camera, its own train/test split), "
-     "`fixtures/real/heikkila-cademo`; each folder's PROVENANCE.md gives source, commit and licence. Fig. 4 uses a "
-     "RENDERED fisheye image (no real fisheye image ships with our fixtures).",
+     "`fixtures/real/heikkila-cademo`; each folder's PROVENANCE.md gives source, commit and licence. Fig. 4 repeats the "
+     "paper's one-view p6 calibration from 60 points on a RENDERED view (no real one-view fisheye image ships with "
+     "our fixtures) and corrects the image with the estimate (table3.md says how straight the lines come out).",
      (("figure", "Fig. 4", "fig4.png"), "table3.md", ("figure", "Fig. 5", "fig5.png"))),
     ("synthetic", "Section 5.3 — synthetic data, the centroid bias and Fig. 6",
      "Command: `make tables` (part `synthetic`; `reference/synthetic.py`, `compare/paper/fig6.py`).",
@@ -154,8 +155,10 @@ def figure_checks(results: Path) -> list[str]:
     (also results/figure_checks.md). NOT IN PAPER."""
     from .plotting import CHECKED
     lines = ["## Figure checks (NOT IN PAPER)", "",
-             "Each figure saved by this run, checked as laid out (`compare/common/plotting.legibility`): axis labels, "
-             "titles and legends inside the canvas, legends off the tick labels.", "",
+             "Each figure saved by this run, checked as laid out (`compare/common/plotting.legibility`): axis labels; "
+             "titles, texts, axis labels and legends inside the canvas; legends off the tick labels; arrows inside "
+             "their axes and no longer than the spacing of their bases. The rendered sample images "
+             "(`section53_*.png`) are pixels, not plots, and are not checked.", "",
              "| figure | problems |", "|---|---|"]
     for path, problems in sorted(CHECKED.items()):
         lines.append(f"| {Path(path).name} | {'; '.join(problems) if problems else 'none'} |")
@@ -165,7 +168,8 @@ def figure_checks(results: Path) -> list[str]:
     return [""] + lines + [""]
 
 
-DOC_FIGURES = ("fig1a.png", "fig2.png", "fig3.png", "fig4.png", "fig5.png", "fig6.png", "atlas.png")
+DOC_FIGURES = ("fig1a.png", "fig2.png", "fig3.png", "fig4.png", "fig5.png", "fig6.png", "atlas.png",
+               "uncertainty_map_opencv-jy-left.png")
 
 
 def copy_doc_figures(results: Path, docs_figures: Path, since: float = 0.0) -> list[str]:

@@ -138,6 +138,11 @@ def _notes(results: Path) -> dict:
     return out
 
 
+#: Fig. 4's claim holds when the corrected lines are straight to this (px of the corrected image):
+#: under a line's width in the figure, what "straight" can mean for a picture. NOT IN PAPER.
+FIG4_STRAIGHT_PX = 2.0
+
+
 def paper_claims(results: Path) -> list[dict]:
     """Every result claim of the paper, with the outcome here: holds / does not hold / not testable
     here / not reproduced, and the evidence (from the same results)."""
@@ -197,10 +202,17 @@ def paper_claims(results: Path) -> list[dict]:
             "holds on kbref's fish-eye stand-ins (Watec, ORIFL not available)" if all(o for _, o, _ in ok)
             else "does not hold on every stand-in",
             "; ".join(f"{c}: p6 {v['p6']:.4f}, p9 {v['p9']:.4f}, p23 {v['p23']:.4f} px" for c, _, v in ok))
-    add("§5.2, Fig. 4", "a fish-eye can be calibrated from one view of the plane (p6, 60 points), straight lines "
-        "then straight", "not reproduced",
-        "kbref's Fig. 4 renders and corrects one image with the same known model, so its straight lines are "
-        "straight by construction; no real one-view fish-eye data ship with kbref")
+    f4 = results / "fig4.json"
+    claim4 = "a fish-eye can be calibrated from one view of the plane (p6, 60 points), straight lines then straight"
+    if not f4.exists():
+        add("§5.2, Fig. 4", claim4, "not measured in this run", "make tables, part realdata, writes results/fig4.json")
+    else:
+        d = json.loads(f4.read_text())
+        add("§5.2, Fig. 4", claim4, f"holds: straight to {d['worst_px']:.2f} px" if d["worst_px"] < FIG4_STRAIGHT_PX
+            else f"does not hold: {d['worst_px']:.2f} px off straight",
+            f"one rendered view of a plane through JY left's p23 ({d['n_points']} points, 0.1 px noise; the paper's "
+            f"image is not available): p6 RMS {d['rms_px']:.3f} px; the image corrected with that p6 has the board's "
+            f"lines straight to {d['worst_px']:.2f} px (f = {d['f_pinhole']:.0f} px); results/fig4.json")
     cb = results / "centroid_bias.json"
     if cb.exists():
         d = json.loads(cb.read_text())

@@ -95,7 +95,7 @@ def write(results: Path, log=print, quick=False) -> dict:
           "(p6 → p9 → p23, two p23 starts; NOT IN PAPER, used by every other table) and Step 4 as the paper prints "
           "it (one Levenberg–Marquardt run of the model from Steps 1–3, the terms beyond p6 at zero). For δ8 and "
           "p6 the two are the same run.", "",
-          "| camera | Step 4 | δ8 | p6 | p9 | p23 |", "|---|---|---|---|---|---|"]
+          "| camera | Step 4 | δ8 | p6 | p9 | p23 | fit views, points (target) |", "|---|---|---|---|---|---|---|"]
     for label, (obs, out) in cals.items():
         short = label.split(" ")[0]
         for step4 in calibration.STEP4:
@@ -108,9 +108,9 @@ def write(results: Path, log=print, quick=False) -> dict:
                 a_, b_ = out[(model, True, step4)].rms_px, out[(model, False, step4)].rms_px
                 cells.append(f"**{a_:.4f}** ({b_:.4f})" + (f" / {paper}" if paper else ""))
             how = "as printed (kbref's gauge and start, errata E2)" if step4 == "paper" else "kbref staged"
-            md.append(f"| {label} | {how} | " + " | ".join(cells) + " |")
+            md.append(f"| {label} | {how} | " + " | ".join(cells) + f" | {len(obs.views)}, {obs.n_points} ({obs.target_type}) |")
     md.append("| Sony DFW-VL500 + wide-angle converter | — | not available / 0.124 | not available / 0.234 | "
-              "not available / 0.092 | not available / 0.057 |")
+              "not available / 0.092 | not available / 0.057 | — |")
     cos = cals["Cosmicar"]
     rms = {m: cos[1][(m, True, "staged")].rms_px for m in MODELS}
     diffs = [f"{'δ8' if m == 'delta8' else m} {rms[m]:.4f} vs {PAPER['Cosmicar'][m]} "
@@ -157,7 +157,7 @@ def fig3(results: Path, obs, out) -> None:
     """Fig. 3: (a) the estimated asymmetric distortion Δr u_r + Δt u_φ of p23, as the paper plots
     it; (b) the residuals; (c) kbref's extra panel, NOT the paper's: the part of p23's distortion
     that its best p9 fit cannot absorb (``common.experiments.beyond_p9``; errata E7: the raw
-    terms are dominated by a near-gauge with the aspect ratio). Vectors ×150, in pixels."""
+    terms are dominated by a near-gauge with the aspect ratio). In pixels; each panel's vectors scaled to fit (the paper: ×150)."""
     from ..common.plotting import distortion_figure
     from kbref.calibration import residual_norms
     W, H = obs.image_size
@@ -174,6 +174,6 @@ def fig3(results: Path, obs, out) -> None:
     atomic_write_text(results / "fig3_residuals.json", json.dumps({
         "quadrant_mean_px": means, "worst_quadrant": max(means, key=means.get), "n_largest": int(n),
         "largest_by_quadrant": ", ".join(f"{q} {int(np.sum(quad[top] == q))}" for q in names)}, indent=1) + "\n")
-    uu, vv = np.meshgrid(np.linspace(20, W - 20, 25), np.linspace(20, H - 20, 19))
+    uu, vv = np.meshgrid(np.linspace(50, W - 50, 20), np.linspace(50, H - 50, 15))
     distortion_figure(results / "figures" / "fig3.png", obs, out[("p23", True, "staged")],
-                      np.stack([uu.ravel(), vv.ravel()], -1), "Fig. 3: Heikkilä's calibration data (Cosmicar), vectors ×150")
+                      np.stack([uu.ravel(), vv.ravel()], -1), "Fig. 3: Heikkilä's calibration data (Cosmicar)")

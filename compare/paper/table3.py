@@ -119,15 +119,24 @@ def write(results: Path, kb: dict, log=print) -> dict:
             "terms are large enough for the first-order inverse of Eq. (16) to fail. A large value inside the hull "
             "too is not a limit of Eq. (16) but of the fit: asymmetric terms far larger than the lens has, as in a "
             "near-gauge (the result's `undetermined` field names it). kbref's exact inverse (`--exact`) has neither."]
+    if "OpenCV JY left" in kb:
+        obs, res, _ = kb["OpenCV JY left"]
+        fig5(results, obs, res["p23"])
+        f4 = fig4(results, obs, res["p23"])
+        summary["fig4_worst_px"] = f4["worst_px"]
+        md3 += ["", f"**Fig. 4** (Section 5.2: a fish-eye calibrated from one view, p6 and 60 points). Reproduced on a "
+                f"rendered view of a {FIG4_GRID[0]} × {FIG4_GRID[1]} grid seen through JY left's p23 ({FIG4_NOISE_PX:g} px "
+                f"of noise; the paper's image is not available): p6 from those {f4['n_points']} points reaches RMS "
+                f"{f4['rms_px']:.3f} px (the data reach θ = {f4['theta_data_deg']:.1f}°), and corrected to a pinhole "
+                f"(f = {f4['f_pinhole']:.0f} px) with that p6 the board's lines are straight to {f4['worst_px']:.2f} px "
+                f"(with the true camera: {f4['truth_worst_px']:.1e} px, rounding). The RMS above the noise "
+                f"({FIG4_NOISE_PX * np.sqrt(2):.2f} px) is p6's model error on this lens, which p9 and p23 remove "
+                "(Table 3); `results/fig4.json`, `figures/fig4.png`."]
     atomic_write_text(results / "backward_error.csv", "\n".join(bk) + "\n")
     atomic_write_text(results / "table3.md", "\n".join(md3) + "\n")
 
     undistort_table(results)
     corner_table(results)
-    if "OpenCV JY left" in kb:
-        obs, res, _ = kb["OpenCV JY left"]
-        fig5(results, obs, res["p23"])
-        fig4(results, obs, res["p23"])
     return summary
 
 
@@ -177,55 +186,124 @@ def fig5(results: Path, obs, cal) -> None:
     it (errata E6: the printed caption's "Δ_t u_r" is a typo); (b) the residuals; (c) kbref's extra
     panel, NOT the paper's: the part of p23's distortion its best p9 fit cannot absorb (errata
     E7). Drawn in pixels (the paper: normalised image coordinates; the picture is the same up to
-    the scale 1/mu), within the data's field of view; vectors ×150."""
+    the scale 1/mu), within the data's field of view; each panel's vectors scaled to fit (the paper: ×150)."""
     from ..common.plotting import distortion_figure
     W, H = obs.image_size
-    uu, vv = np.meshgrid(np.linspace(20, W - 20, 27), np.linspace(20, H - 20, 17))
+    uu, vv = np.meshgrid(np.linspace(60, W - 60, 24), np.linspace(60, H - 60, 15))
     uv = np.stack([uu.ravel(), vv.ravel()], -1)
     uv = uv[backward.pixels_in_field(uv, cal.camera, data_theta_max(cal, obs))]
     distortion_figure(results / "figures" / "fig5.png", obs, cal, uv,
-                      "Fig. 5: OpenCV JY left fisheye (our stand-in for the paper's Watec camera), vectors ×150",
+                      "Fig. 5: OpenCV JY left fisheye (our stand-in for the paper's Watec camera)",
                       size=(19, 4.9))
 
 
-def fig4(results: Path, obs, cal) -> None:
-    """Fig. 4: a fisheye image corrected to the pinhole model with p23. The image is RENDERED
-    (no real fisheye image ships with our fixtures): a grid of straight lines on a plane in front
-    of the camera, imaged through the calibrated JY-left p23 model, then resampled to a pinhole."""
+#: Fig. 4's experiment as the paper describes it (Section 5.2: "we used the model p6 and 60 control
+#: points"): one view of a 10 × 6 grid (0.1 m) at 0.35 m, turned 30°, imaged through JY left's p23
+#: with σ = 0.1 px of noise (NOT IN PAPER: the paper's image, camera and noise are not given).
+FIG4_GRID, FIG4_SPACING, FIG4_POSE, FIG4_NOISE_PX = (10, 6), 0.1, ((np.radians(30.0), 0.0, 0.0), (0.0, 0.05, 0.35)), 0.1
+
+
+def fig4_experiment(truth, image_size, seed: int = 0) -> dict:
+    """Section 5.2's one-view calibration: p6 from the 60 points of one view of the plane (Steps
+    1–4 from an equidistance nominal lens), and how straight the board's lines come out when the
+    image is corrected to a pinhole with that p6: each line sampled on the board, imaged by the
+    truth, back-projected by the estimated p6 (exact inverse) onto the plane z = 1, a straight line
+    fitted (total least squares); the largest distance from it, in pixels of the corrected image
+    (focal length f_pinhole). With the truth itself the lines are straight to rounding: what is
+    measured is the estimated p6's error. NOT IN PAPER as a number (the paper shows the picture)."""
+    from kbref import geometry, synthetic
+    from kbref.observations import Nominal, Observations
+    W, H = image_size
+    X = synthetic.grid_target(*FIG4_GRID, FIG4_SPACING)
+    w, t = (np.asarray(v, float) for v in FIG4_POSE)
+    project = lambda Xc: compute.project(Xc, truth)                       # noqa: E731
+    views = synthetic.observe(project, [(w, t)], X, image_size, np.pi / 2, min_points=len(X))
+    assert len(views) == 1 and len(views[0].image_points) == len(X), "Fig. 4: the board must be wholly in view"
+    rng = np.random.default_rng(seed)
+    views[0].image_points = views[0].image_points + rng.normal(0, FIG4_NOISE_PX, views[0].image_points.shape)
+    f0 = float(truth.mu * truth.k[0])
+    obs = Observations("fig4-one-view", image_size, "chessboard", None, Nominal("equidistance", f0, 90.0), views)
+    cal = calibration.calibrate(obs, "p6")
+    R = geometry.rotation_matrix(w)
+    f_pin = 0.6 * f0
+    xs = (np.arange(FIG4_GRID[0]) - (FIG4_GRID[0] - 1) / 2) * FIG4_SPACING
+    ys = (np.arange(FIG4_GRID[1]) - (FIG4_GRID[1] - 1) / 2) * FIG4_SPACING
+    s = np.linspace(-0.5, 0.5, 101)
+    lines = [np.column_stack([np.full_like(s, x), s * (ys[-1] - ys[0]), 0 * s]) for x in xs] + \
+            [np.column_stack([s * (xs[-1] - xs[0]), np.full_like(s, y), 0 * s]) for y in ys]
+
+    def worst(camera):
+        out = 0.0
+        for L in lines:
+            m = project(L @ R.T + t)
+            th, ph = compute.backproject(m, camera, np.pi / 2 * 0.999, exact=True)
+            ray = backward.ray(th, ph)
+            q = f_pin * ray[:, :2] / ray[:, 2:3]
+            c = q - q.mean(0)
+            normal = np.linalg.svd(c, full_matrices=False)[2][-1]
+            out = max(out, float(np.abs(c @ normal).max()))
+        return out
+    return {"cal": cal, "obs": obs, "f_pinhole": f_pin, "worst_px": worst(cal.camera), "truth_worst_px": worst(truth),
+            "rms_px": cal.rms_px, "theta_data_deg": float(np.degrees(cal.theta_data_max)), "n_points": obs.n_points}
+
+
+def fig4(results: Path, obs, cal) -> dict:
+    """Fig. 4 reproduced: (a) the rendered fisheye image of the calibration plane, one view seen
+    through JY left's p23 (no real one-view fish-eye image ships with kbref); (b) that image
+    corrected to a pinhole with the p6 calibrated from the view's 60 points alone
+    (``fig4_experiment``). The corrected lines are straight to the measured deviation, not by
+    construction: the correction uses the estimate, the image the truth. Returns the numbers."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from kbref import geometry
     from ..common.plotting import save_figure
-    p = cal.camera
+    truth = cal.camera
     W, H = obs.image_size
-    tm = cal.theta_max
-    # (a) the fisheye image: back-project every pixel, intersect with the plane Z = 1, draw lines
+    ex = fig4_experiment(truth, (W, H))
+    est = ex["cal"].camera
+    R, t = geometry.rotation_matrix(np.asarray(FIG4_POSE[0])), np.asarray(FIG4_POSE[1])
+    # (a) every pixel back-projected by the truth and met with the board's plane; dark grid lines
     uu, vv = np.meshgrid(np.arange(0, W, 2.0), np.arange(0, H, 2.0))
     uv = np.stack([uu.ravel(), vv.ravel()], -1)
-    inside = backward.pixels_in_field(uv, p, tm)
+    inside = backward.pixels_in_field(uv, truth, cal.theta_max)
     img = np.full(len(uv), 0.35)
-    th, ph = compute.backproject(uv[inside], p, tm, exact=True)
+    th, ph = compute.backproject(uv[inside], truth, cal.theta_max, exact=True)
     ray = backward.ray(th, ph)
-    front = ray[:, 2] > 0.05
-    XY = ray[front, :2] / ray[front, 2:3]
-    lines = (np.abs(((XY + 10) * 4) % 1 - 0.5) > 0.47).any(axis=1)
-    vals = np.where(lines, 0.0, 1.0)
-    tmp = np.full(inside.sum(), 0.6)
-    tmp[front] = vals
-    img[inside] = tmp
+    n, d = R[:, 2], float(R[:, 2] @ t)                                 # the plane n·X = d, in the camera frame
+    lam = d / np.where(np.abs(ray @ n) > 1e-9, ray @ n, np.nan)
+    B = (lam[:, None] * ray - t) @ R                                   # board coordinates of the hit
+    gx, gy = (FIG4_GRID[0] - 1) / 2 * FIG4_SPACING, (FIG4_GRID[1] - 1) / 2 * FIG4_SPACING
+    on = (lam > 0) & (np.abs(B[:, 0]) <= gx + 0.05) & (np.abs(B[:, 1]) <= gy + 0.05)
+    near = lambda v: np.abs((v / FIG4_SPACING + 0.5) % 1 - 0.5) < 0.04      # noqa: E731
+    val = np.where(on, np.where(near(B[:, 0] + gx) | near(B[:, 1] + gy), 0.0, 1.0), 0.6)
+    img[inside] = val
     fisheye = img.reshape(uu.shape)
-    # (b) corrected to a pinhole with f = mu·k1, over a 120° field
-    f = p.mu * p.k[0] * 0.6
+    # (b) each pinhole pixel's ray, imaged by the estimated p6: where the correction looks in (a)
+    f = ex["f_pinhole"]
     pu, pv = np.meshgrid(np.arange(0, W, 2.0) - W / 2, np.arange(0, H, 2.0) - H / 2)
-    Xp = np.stack([pu.ravel() / f, pv.ravel() / f, np.ones(pu.size)], -1)
-    m = compute.project(Xp, p)
+    m = compute.project(np.stack([pu.ravel() / f, pv.ravel() / f, np.ones(pu.size)], -1), est)
     ui = np.clip(np.round(m[:, 0] / 2).astype(int), 0, fisheye.shape[1] - 1)
     vi = np.clip(np.round(m[:, 1] / 2).astype(int), 0, fisheye.shape[0] - 1)
     outside = (m[:, 0] < 0) | (m[:, 1] < 0) | (m[:, 0] > W - 1) | (m[:, 1] > H - 1)
     pinhole = np.where(outside, 0.35, fisheye[vi, ui]).reshape(pu.shape)
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
     axes[0].imshow(fisheye, cmap="gray", extent=(0, W, H, 0))
-    axes[0].set_title("(a) rendered fisheye image (JY-left p23): a plane of straight lines")
-    axes[1].imshow(pinhole, cmap="gray", extent=(0, W, H, 0))
-    axes[1].set_title("(b) corrected to the pinhole model: straight lines are straight")
+    axes[0].plot(*ex["obs"].views[0].image_points.T, "r.", ms=3)
+    # (the paper's (a) also draws the ellipse of a 150° field; JY left's image ends near θ = 61° across
+    # the middle, so that ellipse would lie outside it)
+    axes[0].set_title(f"(a) one view of the plane through JY left's p23 (rendered),\n"
+                      f"its {ex['n_points']} control points in red (σ = {FIG4_NOISE_PX:g} px)", fontsize=10)
+    axes[1].imshow(pinhole, cmap="gray", extent=(-W / 2, W / 2, H / 2, -H / 2))
+    axes[1].set_title(f"(b) corrected to a pinhole (f = {f:.0f} px) with the p6 calibrated from (a) alone:\n"
+                      f"the board's lines straight to {ex['worst_px']:.2f} px", fontsize=10)
+    axes[0].set_xlabel("u (px)")
+    axes[0].set_ylabel("v (px)")
+    axes[1].set_xlabel("x (px of the pinhole image, from its centre)")
+    axes[1].set_ylabel("y (px)")
+    fig.suptitle(f"Fig. 4 reproduced: a fisheye calibrated from one view (p6, {ex['n_points']} points, RMS "
+                 f"{ex['rms_px']:.3f} px)", fontsize=10)
     save_figure(fig, results / "figures" / "fig4.png")
+    summary = {k: ex[k] for k in ("worst_px", "truth_worst_px", "rms_px", "theta_data_deg", "n_points", "f_pinhole")}
+    atomic_write_json(results / "fig4.json", summary)
+    return summary

@@ -18,6 +18,9 @@ is projected, and the lens's pixel of that θ is unprojected. Each outcome is cl
 - ``nan``: NaN or infinity; ``error``: the tool refused (exception), with its message;
 - ``n/a``: no pixel to unproject (beyond θmax).
 
+The 90° ray is the point at range 1 with Z = 0 exactly, as in the conformance files; a projection
+that is wrong there is also tried at range ``FAR_RANGE`` and the note gives both errors.
+
 Further rows probe r(θ)'s turning point θ* (where dr/dθ = 0) of a lens whose polynomial
 turns at θ* = √(1/0.6) rad = 73.97° (r = θ − 0.2θ³): projection just before θ* and 5° beyond it, and unprojection of a pixel just
 outside r(θ*), which no ray reaches.
@@ -39,8 +42,17 @@ LENS = ("fisheye190", "p9")
 TURNING = P.Params.from_named(k1=1.0, k2=-0.2, mu=320.0, mv=320.0, u0=639.5, v0=479.5)
 
 
-def _ray(theta):
-    return np.array([[math.sin(theta) * math.cos(PHI), math.sin(theta) * math.sin(PHI), math.cos(theta)]])
+def _ray(theta, rng: float = 1.0):
+    """The ray at θ (φ = PHI) as a point at range ``rng``; at θ = 90° with Z = 0 exactly (as the
+    conformance files' 90° rows: cos(π/2) in floating point is 6e-17, not 0, and a tool that divides
+    by Z behaves differently on the two)."""
+    z = 0.0 if theta == math.pi / 2 else math.cos(theta)
+    return rng * np.array([[math.sin(theta) * math.cos(PHI), math.sin(theta) * math.sin(PHI), z]])
+
+
+#: ``atlas_rows``: a projection of the exact 90° ray that is wrong at range 1 is also tried this far
+#: out (a tool that adds an ε to Z is right only far away).
+FAR_RANGE = 1e3
 
 
 def _ray_of_xy(xy):
@@ -173,9 +185,15 @@ def atlas_rows():
                         outcome = "fold-back"          # Z < 0 treated as the antipodal ray −X in front
                     elif truth is None:
                         outcome = "extrapolated"       # a pixel for a ray the lens does not see
-            rows.append((name, "project", deg, outcome, detail,
-                         "" if truth is not None else ("a pinhole model has no pixel at θ ≥ 90°" if pinhole
-                                                       else f"beyond the lens's θmax = {math.degrees(tm):.0f}°")))
+            note = "" if truth is not None else ("a pinhole model has no pixel at θ ≥ 90°" if pinhole
+                                                 else f"beyond the lens's θmax = {math.degrees(tm):.0f}°")
+            if deg == 90.0 and truth is not None and outcome == "wrong":
+                far, _ = _run(lambda: proj(_ray(th, FAR_RANGE)))
+                off = float(np.abs(np.asarray(uv).reshape(-1) - truth.reshape(-1)).max())
+                off_far = float(np.abs(np.asarray(far).reshape(-1) - truth.reshape(-1)).max()) if far is not None else float("nan")
+                note = (f"Z = 0 exactly: {off:.3g} px off at range 1, {off_far:.3g} px at range {FAR_RANGE:g} "
+                        "(it depends on the point's range)")
+            rows.append((name, "project", deg, outcome, detail, note))
             # unprojection of the lens's own pixel of θ (only where the lens has one)
             if stereo or pinhole:
                 q = truth
@@ -301,9 +319,11 @@ def plot(rows, path):
         for j in range(len(THETAS_DEG)):
             ax.text(j, i, kinds[M[i, j]], ha="center", va="center", fontsize=7)
     ax.set_title(f"Behaviour atlas: {LENS[0]} {LENS[1]} lens (θmax 95°), φ = 30°")
-    fig.text(0.01, 0.005, "value: right · wrong: finite but wrong (silent) · fold-back: the pixel of the antipodal ray −X "
-             "(θ → 180° − θ, φ → φ + 180°) · extrapolated: some other pixel for a ray the lens does not see · "
-             "nan · error: refused with a message · n/a: no pixel to unproject", fontsize=6.5, wrap=True)
-    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    import textwrap
+    key = ("value: right · wrong: finite but wrong (silent) · fold-back: the pixel of the antipodal ray −X "
+           "(θ → 180° − θ, φ → φ + 180°) · extrapolated: some other pixel for a ray the lens does not see · "
+           "nan · error: refused with a message · n/a: no pixel to unproject")
+    ax.set_xlabel("\n".join(textwrap.wrap("θ, the ray's angle to the optical axis (the 90° ray: Z = 0 exactly, range 1; "
+                                            "results/atlas.md). " + key, 80)), fontsize=8)
+    ax.set_ylabel("tool · operation")
     save_figure(fig, path)
-    plt.close(fig)
