@@ -297,6 +297,19 @@ def held(path, regex):
     return get
 
 
+def cpp_opencv_version() -> str:
+    """major.minor of the OpenCV the C++ harness is built against (its own report)."""
+    from kbref.compare.peers.opencv_fisheye import OpenCVFisheyeCpp
+    return ".".join(OpenCVFisheyeCpp.version().split(".")[:2])
+
+
+def debian_version(package: str) -> str:
+    """major.minor of an installed Debian package (dpkg-query)."""
+    import subprocess
+    v = subprocess.run(["dpkg-query", "-W", "-f=${Version}", package], capture_output=True, text=True, check=True).stdout
+    return ".".join(re.match(r"[\d.]+", v).group().split(".")[:2])
+
+
 def table2(model, camera="Cosmicar", corr="True", step4="staged"):
     return rcsv("table2.csv", "rms_px", camera=camera, model=model, centroid_correction=corr, step4=step4)
 
@@ -336,7 +349,7 @@ def lens_range(key, f):
 
 E = "kbref.compare.studies.robustness"
 QUOTES += [
-    q("README.md", "C++ {}),", given("definition: the version of Debian's libopencv-dev the C++ harness builds against")),
+    q("README.md", "C++ {}),", code(lambda: cpp_opencv_version())),
     q("README.md", "holds the two to {} px and {} rad", code(held("tests/test_engine.py", r"held to (1e-12) px"), "g"),
       code(held("tests/test_engine.py", r"px and (1e-14) rad"), "g")),
     q("README.md", "≥ {} points are split", code(attr("kbref.engine", "PARALLEL_MIN"), ",")),
@@ -345,11 +358,14 @@ QUOTES += [
     q("README.md", "({} noise levels × {} trials,", code(attr("kbref.compare.paper.fig6", "NOISE_LEVELS", len)),
       code(attr("kbref.compare.paper.fig6", "TRIALS"))),
     q("README.md", "(f {} %, principal point {} px, θmax {}°, {} views)",
-      given("input: compare/studies/robustness.py, _starts"), given("input: compare/studies/robustness.py, _starts"),
-      given("input: compare/studies/robustness.py, _starts"), given("input: compare/studies/robustness.py, its 3-view subsets")),
+      code(held("compare/studies/robustness.py", r'"f x 1\.3", Nominal\(nom\.projection, nom\.focal_length_px \* 1\.(\d+)'),
+           lambda v: f"±{v * 10:g}"),
+      code(held("compare/studies/robustness.py", r'"pp \+(\d+),\+\d+"'), lambda v: f"±{v:g}"),
+      code(held("compare/studies/robustness.py", r'"theta_max \+(\d+)"'), lambda v: f"±{v:g}"),
+      code(held("compare/studies/robustness.py", r'f"(\d+) views \('), "g")),
     q("README.md", "with {} % gross outliers", code(attr(E, "OUTLIER_FRACTION", lambda v: 100 * v), ".0f")),
     q("README.md", "θ = 0…{}° and past", code(attr("kbref.compare.studies.atlas", "THETAS_DEG", max), ".0f")),
-    q("README.md", "camera, a {}° fisheye;", given("input: compare/studies/uncertainty_mc.py's second camera")),
+    q("README.md", "camera, a {}° fisheye;", code(lambda: 2 * lens("fisheye200mm")["theta_max_deg"], "g")),
     q("README.md", "EXACT within {} px, PASS within {} px", code(attr("kbref.check", "EXACT_PX"), "g"),
       code(attr("kbref.check", "DEFAULT_TOLERANCE_PX"), "g")),
     q("README.md", "says why {} px.", code(attr("kbref.check", "DEFAULT_TOLERANCE_PX"), "g")),
@@ -370,8 +386,8 @@ QUOTES += [
       paper()),
     q("README.md", "check at\n{} on all {} noise levels", result(fig6_pythagoras, ".3f"), result(fig6_levels)),
     q("README.md", "({} against {} px)", result(table2("p9"), ".4f"), result(table2("delta8"), ".4f")),
-    q("README.md", "(`python3-mrcal` {})", given("definition: the Debian package's version")),
-    q("README.md", "pinned to {}.0.84: later", given("definition: the wheel's pin in the Makefile")),
+    q("README.md", "(`python3-mrcal` {})", code(lambda: debian_version("python3-mrcal"))),
+    q("README.md", "pinned to {}.0.84: later", code(held("Makefile", r"opencv-contrib-python-headless==(\d+\.\d+)\.0\.84"), ".2f")),
     q("README.md", "QR took {} s of a {} s p23 fit, and scipy's sparse `trf`/`lsmr` took {} s without",
       given("timing: measured once when the solver was chosen, not re-run"),
       given("timing: measured once when the solver was chosen, not re-run"),
@@ -641,12 +657,12 @@ QUOTES += [
                                                                           for _ in range(5))),
     q(S5, "{} circles wholly inside\nthe images (paper: 680), up to θ ≈ {}°.", result(rjson("centroid_bias.json", "n_circles")),
       study(section53_reach_deg, ".0f")),
-    q(S5, "Gaussian blur σ = {} px,", given("input: compare/paper/fig6.py, synthetic.ideal_image(f, 1.0, …)")),
+    q(S5, "Gaussian blur σ = {} px,", code(held("compare/paper/fig6.py", r"synthetic\.ideal_image\(f, ([\d.]+), FG, BG\)"), "g")),
     q(S5, "fixed threshold {},", code(attr(F6, "THRESHOLD"), "g")),
     q(S5, "regions under {} px or touching", code(attr(F6, "MIN_AREA"))),
     q(S5, "(true centre + uniform {} px,", code(attr(F6, "CLICK_ERROR_PX"), lambda v: f"±{v:g}")),
     q(S5, "with a gate of {} × the local grid spacing", code(lambda: inspect_default("kbref.synthetic", "identify_circles", "gate"), "g")),
-    q(S5, "(a detection more than {} px from its circle's true", given("input: compare/paper/fig6.py, the misidentification threshold")),
+    q(S5, "(a detection more than {} px from its circle's true", code(held("compare/paper/fig6.py", r"axis=1\) > ([\d.]+)\)\)"), "g")),
     q(S5, "images the relaxed start alone ends at RMS {} px with u0 {} px off, above the\ntruth's own cost ({} px), i.e. in a "
           "local minimum; the zero start reaches {} px,",
       given("history: the relaxed start alone, measured 2026-12-15"), given("history: the relaxed start alone, measured 2026-12-15"),
@@ -1106,13 +1122,13 @@ QUOTES += [
     q(FM_, "whose correlation reaches {}, an affine parameter (mu, mv, u0, v0) whose σ exceeds {} % of",
       code(attr("kbref.result", "CORR_LIMIT"), lambda v: f"±{v:g}"), code(attr("kbref.result", "AFFINE_SIGMA_REL", lambda v: 100 * v), "g")),
     q(FM_, "than {} px worse than its own p9 stage", code(attr("kbref.evaluation", "HELDOUT_MARGIN_PX"), "g")),
-    q(FM_, "on the Section 5.3 camera and a {}° fisheye,", given("input: compare/studies/uncertainty_mc.py's second camera")),
+    q(FM_, "on the Section 5.3 camera and a {}° fisheye,", code(lambda: 2 * lens("fisheye200mm")["theta_max_deg"], "g")),
     q(FM_, "is within {} % of the Monte Carlo spread at {}–{} % of the grid directions in all four cases.",
-      given("definition: the criterion of compare/studies/uncertainty_mc.py"),
+      code(attr("kbref.compare.studies.uncertainty_mc", "TOLERANCE", lambda v: 100 * v), "g"),
       result(mc_rows(1, min, definition="boards"), ".0f"), result(mc_rows(1, max, definition="boards"), ".0f")),
     q(FM_, "fails for p23 ({} % and {} % of the directions within {} %, ratios\n{}–{})",
       result(mc_row("fisheye200", "p23", "camera", 1), ".0f"), result(mc_row("section53", "p23", "camera", 1), ".0f"),
-      given("definition: the criterion of compare/studies/uncertainty_mc.py"),
+      code(attr("kbref.compare.studies.uncertainty_mc", "TOLERANCE", lambda v: 100 * v), "g"),
       result(mc_rows(3, min, model="p23", definition="camera"), ".1f"), result(mc_rows(4, max, model="p23", definition="camera"), ".1f")),
     q(FM_, "(on OpenCV's JY left, p23: {} px predicted against {} px over 40 Monte Carlo\ncalibrations)",
       given("history: measured in session 6 (40 Monte Carlo calibrations of JY left's p23, camera frame)"),
