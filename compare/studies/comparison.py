@@ -241,16 +241,18 @@ def camera_csv(label: str, rows) -> str:
     return buf.getvalue()
 
 
-def views_line(obs: Observations, train: Observations) -> str:
-    """Which views the rows below were fitted to and which held out: a table of every view (Tables
-    2 and 3) and this one differ when views are held out."""
+def views_line(obs: Observations, train: Observations, table2: bool = False) -> str:
+    """Which views the rows below were fitted to and which held out. Table 2 fits every view of its
+    cameras, so their RMS there differs when views are held out here (Table 3 fits the same
+    training views as here)."""
     held = [v.id for v in obs.views if v.id not in {t.id for t in train.views}]
+    n = len(obs.views)
     if not held:
-        return f"Fitted to all {len(obs.views)} views ({obs.n_points} points); none held out."
+        return f"Fitted to {'the one view' if n == 1 else f'all {n} views'} ({obs.n_points} points); none held out."
     shown = ", ".join(held[:4]) + (f" and {len(held) - 4} more" if len(held) > 4 else "")
-    return (f"Fitted to {len(train.views)} of the {len(obs.views)} views ({train.n_points} of {obs.n_points} points); "
-            f"held out: {len(held)} ({shown}). Tables 2 and 3 fit all {len(obs.views)}, so their RMS differs from the "
-            "column *RMS* here.")
+    return (f"Fitted to {len(train.views)} of the {n} views ({train.n_points} of {obs.n_points} points); "
+            f"held out: {len(held)} ({shown})."
+            + (f" Table 2 fits all {n}, so its RMS differs from the column *RMS* here." if table2 else ""))
 
 
 def camera_markdown(label: str, rows, views: str = "") -> list[str]:
@@ -289,7 +291,7 @@ def run_camera(obs: Observations, wide: bool, log=print, precomputed=None):
 
 def write(results: Path, log=print, quick=False) -> dict:
     """Every camera of ``CAMERAS``: {label: (training Observations, kbref results, rows)}."""
-    out, fixtures_obs = {}, {}
+    out, fixtures_obs, wide_of = {}, {}, {}
     cams = CAMERAS if not quick else [c for c in CAMERAS if c[1] in QUICK_CAMERAS]
     for label, fixture, wide in cams:
         obs = load_fixture(fixture)
@@ -306,11 +308,11 @@ def write(results: Path, log=print, quick=False) -> dict:
             d["observations"] = f"fixtures/observations/{fixture}.json"
             atomic_write_json(results / "calibrations" / fixture / f"{model}_train.json", d)
         out[label] = (train, res, rows)
-        fixtures_obs[label] = obs
+        fixtures_obs[label], wide_of[label] = obs, wide            # the conventional cameras are Table 2's
         atomic_write_text(results / f"comparison_{fixture}.csv", camera_csv(label, rows))
     md = ["# Every model on every camera", "", INTRO, ""]
     for label, (train, _, rows) in out.items():
-        md += camera_markdown(label, rows, views_line(fixtures_obs[label], train))
+        md += camera_markdown(label, rows, views_line(fixtures_obs[label], train, table2=not wide_of[label]))
     diff = p23_against_mrcal(out)
     if diff:
         md += ["## kbref p23 against kbref p9 and mrcal's best model, across the image", "", DIFF_INTRO, ""] + diff
