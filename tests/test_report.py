@@ -225,3 +225,17 @@ def test_every_docs_figure_passes_the_legibility_check(tmp_path):
     docs_figures.main(["--out", str(tmp_path)])
     assert set(Path(p).name for p in plotting.CHECKED) == set(docs_figures.FIGURES)
     assert {Path(p).name: v for p, v in plotting.CHECKED.items() if v} == {}
+
+
+def test_comparison_says_which_views_it_fitted():
+    # comparison.md under each camera: the views fitted and held out (counted here from the fixture's
+    # own split), and, for Table 2's cameras, that Table 2 fits them all
+    from kbref.compare.common.experiments import load_fixture, split_views
+    obs = load_fixture("bouguet-detected")
+    train, test = split_views(obs, obs.held_out or None)
+    line = comparison.views_line(obs, train, table2=True)
+    assert line.startswith(f"Fitted to {len(train.views)} of the {len(obs.views)} views ({train.n_points} of "
+                           f"{obs.n_points} points); held out: {len(test.views)} (")
+    assert all(v.id in line for v in test.views[:4]) and f"Table 2 fits all {len(obs.views)}" in line
+    one = load_fixture("heikkila-cosmicar")
+    assert comparison.views_line(one, one, table2=True) == f"Fitted to the one view ({one.n_points} points); none held out."
