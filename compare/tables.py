@@ -97,6 +97,8 @@ def main(argv=None) -> int:
     results = Path(a.results)
     results.mkdir(parents=True, exist_ok=True)
     timings, summaries = {}, {}
+    from kbref.compare.common.plotting import CHECKED
+    CHECKED.clear()                                # figure_checks.md lists this run's figures only
     t_all = time.perf_counter()
     t_wall0 = time.time()
     selected = [p for p in PARTS if not a.only or p[0] in a.only]

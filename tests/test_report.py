@@ -239,3 +239,19 @@ def test_comparison_says_which_views_it_fitted():
     assert all(v.id in line for v in test.views[:4]) and f"Table 2 fits all {len(obs.views)}" in line
     one = load_fixture("heikkila-cosmicar")
     assert comparison.views_line(one, one, table2=True) == f"Fitted to the one view ({one.n_points} points); none held out."
+
+
+@pytest.mark.parametrize("size", [(1024, 768), (640, 900), (1600, 600)])
+def test_the_residual_figure_fits_any_image_shape(tmp_path, size):
+    # kbref residuals / kbref compare draw their figure for whatever image a user has: wide, 4:3 or
+    # portrait, it passes the legibility check (labels and titles inside the canvas, arrows inside)
+    from kbref import calibration, compute, vectors
+    from kbref.compare.common import plotting
+    from kbref.observations import Nominal
+    p, tm = vectors.lens_params("fisheye180", "p9")
+    obs = synthetic_observations(lambda X: compute.project(X, p), np.radians(60), size, Nominal("equidistance", 330.0, 90.0),
+                                 n_views=4, seed=2, noise_px=0.1)
+    cal = calibration.calibrate(obs, "p6")
+    plotting.CHECKED.clear()
+    plotting.residual_figure(obs, cal, tmp_path / "r.png", "test")
+    assert plotting.CHECKED == {str(tmp_path / "r.png"): []}

@@ -240,7 +240,7 @@ def residual_figure(obs, cal, path, title: str, scale: float | None = None) -> N
     r, pred = residuals(obs, cal)
     m, rr = np.concatenate(pred), np.concatenate(r)
     W, H = obs.image_size
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 4.9))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5.2 * H / W + 2.0))        # two image-shaped panels, titles and labels
     at, mean, _ = binned_means(m, rr, (W, H))
     vector_panel(a1, at, mean, "px", f"(a) mean residual per {RESIDUAL_CELL_PX}-px cell\n(a pattern here is model error)",
                  (W, H), scale)
