@@ -32,10 +32,11 @@ def view_rms(cal: Calibration, obs: Observations, poses) -> list[float]:
 
 def seed_poses(model: str, v, obs: Observations, theta_max: float | None = None) -> list:
     """Starts for the poses of views a camera was not fitted to: Steps 2–3 (Section 4.1) with the
-    camera itself inside ``theta_max`` (default: where its r(θ) stops increasing). NOT IN PAPER
-    (the paper does not say how its additional image's pose was started)."""
+    camera itself inside ``theta_max`` (default: where its r(θ) stops increasing); for δ8, or when
+    that fails, Steps 1–3 from the observations' nominal lens (estimated, as ``calibrate`` does,
+    when the file has none). NOT IN PAPER (the paper does not say how its additional image's pose
+    was started)."""
     spec = models.get(model)
-    p0, tmax, poses = calibration.initial_parameters(obs)
     if spec.generic:
         from .params import Params
         cam = Params(v)
@@ -44,7 +45,9 @@ def seed_poses(model: str, v, obs: Observations, theta_max: float | None = None)
             return initialization.initial_poses(obs.views, cam, tm)
         except (KbrefError, ValueError):
             pass                                          # fall back on Step 1's p6
-    return poses
+    # Step 1 needs a nominal lens: observations without one get the same estimate calibrate makes
+    # (calibration.ensure_nominal), so held-out views of such a file can be evaluated too
+    return calibration.initial_parameters(calibration.ensure_nominal(obs)[0])[2]
 
 
 def heldout_fit_camera(model: str, v, obs: Observations, centroid: bool, theta_max: float | None = None):

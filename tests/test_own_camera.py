@@ -242,7 +242,7 @@ def test_the_own_camera_page_runs_as_written(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("fixture", ["opencv-jy-left", "heikkila-cosmicar"])
+@pytest.mark.parametrize("fixture", ["opencv-jy-left", "heikkila-cosmicar", "babelcalib-ov"])
 def test_calibrate_without_a_nominal_lens_reaches_the_same_minimum(tmp_path, fixture):
     # the expected value is the calibration with the fixture's documented nominal lens; without
     # one, kbref tries several focal starts (calibration.ensure_nominal) and must end at the same
@@ -256,6 +256,10 @@ def test_calibrate_without_a_nominal_lens_reaches_the_same_minimum(tmp_path, fix
     assert with_nominal.returncode == 0 and without.returncode == 0, without.stderr
     a, b = (json.loads((tmp_path / f"{n}.json").read_text()) for n in "ab")
     assert abs(a["rms_px"] - b["rms_px"]) < 1e-6, (a["rms_px"], b["rms_px"])
+    # babelcalib-ov holds views out: their evaluation starts the poses without a nominal lens too
+    # (it ended in an internal error before), and reaches the same held-out RMS
+    if d.get("held_out_views"):
+        assert abs(a["heldout_rms_px"] - b["heldout_rms_px"]) < 1e-6, (a["heldout_rms_px"], b["heldout_rms_px"])
     assert a["nominal_estimated"] is None and len(b["nominal_estimated"]["starts"]) >= 6
     assert any(w.startswith("no nominal lens given") for w in b["warnings"]) and "no nominal lens given" in without.stderr
 
