@@ -583,7 +583,7 @@ def section53_reach_deg():
     """The largest θ reached by the circles wholly inside Section 5.3's images (their edges, 64
     points each; compare/paper/fig6.py's ``visible``)."""
     import numpy as np
-    from kbref import geometry
+    from kbref import forward, geometry
     from kbref.compare.common import section53 as S
     from kbref.compare.paper import fig6
     p, _ = S.load_truth()
@@ -594,7 +594,7 @@ def section53_reach_deg():
         a = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
         ring = S.RADIUS * np.stack([np.cos(a), np.sin(a), 0 * a], -1)
         Xc = (X[vis][:, None, :] + ring[None]).reshape(-1, 3) @ geometry.rotation_matrix(np.asarray(w)).T + t
-        out = max(out, float(np.degrees(np.arccos(Xc[:, 2] / np.linalg.norm(Xc, axis=1))).max()))
+        out = max(out, float(np.degrees(forward.directions(Xc)[0]).max()))
     return out
 
 
@@ -713,15 +713,14 @@ def jy_right_as_printed():
     right (``kbref calibrate --step4 paper``): aspect, (i3, j4), how close l(θ)/r(θ) and m(θ)/r(θ)
     stay to their values at the axis over the data's θ, the RMS and Eq. (16)'s error."""
     import numpy as np
-    from kbref import calibration
+    from kbref import asymmetric, calibration, radial
     obs = fixture("opencv-jy-right")
     c = calibration.calibrate(obs, "p23", step4="paper")
-    p = c.params
+    p, q = c.params, c.camera
     th = np.linspace(1e-3, c.theta_data_max, 500)
-    poly = lambda *a: sum(x * th ** (2 * i + 1) for i, x in enumerate(a))            # noqa: E731
-    r = poly(*(p[f"k{i}"] for i in range(1, 6)))
-    ratio = max(float(np.abs(poly(p["l1"], p["l2"], p["l3"]) / r / (p["l1"] / p["k1"]) - 1).max()),
-                float(np.abs(poly(p["m1"], p["m2"], p["m3"]) / r / (p["m1"] / p["k1"]) - 1).max()))
+    r = radial.r_of_theta(th, q.k)                                     # Eq. (6); l(θ), m(θ) of Eqs. (8)-(9)
+    ratio = max(float(np.abs(asymmetric.poly(th, q.l) / r / (q.l[0] / q.k[0]) - 1).max()),
+                float(np.abs(asymmetric.poly(th, q.m) / r / (q.m[0] / q.k[0]) - 1).max()))
     p9 = calibration.calibrate(obs, "p9")
     return {"aspect": p["mu"] / p["mv"], "i3": p["i3"], "j4": p["j4"], "ratio_pct": 100 * ratio, "rms": c.rms_px,
             "p9_rms": p9.rms_px, "hull": c.backward_error_px["hull"]["max_px"],
@@ -1235,15 +1234,12 @@ def worked():
     """The worked point through kbref: its pixel, r(θ), the asymmetric shift (the pixel against the
     same camera with the asymmetric terms at zero), and Eq. (16)'s way back."""
     import numpy as np
-    from kbref import backward, compute, params as P, radial, vectors
+    from kbref import backward, compute, radial, vectors
     case = json.loads((ROOT / "fixtures" / "conformance" / "fisheye190_p23.json").read_text())
     p, tmax = vectors.case_params(case), case["theta_max"]
     X = np.array([[0.4, -0.3, 0.5]])
     uv = compute.project(X, p)[0]
-    v = p.vector.copy()
-    v[P.L.start:P.J.stop] = 0.0                            # l, i, m, j: the asymmetric terms (Eqs. 8-9)
-    sym = P.Params(v)
-    d = uv - compute.project(X, sym)[0]
+    d = uv - compute.project(X, p.restricted("p9"))[0]     # the same camera without Eqs. (8)-(9)
     th, ph = compute.backproject(uv[None], p, tmax)
     back = compute.project(backward.ray(th, ph), p)[0]
     return {"u": uv[0], "v": uv[1], "r": float(radial.r_of_theta(np.pi / 4, p.k)),

@@ -349,11 +349,17 @@ class SymForce:
     def version():
         return _dist_version("symforce-sym")
 
+    @staticmethod
+    def _cal(c, theta_max):
+        """SymForce's camera of a KB4 parameter set, tangential terms 0 (as NOTES says)."""
+        import sym
+        return sym.SphericalCameraCal([c["fx"], c["fy"]], [c["cx"], c["cy"]], float(theta_max),
+                                      [c["k1"], c["k2"], c["k3"], c["k4"], 0.0, 0.0])
+
     @classmethod
     def forward(cls, c, X, theta_max=None):
         import sym
-        cal = sym.SphericalCameraCal([c["fx"], c["fy"]], [c["cx"], c["cy"]], float(theta_max),
-                                     [c["k1"], c["k2"], c["k3"], c["k4"], 0.0, 0.0])
+        cal = cls._cal(c, theta_max)
         out = np.full((len(X), 2), np.nan)
         for i, x in enumerate(np.asarray(X, float)):
             uv, valid = cal.pixel_from_camera_point(x, sym.epsilon)
@@ -366,8 +372,7 @@ class SymForce:
     @classmethod
     def probes(cls, c, case, variants: Path):
         import sym
-        cal = sym.SphericalCameraCal([c["fx"], c["fy"]], [c["cx"], c["cy"]], float(case["theta_max"]),
-                                     [c["k1"], c["k2"], c["k3"], c["k4"], 0.0, 0.0])
+        cal = cls._cal(c, case["theta_max"])
         res = []
         for eps in (sym.epsilon, 0.0):
             try:
@@ -378,7 +383,7 @@ class SymForce:
                 res.append(f"epsilon = {eps!r}: {type(e).__name__}: {e}")
         return [{"implementation": cls.name, "probe": "unknown model name", "result": "a class per model, no names"},
                 {"implementation": cls.name, "probe": "on-axis point",
-                 "result": f"pixel_from_camera_point((0, 0, 2.5), epsilon) with " + "; ".join(res)},
+                 "result": "pixel_from_camera_point((0, 0, 2.5), epsilon) with " + "; ".join(res)},
                 {"implementation": cls.name, "probe": "tolerance and ε options",
                  "result": "epsilon (SymForce's own code passes sym.epsilon): it keeps the on-axis point finite; "
                            "0 divides by zero there (above)"}]
