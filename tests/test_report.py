@@ -197,7 +197,7 @@ def test_legibility_check_finds_arrows_texts_and_unlabelled_images():
     assert any("9 arrow(s) leave the axes" in p for p in probs) and any("a tangle" in p for p in probs)
     assert fitting_scale(g, v, (100, 100)) == 5.0  # 0.8 × 10 = 8, the tips' room 10 → the nice 5
     fig, ax = plt.subplots()
-    vector_panel(ax, g, v * 3.0, "px", "t", (100, 100))
+    vector_panel(ax, g, v * 3.0, "px", "t", (100, 100))             # 3 long: 0.8 × 10 / 3 = 2.7, room 10 / 3 → 2
     assert legibility(fig) == [] and "×2" in ax.get_title()
     fig, ax = plt.subplots()
     ax.imshow(np.zeros((4, 4)))
@@ -255,3 +255,23 @@ def test_the_residual_figure_fits_any_image_shape(tmp_path, size):
     plotting.CHECKED.clear()
     plotting.residual_figure(obs, cal, tmp_path / "r.png", "test")
     assert plotting.CHECKED == {str(tmp_path / "r.png"): []}
+
+
+
+def test_the_residual_figure_stays_bounded_for_an_extreme_image_shape(tmp_path):
+    # image sides may be anything in 1 … 100000 (docs/exit-status.md): a 1024 × 60000 image must not
+    # make a 300-inch figure; the panels keep a bounded shape and the figure passes the check
+    from PIL import Image
+    from kbref import calibration, compute, vectors
+    from kbref.compare.common import plotting
+    from kbref.observations import Nominal
+    p, tm = vectors.lens_params("fisheye180", "p9")
+    obs = synthetic_observations(lambda X: compute.project(X, p), np.radians(60), (1280, 960),
+                                 Nominal("equidistance", 330.0, 90.0), n_views=4, seed=2, noise_px=0.1)
+    cal = calibration.calibrate(obs, "p6")
+    for k, size in enumerate(((1024, 60000), (60000, 64))):
+        obs.image_size = size
+        plotting.CHECKED.clear()
+        plotting.residual_figure(obs, cal, tmp_path / f"r{k}.png", "test")
+        assert plotting.CHECKED == {str(tmp_path / f"r{k}.png"): []}
+        assert max(Image.open(tmp_path / f"r{k}.png").size) < 2000

@@ -124,7 +124,8 @@ ARROW_FILL = 0.8
 def fitting_scale(at, vec, limits, fill: float = ARROW_FILL) -> float:
     """The scale of a quiver plot of ``vec`` (N, 2) at ``at`` (N, 2) inside ``limits`` (W, H): the
     largest 1, 2 or 5 × 10^k under which the 90th percentile of the arrows is at most ``fill`` of
-    the median distance between neighbouring bases and no arrow's tip leaves [0, W] × [0, H].
+    the median distance between neighbouring bases and no arrow drawn from inside [0, W] × [0, H]
+    ends outside it (bases outside are not drawn inside anyway); 1 when there is nothing to scale.
     NOT IN PAPER (the paper draws its Figs. 3 and 5 ×150; kbref says its scale per panel)."""
     import math
     import numpy as np
@@ -240,10 +241,11 @@ def residual_figure(obs, cal, path, title: str, scale: float | None = None) -> N
     r, pred = residuals(obs, cal)
     m, rr = np.concatenate(pred), np.concatenate(r)
     W, H = obs.image_size
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5.2 * H / W + 2.0))        # two image-shaped panels, titles and labels
+    aspect = min(max(H / W, 0.25), 2.0)        # image-shaped panels, within bounds (an image may be 1 × 100000 px)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5.2 * aspect + 2.0))
     at, mean, _ = binned_means(m, rr, (W, H))
-    vector_panel(a1, at, mean, "px", f"(a) mean residual per {RESIDUAL_CELL_PX}-px cell\n(a pattern here is model error)",
-                 (W, H), scale)
+    why = "(a pattern here is model error)" if len(at) else "(no cell holds 3 points: too few to average, see (b))"
+    vector_panel(a1, at, mean, "px", f"(a) mean residual per {RESIDUAL_CELL_PX}-px cell\n{why}", (W, H), scale)
     mag = np.hypot(*rr.T)
     sc = a2.scatter(m[:, 0], m[:, 1], c=mag, s=4, cmap="viridis", vmin=0, vmax=float(np.percentile(mag, 99)))
     a2.set_xlim(0, W)
@@ -251,8 +253,9 @@ def residual_figure(obs, cal, path, title: str, scale: float | None = None) -> N
     a2.set_aspect("equal")
     a2.set_xlabel("u (px)")
     a2.set_ylabel("v (px)")
-    a2.set_title("(b) |residual| of every point", fontsize=10, pad=18)
-    fig.colorbar(sc, ax=a2, label="|residual| (px)", shrink=0.8)
+    a2.set_title(f"(b) |residual| of every point\n(colours up to the 99th percentile, {np.percentile(mag, 99):.2g} px)",
+                 fontsize=10, pad=18)
+    fig.colorbar(sc, ax=a2, label="|residual| (px)", shrink=0.8, extend="max")    # the top 1 %: the arrow's colour
     fig.suptitle(f"{title}: RMS {cal.rms_px:.3f} px over {len(m)} points; the data reach θ = "
                  f"{np.degrees(cal.theta_data_max or 0):.1f}°, the model claims θmax = {np.degrees(cal.theta_max or np.pi):.1f}°",
                  fontsize=10)

@@ -127,7 +127,9 @@ def write(results: Path, kb: dict, log=print) -> dict:
         md3 += ["", f"**Fig. 4** (Section 5.2: a fish-eye calibrated from one view, p6 and 60 points). Reproduced on a "
                 f"rendered view of a {FIG4_GRID[0]} × {FIG4_GRID[1]} grid seen through JY left's p23 ({FIG4_NOISE_PX:g} px "
                 f"of noise; the paper's image is not available): p6 from those {f4['n_points']} points reaches RMS "
-                f"{f4['rms_px']:.3f} px (the data reach θ = {f4['theta_data_deg']:.1f}°), and corrected to a pinhole "
+                f"{f4['rms_px']:.3f} px (the data reach θ = {f4['theta_data_deg']:.1f}°; condition number "
+                f"{f4['condition_number']:.3g}, undetermined: {', '.join(map(str, f4['undetermined'])) or 'none'}), "
+                "and corrected to a pinhole "
                 f"(f = {f4['f_pinhole']:.0f} px) with that p6 the board's lines are straight to {f4['worst_px']:.2f} px "
                 f"(with the true camera: {f4['truth_worst_px']:.1e} px, rounding). The RMS above the noise "
                 f"({FIG4_NOISE_PX * np.sqrt(2):.2f} px) is p6's model error on this lens, which p9 and p23 remove "
@@ -244,7 +246,8 @@ def fig4_experiment(truth, image_size, seed: int = 0) -> dict:
             out = max(out, float(np.abs(c @ normal).max()))
         return out
     return {"cal": cal, "obs": obs, "f_pinhole": f_pin, "worst_px": worst(cal.camera), "truth_worst_px": worst(truth),
-            "rms_px": cal.rms_px, "theta_data_deg": float(np.degrees(cal.theta_data_max)), "n_points": obs.n_points}
+            "rms_px": cal.rms_px, "theta_data_deg": float(np.degrees(cal.theta_data_max)), "n_points": obs.n_points,
+            "condition_number": cal.condition_number, "undetermined": [u["parameters"] for u in cal.undetermined or []]}
 
 
 def fig4(results: Path, obs, cal) -> dict:
@@ -304,6 +307,7 @@ def fig4(results: Path, obs, cal) -> dict:
     fig.suptitle(f"Fig. 4 reproduced: a fisheye calibrated from one view (p6, {ex['n_points']} points, RMS "
                  f"{ex['rms_px']:.3f} px)", fontsize=10)
     save_figure(fig, results / "figures" / "fig4.png")
-    summary = {k: ex[k] for k in ("worst_px", "truth_worst_px", "rms_px", "theta_data_deg", "n_points", "f_pinhole")}
+    summary = {k: ex[k] for k in ("worst_px", "truth_worst_px", "rms_px", "theta_data_deg", "n_points", "f_pinhole",
+                                  "condition_number", "undetermined")}
     atomic_write_json(results / "fig4.json", summary)
     return summary
