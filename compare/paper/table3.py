@@ -128,7 +128,7 @@ def write(results: Path, kb: dict, log=print) -> dict:
                 f"rendered view of a {FIG4_GRID[0]} × {FIG4_GRID[1]} grid seen through JY left's p23 ({FIG4_NOISE_PX:g} px "
                 f"of noise; the paper's image is not available): p6 from those {f4['n_points']} points reaches RMS "
                 f"{f4['rms_px']:.3f} px (the data reach θ = {f4['theta_data_deg']:.1f}°; condition number "
-                f"{f4['condition_number']:.3g}, undetermined: {', '.join(map(str, f4['undetermined'])) or 'none'}), "
+                f"{f4['condition_number']:.3g}, undetermined: {'; '.join(' and '.join(u) for u in f4['undetermined']) or 'none'}), "
                 "and corrected to a pinhole "
                 f"(f = {f4['f_pinhole']:.0f} px) with that p6 the board's lines are straight to {f4['worst_px']:.2f} px "
                 f"(with the true camera: {f4['truth_worst_px']:.1e} px, rounding). The RMS above the noise "
