@@ -17,6 +17,27 @@ def load_golden(name: str):
     return np.loadtxt(path, comments="#", ndmin=2)
 
 
+def jy_left_halves_as_mrcal(folder: Path) -> list[Path]:
+    """kbref p9 on JY left's odd and on its even views, each exported as an mrcal splined model
+    (``kbref export --to mrcal``) into folder: two calibrations of one camera, for comparing kbref
+    diff with mrcal.projection_diff (tests/test_diff.py, docs/model-error.md's medians)."""
+    import json
+    import subprocess
+    import sys
+    from kbref import calibration, diff, observations
+    obs = observations.load(ROOT / "fixtures" / "observations" / "opencv-jy-left.json")
+    files = []
+    for k, ids in enumerate(diff.splits([v.id for v in obs.views], "odd-even")[0][1:]):
+        res = folder / f"half{k}.json"
+        res.write_text(json.dumps(calibration.calibrate(obs.subset(ids), "p9").to_json()))
+        out = folder / f"half{k}.cameramodel"
+        r = subprocess.run([sys.executable, "-m", "kbref", "export", res, "--to", "mrcal", "--image-size",
+                            *map(str, obs.image_size), out], capture_output=True, text=True, cwd=ROOT)
+        assert r.returncode == 0, r.stderr
+        files.append(out)
+    return files
+
+
 def lens_cases():
     from kbref import vectors
     return [(lens, model) for lens in vectors.LENSES for model in vectors.MODEL_NAMES]

@@ -528,6 +528,59 @@ def bound(digits=1):
     return f
 
 
+T2 = "kbref.compare.paper.table2"
+
+
+def restart(model, what):
+    """From results/table2_restarts.json: how many of a model's restarts returned its fit's RMS
+    ("same"), their largest distance from it ("spread"), how many stopped
+    higher ("higher") and the lowest of those ("higher_rms"); none may go lower."""
+    def f(results):
+        s = rjson("table2_restarts.json", model)(results)
+        tol = mod("kbref.compare.common.experiments").SAME_MINIMUM_PX
+        d = [x - s["result_rms_px"] for x in s["rms_px"]]
+        assert min(d) >= -tol, f"a {model} restart went below its fit"
+        same = [abs(x) for x in d if abs(x) <= tol]
+        higher = [x for x in s["rms_px"] if x - s["result_rms_px"] > tol]
+        return {"same": len(same), "spread": max(same),
+                "higher": len(higher), "higher_rms": min(higher) if higher else float("nan")}[what]
+    return f
+
+
+def under_r(f, limit):
+    """``under`` for a source that reads the results folder."""
+    def g(results):
+        v = f(results)
+        return format(limit, "g") if v < limit else format(v, ".3g")
+    return g
+
+
+def under(f, limit):
+    """A bound the page states ("by less than X"): renders as X while the measured value is below
+    it, and as the measured value (which then differs from the page) when it is not."""
+    def g():
+        v = f()
+        return format(limit, "g") if v < limit else format(v, ".3g")
+    return g
+
+
+#: The quadrature the default K of Eq. (19)'s Green form is checked against.
+QUADRATURE_REFERENCE = 512
+
+
+@functools.lru_cache(None)
+def quadrature_gap_px():
+    """Largest change of a predicted centroid (Eq. 19) on Cosmicar at kbref's p9 when the boundary
+    samples go from kbref.prediction.BOUNDARY_SAMPLES to QUADRATURE_REFERENCE."""
+    import numpy as np
+    from kbref import calibration, prediction
+    obs = fixture("heikkila-cosmicar")
+    c = calibration.calibrate(obs, "p9")
+    m = [prediction.predict(c.spec, c.vector, c.pose_pairs, prediction.problem_from(obs, True, K))
+         for K in (prediction.BOUNDARY_SAMPLES, QUADRATURE_REFERENCE)]
+    return max(float(np.abs(a - b).max()) for a, b in zip(*m))
+
+
 F6 = "kbref.compare.paper.fig6"
 S5 = "section5.md"
 QUOTES += [
@@ -541,12 +594,19 @@ QUOTES += [
       corrected("delta8"), paper(), corrected("p6"), paper(), corrected("p9"), paper(), corrected("p23"), paper()),
     q(S5, "below δ8 ({} against {}), kbref has p9 above ({} against {}).", paper(), paper(), corrected("p9"), corrected("delta8")),
     q(S5, "p9 stays {} px above the paper.", result(lambda r: table2("p9")(r) - float(paper_values("TABLE2")["Cosmicar"]["p9"]), ".3f")),
-    q(S5, "(k2…k5 ± {}, mu/mv ± {} %, u0/v0 ± {} px) all return {} px to {};",
-      given("input: the perturbations of the restart study (history: run 2026-12-13, not re-run by the tests)"),
-      given("input: the restart study's perturbation"), given("input: the restart study's perturbation"),
-      result(table2("p9"), ".6f"), given("history: the restarts' spread, measured 2026-12-13")),
+    q(S5, "(k2…k5 ± {}, mu/mv ± {} %, u0/v0 ± {} px, uniform", code(attr(T2, "RESTART_BOUNDS", lambda b: b["k"]), "g"),
+      code(attr(T2, "RESTART_BOUNDS", lambda b: 100 * b["mu_mv_relative"]), "g"),
+      code(attr(T2, "RESTART_BOUNDS", lambda b: b["u0_v0_px"]), "g")),
+    q(S5, "all {} p6 and all {} p9 restarts return\n  their fit's RMS (p9 {} px) to better than {} px; {} of {} p23 restarts return {} px,\n"
+          "  {} stop at a higher minimum ({} px); none goes below its fit.",
+      result(restart("p6", "same")), result(restart("p9", "same")), result(table2("p9"), ".6f"),
+      result(under_r(lambda r: max(restart(m, "spread")(r) for m in ("p6", "p9", "p23")), 1e-9)),
+      result(restart("p23", "same")), code(attr(T2, "RESTARTS")), result(table2("p23"), ".6f"), result(restart("p23", "higher")),
+      result(restart("p23", "higher_rms"), ".6f")),
     q(S5, "exactly X = 0 instead of {} mm changes nothing;", given("history: plane B's offset in Heikkilä's file, tried 2026-12-13")),
-    q(S5, "(K = 64 vs 512 boundary samples differ by < {} px).", given("history: measured 2026-12-13 on Cosmicar p9")),
+    q(S5, "(at kbref's p9, K = {} vs {} boundary samples move no centroid by {} px).",
+      code(attr("kbref.prediction", "BOUNDARY_SAMPLES")), code(lambda: QUADRATURE_REFERENCE),
+      study(under(quadrature_gap_px, 1e-12))),
     q(S5, "(Cosmicar p9 {} px\nboth ways, p23 {} px both ways; the differences are in `results/table2.md`)",
       result(lambda r: table2("p9", step4="paper")(r) if table2("p9", step4="paper")(r) == table2("p9")(r) else -1, ".6f"),
       result(lambda r: table2("p23", step4="paper")(r) if table2("p23", step4="paper")(r) == table2("p23")(r) else -1, ".6f")),
@@ -623,10 +683,10 @@ QUOTES += [
       result(rtext("table2.md", r"Cosmicar: max [^\n]*?; (\d+) pixels at the field's edge"))),
     q(S5, "each circle is represented by {} boundary samples", code(attr("kbref.prediction", "BOUNDARY_SAMPLES"))),
     q(S5, "{} vs {} samples differ by < {} px), so every evaluation projects {}× more points.",
-      code(attr("kbref.prediction", "BOUNDARY_SAMPLES")), given("input: the reference quadrature the default was checked against"),
-      given("history: measured 2026-12-13 on Cosmicar p9"), code(attr("kbref.prediction", "BOUNDARY_SAMPLES"))),
-    q(S5, "p9 {} s with the correction against {} s\nwithout; p23 {} s ({} evaluations, both starts) against {} s.",
-      *(given("timing: measured 2026-12-13 on this machine (2 cores); make bench times the calibrations now") for _ in range(5))),
+      code(attr("kbref.prediction", "BOUNDARY_SAMPLES")), code(lambda: QUADRATURE_REFERENCE),
+      study(under(quadrature_gap_px, 1e-12)), code(attr("kbref.prediction", "BOUNDARY_SAMPLES"))),
+    q(S5, "p9 {} s\nwith the correction against {} s without; p23 {} s against {} s.",
+      *(given("timing: measured 2026-12-24 on this machine (2 cores); make bench times the calibrations now") for _ in range(4))),
     q(S5, "refinement took {} s for {} iterations on its {}-circle synthetic set",
       code(golden_log("calib_synthfish_stage2_log_tight.txt", r"\(([\d.]+)s\)"), ".0f"),
       code(golden_log("calib_synthfish_stage2_log_tight.txt", r"iters=(\d+)")),
@@ -897,6 +957,26 @@ QUOTES += [
     q(FO, "on BabelCalib's {}° OV camera", given("definition: BabelCalib's OV lens (fixtures/real/babelcalib-ov-plane/PROVENANCE.md)")),
 ]
 
+@functools.lru_cache(None)
+def whole_image_medians():
+    """Median difference over the whole image of tests/test_diff.py's two mrcal files: kbref diff
+    --region image (rotation fitted in pixels) and mrcal.projection_diff with a focus radius past the
+    image's corners (rotation fitted from the rays' angles), on the pixels both cover."""
+    import tempfile
+    import numpy as np
+    import mrcal
+    from kbref import cameras, diff
+    from tests.conftest import jy_left_halves_as_mrcal
+    with tempfile.TemporaryDirectory() as d:
+        files = jy_left_halves_as_mrcal(Path(d))
+        ours = diff.difference(*(cameras.read_camera(f) for f in files), "image", with_sigma=False)
+        size = cameras.read_camera(files[0]).image_size
+        theirs = mrcal.projection_diff([mrcal.cameramodel(str(f)) for f in files], gridn_width=diff.GRID_COLUMNS,
+                                       use_uncertainties=False, focus_radius=2 * max(size))[0]
+    both = np.isfinite(ours["diff_px"]) & np.isfinite(theirs)
+    return float(np.median(ours["diff_px"][both])), float(np.median(theirs[both]))
+
+
 ME = "model-error.md"
 QUOTES += [
     q(ME, "(OpenCV's fisheye sample: {} views of {} corners)", code(views("opencv-jy-left")),
@@ -905,8 +985,7 @@ QUOTES += [
       code(held("tests/test_diff.py", r"abs\(m_ours / m_mrcal - 1\) < ([\d.]+)"), lambda v: f"{100 * v:g}"),
       code(held("tests/test_diff.py", r"d_mrcal\[both\], atol=(1e-9)"), "g")),
     q(ME, "the medians are {} px (kbref) and {} px (mrcal).",
-      given("history: measured in session 7 on the two files of tests/test_diff.py with --region image"),
-      given("history: measured in session 7 on the two files of tests/test_diff.py with --region image")),
+      study(lambda: whole_image_medians()[0], ".2f"), study(lambda: whole_image_medians()[1], ".2f")),
     q(ME, "(the ratio's median and its pooled value within {} % of 1) and ≥ {} %",
       code(held("tests/test_diff.py", r"abs\(pooled - 1\) < ([\d.]+)"), lambda v: f"{100 * v:g}"),
       code(held("tests/test_diff.py", r"CONSISTENT_RATIO for r in ratios\]\) >= ([\d.]+)"), lambda v: f"{100 * v:g}")),

@@ -11,7 +11,7 @@ import pytest
 from kbref import calibration, cameras, compute, diff, params as P, vectors
 from kbref.observations import Nominal
 from kbref.synthetic import synthetic_observations
-from tests.conftest import ROOT
+from tests.conftest import ROOT, jy_left_halves_as_mrcal
 
 OBS = ROOT / "fixtures" / "observations"
 
@@ -64,15 +64,7 @@ def test_the_difference_of_two_mrcal_files_is_mrcals(tmp_path):
     # exported as mrcal splined models) differenced by kbref diff and by mrcal.projection_diff on the
     # same grid (mrcal's 60 columns) and the same fit region (200 px around the centre, no uncertainties)
     import mrcal
-    from kbref import observations
-    obs = observations.load(OBS / "opencv-jy-left.json")
-    files = []
-    for k, ids in enumerate(diff.splits([v.id for v in obs.views], "odd-even")[0][1:]):
-        cal = calibration.calibrate(obs.subset(ids), "p9")
-        res = tmp_path / f"half{k}.json"
-        res.write_text(__import__("json").dumps(cal.to_json()))
-        assert kbref("export", res, "--to", "mrcal", "--image-size", *obs.image_size, tmp_path / f"half{k}.cameramodel").returncode == 0
-        files.append(tmp_path / f"half{k}.cameramodel")
+    files = jy_left_halves_as_mrcal(tmp_path)
     A, B = (cameras.read_camera(f) for f in files)
     models = [mrcal.cameramodel(str(f)) for f in files]
     ours = diff.difference(A, B, with_sigma=False, focus_radius_px=200)

@@ -151,6 +151,27 @@ def test_the_opening_table_has_a_row_for_every_number_the_paper_prints(tmp_path)
     assert md.count("\n| Table 1 |") == 20 and "camera not available" in md
 
 
+def test_the_restart_outcome_says_what_each_restart_reached(tmp_path):
+    """Table 2's minimum test (compare/paper/table2.py) on made-up restarts: counts of restarts at,
+    above and below the fit's RMS by the stated tolerance, and a fit some restart beats is not
+    called a minimum — in table2's clause and in the opening table's note."""
+    import json
+    from kbref.compare.common.experiments import SAME_MINIMUM_PX as tol, restart_outcome
+    from kbref.compare.paper import numbers
+    at = {"n": 3, "result_rms_px": 0.05, "rms_px": [0.05, 0.05 + tol / 2, 0.06], "lowest_px": 0.05}
+    below = {"n": 2, "result_rms_px": 0.05, "rms_px": [0.05, 0.04], "lowest_px": 0.04}
+    ok, text = restart_outcome({"p9": at})
+    assert ok and "p9 2 of 3 at the fit's RMS" in text and "1 stopped at a higher minimum (0.060000 px)" in text
+    assert "none went below" in text
+    ok, text = restart_outcome({"p9": at, "p23": below})
+    assert not ok and "p23 1 of 2 at the fit's RMS" in text and "1 went BELOW it (0.040000 px)" in text
+    (tmp_path / "table2_restarts.json").write_text(json.dumps({"p9": at, "p23": below}))
+    note = numbers._notes(tmp_path)[("Table 2", "RMS residual, Cosmicar, p9 (px)")]
+    assert "NOT all minima" in note
+    (tmp_path / "table2_restarts.json").unlink()
+    assert "not tested in this run" in numbers._notes(tmp_path)[("Table 2", "RMS residual, Cosmicar, p9 (px)")]
+
+
 def test_figure_legibility_check_finds_what_a_reader_trips_over():
     """compare/common/plotting.legibility on figures made here to have each fault, and one without."""
     import matplotlib

@@ -121,3 +121,31 @@ def process_pool(n_jobs: int | None = None):
     import multiprocessing
     n = n_jobs or max(1, min(2, os.cpu_count() or 1))
     return multiprocessing.get_context("fork").Pool(processes=n, initializer=_one_engine_thread)
+
+
+#: Two RMS values within this are one minimum (on Cosmicar, restarts that return to a fit agree with it
+#: to ~1e-15 px for p6 and p9, ~1e-12 px for p23, whose LM stops on its tolerance).
+SAME_MINIMUM_PX = 1e-9
+
+
+def restart_outcome(study: dict) -> tuple[bool, str]:
+    """Of Step 4's restarts (compare/paper/table2.restarts: {model: {"n", "result_rms_px", "rms_px",
+    "lowest_px"}}): (no restart went below its fit, one clause for Table 2 and REPORT.md's opening
+    table saying how each model's restarts ended). NOT IN PAPER."""
+    parts, any_lower = [], False
+    for m, s in study.items():
+        d = np.array(s["rms_px"]) - s["result_rms_px"]
+        same, lower, higher = np.abs(d) <= SAME_MINIMUM_PX, d < -SAME_MINIMUM_PX, d > SAME_MINIMUM_PX
+        part = f"{m} {int(same.sum())} of {s['n']} at the fit's RMS"
+        if same.any():
+            part += f" (within {np.abs(d[same]).max():.0e} px)"
+        if higher.any():
+            part += f", {int(higher.sum())} stopped at a higher minimum ({np.array(s['rms_px'])[higher].min():.6f} px)"
+        if lower.any():
+            any_lower = True
+            part += f", {int(lower.sum())} went BELOW it ({s['lowest_px']:.6f} px)"
+        parts.append(part)
+    n = {s["n"] for s in study.values()}
+    return (not any_lower, f"Step 4 restarted from {'/'.join(map(str, sorted(n)))} perturbed starts per model "
+                           f"(results/table2_restarts.json): " + "; ".join(parts)
+                           + ("; none went below its fit" if not any_lower else ""))

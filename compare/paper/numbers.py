@@ -19,6 +19,7 @@ from pathlib import Path
 from kbref import models, projections
 from kbref.fits import TABLE1_PAPER, agrees_with_printed
 from ..common import paper_values as PV
+from ..common.experiments import restart_outcome
 
 TABLE2_PAPER, TABLE2_BACKWARD = PV.TABLE2, PV.TABLE2_BACKWARD
 TABLE3_PAPER, TABLE3_BACKWARD = PV.TABLE3, PV.TABLE3_BACKWARD
@@ -122,8 +123,14 @@ def paper_numbers(results: Path) -> list[dict]:
 def _notes(results: Path) -> dict:
     """The measured explanation of each difference that has one (keys: where, what)."""
     hull = {r["camera"]: _float(r["hull_max_displacement_px"]) for r in _csv(results, "backward_error_table2.csv")}
+    restarts = results / "table2_restarts.json"
+    if restarts.exists():
+        minima, restarted = restart_outcome(json.loads(restarts.read_text()))
+        fits = f"kbref's fits are {'' if minima else 'NOT all '}minima of Eq. (18) on those 491 ({restarted}); "
+    else:
+        fits = "whether kbref's fits are minima of Eq. (18) was not tested in this run; "
     cosmicar = ("not fully explained: Heikkilä's data file holds 491 circles, the paper's target 512 (docs/section5.md); "
-                "kbref's fits are minima of Eq. (18) on those 491 (perturbed restarts reach the same RMS to 1e-11 px); "
+                + fits +
                 "p6, p9 and p23 come out above the paper and δ8 below, so the cause is shared by the Kannala–Brandt "
                 "fits or lies in the data, which the printed text does not let us check")
     out = {("Table 2", f"RMS residual, Cosmicar, {MODEL_NAME[m]} (px)"): cosmicar for m in TABLE2_MODELS}

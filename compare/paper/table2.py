@@ -14,12 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from kbref import backward, calibration, models
+from kbref import backward, calibration, models, prediction, solver
 from kbref.io import atomic_write_json, atomic_write_text
 from kbref.result import data_theta_max
 
 from ..common import paper_values
-from ..common.experiments import all_image_points, load_fixture
+from ..common.experiments import all_image_points, load_fixture, restart_outcome
 
 MODELS = models.names()           # δ8, p6, p9, p23: Table 2's columns
 #: Table 2 of the paper and its backward-model errors (compare/common/paper_values.py).
@@ -52,6 +52,46 @@ def calibrate_fixture(results: Path, fixture: str, model_names, log, corrections
                 log(f"  {fixture:<18} {model:<6} centroid correction {'on ' if cc else 'off'}, Step 4 {step4:<6}: "
                     f"RMS {cal.rms_px:.4f} px ({'converged' if cal.converged else 'NOT CONVERGED'}, {cal.wall_s:.1f} s)")
     return obs, out
+
+
+#: The restarts of Step 4 that test whether kbref's Cosmicar fits are minima of Eq. (18) (NOT IN
+#: PAPER): this many starts per model, each parameter perturbed uniformly within these bounds —
+#: k2…k5 by an absolute amount, mu/mv by a relative one, u0/v0 in pixels — from a fixed seed.
+RESTARTS = 8
+QUICK_RESTARTS = 2
+RESTART_BOUNDS = {"k": 0.05, "mu_mv_relative": 0.01, "u0_v0_px": 20.0}
+RESTART_MODELS = ("p6", "p9", "p23")
+
+
+def restarts(obs, cal, n: int = RESTARTS, seed: int = 0) -> dict:
+    """Step 4 (Eq. 18) rerun from ``n`` perturbed copies of a Kannala–Brandt result, poses kept:
+    {"rms_px": [...], "max_abs_diff_px": largest |RMS − the result's RMS|, "lowest_px"}. p23 runs its
+    stage as calibrate does (the gauge re-chosen between blocks, the result's aspect prior kept). NOT IN
+    PAPER: a test of the fit, not an experiment of the paper."""
+    spec = cal.spec
+    prob = prediction.problem_from(obs, cal.centroid_correction)
+    prior = models.Prior.from_json(cal.priors[0]) if cal.priors else None
+    rng = np.random.default_rng(seed)
+    idx = {name: i for i, name in enumerate(spec.names)}
+    ks = [k for k in ("k2", "k3", "k4", "k5") if spec.free(())[idx[k]]]
+    b = RESTART_BOUNDS
+    rms = []
+    for _ in range(n):
+        v = np.array(cal.vector, float)
+        for k in ks:
+            v[idx[k]] += rng.uniform(-b["k"], b["k"])
+        for k in ("mu", "mv"):
+            v[idx[k]] *= 1 + rng.uniform(-b["mu_mv_relative"], b["mu_mv_relative"])
+        for k in ("u0", "v0"):
+            v[idx[k]] += rng.uniform(-b["u0_v0_px"], b["u0_v0_px"])
+        if spec.name == "p23":
+            r = calibration.optimise_regauged(v, cal.pose_pairs, prob, cal.theta_max, None, prior=prior)
+        else:
+            v, fixed = spec.gauge(v, cal.theta_max)
+            r = solver.optimise(solver.fit_spec(spec, fixed), v, cal.pose_pairs, prob)
+        rms.append(float(r.rms_px))
+    return {"n": n, "seed": seed, "bounds": b, "result_rms_px": cal.rms_px, "rms_px": rms,
+            "max_abs_diff_px": max(abs(x - cal.rms_px) for x in rms), "lowest_px": min(rms)}
 
 
 def write(results: Path, log=print, quick=False) -> dict:
@@ -112,6 +152,11 @@ def write(results: Path, log=print, quick=False) -> dict:
     md.append("| Sony DFW-VL500 + wide-angle converter | — | not available / 0.124 | not available / 0.234 | "
               "not available / 0.092 | not available / 0.057 | — |")
     cos = cals["Cosmicar"]
+    study = {m: restarts(cos[0], cos[1][(m, True, "staged")], n=QUICK_RESTARTS if quick else RESTARTS)
+             for m in RESTART_MODELS}
+    atomic_write_json(results / "table2_restarts.json", study)
+    minima, restarted = restart_outcome(study)
+    log("  Cosmicar: " + restarted)
     rms = {m: cos[1][(m, True, "staged")].rms_px for m in MODELS}
     diffs = [f"{'δ8' if m == 'delta8' else m} {rms[m]:.4f} vs {PAPER['Cosmicar'][m]} "
              f"({rms[m] - float(PAPER['Cosmicar'][m]):+.4f} px)" for m in MODELS]
@@ -121,8 +166,8 @@ def write(results: Path, log=print, quick=False) -> dict:
            "has the smallest residual — " + ("holds" if rms["p23"] == min(rms.values()) else "does NOT hold")
            + "; p9 gives slightly smaller residuals than δ8 (the paper: 0.055 against 0.061) — "
            + ("holds" if rms["p9"] < rms["delta8"] else f"does NOT hold here: p9 {rms['p9']:.4f} against δ8 "
-              f"{rms['delta8']:.4f} px. kbref's p9 is a minimum of Eq. (18) on these data (perturbed restarts reach "
-              "the same RMS to 1e-11 px; docs/section5.md); p6 and p23 also come out above the paper while δ8 comes "
+              f"{rms['delta8']:.4f} px. kbref's fits are " + ("" if minima else "NOT all ")
+              + "minima of Eq. (18) on these data (" + restarted + "); p6 and p23 also come out above the paper while δ8 comes "
               "out below, so the cause is more likely shared by the Kannala–Brandt fits or the data than in p9 "
               "alone — unexplained: the printed text does not let us check the paper's data or its circle model."),
            "",
