@@ -725,7 +725,8 @@ QUOTES += [
     q(S5, "(a detection more than {} px from its circle's true", code(held("compare/paper/fig6.py", r"axis=1\) > ([\d.]+)\)\)"), "g")),
     q(S5, "images the relaxed start alone ends at RMS {} px with u0 {} px off, above the\ntruth's own cost ({} px), i.e. in a "
           "local minimum; the zero start reaches {} px,",
-      given("history: the relaxed start alone, measured 2026-12-15"), given("history: the relaxed start alone, measured 2026-12-15"),
+      result(noise_free("relaxed_start_alone", "rms_residual_px"), ".4f"),
+      result(noise_free("relaxed_start_alone", "u0_minus_truth"), lambda v: f"{abs(v):.1f}"),
       result(noise_free("with_correction", "rms_measurement_px"), ".4f"), result(noise_free("with_correction", "rms_residual_px"), ".4f")),
     q(S5, "differs by\nunder {} px in centroid; K = 16 vs 512 boundary samples by {} px.",
       result(rendering("renderer_vs_exact_subsamples_centroid_max_px"), bound()), result(rendering("eq19_K16_vs_K512_max_px"), sci(1))),
@@ -1208,7 +1209,7 @@ QUOTES += [
       result(mc_row("fisheye200", "p23", "camera", 1), ".0f"), result(mc_row("section53", "p23", "camera", 1), ".0f"),
       code(attr("kbref.compare.studies.uncertainty_mc", "TOLERANCE", lambda v: 100 * v), "g"),
       result(mc_rows(3, min, model="p23", definition="camera"), ".1f"), result(mc_rows(4, max, model="p23", definition="camera"), ".1f")),
-    q(FM_, "(on OpenCV's JY left, p23: {} px predicted against {} px over 40 Monte Carlo\ncalibrations)",
+    q(FM_, "in a one-off run that {*}: {} px predicted against {} px over 40 Monte Carlo calibrations)",
       given("history: measured in session 6 (40 Monte Carlo calibrations of JY left's p23, camera frame)"),
       given("history: measured in session 6 (40 Monte Carlo calibrations of JY left's p23, camera frame)")),
     q(FM_, "p9's parameter σ agree within {} %;", result(lambda r: 10 if mc_params_within("p9")(r) <= 0.1 else -1)),

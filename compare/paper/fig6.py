@@ -283,15 +283,17 @@ def rendering_error(log=print):
 
 
 def without_correction(log=print):
-    """Calibrate the noise-free detections with and without the centroid correction."""
+    """Calibrate the noise-free detections with and without the centroid correction, and with the
+    correction from the relaxed p23 start alone (``relaxed_start_alone``: why both starts are run)."""
     rng = np.random.default_rng([53, 999])
     images = [synthetic.image_from_fraction(f, rng, 0.0, 1.0, FG, BG) for f in _S["frac"]]
     obs, ids = observe_images(images, rng)
     rows = {}
     truth = _S["p"]
-    for label, corr in (("with_correction", True), ("without_correction", False)):
+    for label, corr, starts in (("with_correction", True, P23_STARTS), ("without_correction", False, P23_STARTS),
+                                ("relaxed_start_alone", True, ("relaxed",))):
         cal = calibration.calibrate(obs, "p23", centroid_correction=corr, centroid_stages="last",
-                                    p23_starts=P23_STARTS, boundary_samples=K_FIT)
+                                    p23_starts=starts, boundary_samples=K_FIT)
         m, r, e, n, wrong = errors(cal, obs, ids, centroid_model=corr)
         est = P.Params.from_dict(cal.params)
         rows[label] = {"rms_residual_px": r, "rms_estimation_px": e, "rms_measurement_px": m, "n_points": n,
@@ -436,14 +438,18 @@ def markdown(summary, bias, samples, quick) -> str:
            "Calibrating the noise-free images with and without the correction (p23, same detections):", "",
            "| | RMS residual | RMS estimation | u0 − true | v0 − true | mu − true | largest field error |",
            "|---|---|---|---|---|---|---|"]
-    for k in ("with_correction", "without_correction"):
+    labels = {"with_correction": "with correction", "without_correction": "without correction",
+              "relaxed_start_alone": "with correction, the relaxed p23 start alone (NOT IN PAPER)"}
+    for k in (k for k in labels if k in nf):
         d = nf[k]
-        out.append(f"| {k.replace('_', ' ')} | {d['rms_residual_px']:.4f} px | {d['rms_estimation_px']:.4f} px | "
+        out.append(f"| {labels[k]} | {d['rms_residual_px']:.4f} px | {d['rms_estimation_px']:.4f} px | "
                    f"{d['u0_minus_truth']:+.3f} | {d['v0_minus_truth']:+.3f} | {d['mu_minus_truth']:+.3f} | "
                    f"{d['field_error_max_px']:.3f} px |")
     out += ["", "Without the correction the model's prediction is the projected centre, so the estimation error "
             "is measured against the true centroids it should have predicted; the field error compares the two "
-            "cameras over the whole image (rotation between frames fitted out).", "",
+            "cameras over the whole image (rotation between frames fitted out). kbref runs two p23 starts and "
+            "keeps the better (NOT IN PAPER); the last row is the relaxed one alone: a residual above the "
+            "truth's own cost (the RMS measurement error) is a local minimum.", "",
             f"Rendering error (far below the effects measured): the renderer's area centroids against exact "
             f"back-projection of 32² sub-pixels per edge pixel differ by at most "
             f"{rd['renderer_vs_exact_subsamples_centroid_max_px']:.1e} px, 16² against 32² sub-pixels by "
