@@ -185,6 +185,11 @@ WHY = ("Where they part. (1) The \"camera\" definition for p23: a principal-poin
        "they make are predicted within 20 %. p9's parameters are.")
 
 
+#: The cameras' names as a reader knows them (``cameras``' keys are file names).
+TITLES = {"section53": "the Section 5.3 camera (truth: JY left's p23, scaled)",
+          "fisheye200": "a 200° fisheye (conformance lens fisheye200mm, p23)"}
+
+
 def figure(results, cases):
     import matplotlib
     matplotlib.use("Agg")
@@ -205,7 +210,7 @@ def figure(results, cases):
         ax.fill_between(x, 0.8 * x, 1.2 * x, color="0.85", zorder=0, label="±20 %")
         ax.set_xlabel("empirical σ over the calibrations (px)")
         ax.set_ylabel("predicted σ from one calibration (px)")
-        ax.set_title(cam)
+        ax.set_title(TITLES.get(cam, cam), fontsize=10)
         ax.legend(fontsize=7)
     fig.suptitle(f"Projection uncertainty: prediction against Monte Carlo (σ = {SIGMA_PX} px)", y=0.99)
     fig.tight_layout()
