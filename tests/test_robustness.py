@@ -46,3 +46,13 @@ def test_kbref_reaches_the_same_minimum_from_hard_starts():
         c = calibration.calibrate(R._with_nominal(obs, nom, pp, None), "p9", centroid_correction=False)
         rows.append((label, c.converged, c.rms_px))
     assert all(ok and abs(rms - base) < 1e-6 for _, ok, rms in rows), rows
+
+
+def test_a_tool_that_failed_has_no_numbers_in_the_outlier_table():
+    # issue #32's status words: a run that raised (OpenCV's InitExtrinsics assertion) reports no RMS,
+    # field error or rejection count — not "nan px" and "0 (0/21)", which read as a result
+    table = R.markdown([], [("OpenCV fisheye: error (-215:Assertion failed) in InitExtrinsics", float("nan"),
+                             float("nan"), 0, 0, 21), ("kbref p9", 0.1, 0.2, 3, 3, 21)])
+    failed, ok = table.strip().splitlines()[-2:]
+    assert failed.endswith("| — (no calibration) | — | — |") and "nan" not in failed and "0/21" not in failed
+    assert ok == "| kbref p9 | 0.1000 px | 0.200 px | 3 (3/21) |"

@@ -38,6 +38,7 @@ import numpy as np
 
 from kbref import compute
 from kbref import calibration, forward, geometry, initialization, radial, vectors
+from kbref.conversions import p9_to_opencv_fisheye
 from kbref.io import atomic_write_text
 from kbref.observations import Nominal, Observations, View
 from kbref.synthetic import synthetic_observations
@@ -241,19 +242,24 @@ def outlier_rows(log=print):
            calibration.calibrate(obs, "p9", centroid_correction=False))
     kb_row("kbref p9 (all points, the paper's fit)", calibration.calibrate(dirty, "p9", centroid_correction=False))
     kb_row("kbref p9 + reject_outliers 5σ", calibration.calibrate_robust(dirty, "p9", 5.0, centroid_correction=False))
-    try:
-        r = CV.calibrate(dirty, recompute_extrinsic=True)
+    def cv_row(label, K0=None):
+        try:
+            r = CV.calibrate(dirty, recompute_extrinsic=True, K0=K0)
+        except Exception as e:                # noqa: BLE001
+            import re
+            m = re.search(r"\(-\d+:[^)]*\)[^\n]*", str(e))
+            msg = (m.group(0) if m else str(e).strip().splitlines()[-1])[:90]
+            rows.append((f"{label}: {type(e).__name__} {msg}", float("nan"), float("nan"), 0, 0, n_bad))
+            return
         q = r.params
         pred = [compute.project(v.object_points @ geometry.rotation_matrix(rv).T + tv, q)
                 for v, (rv, tv) in zip(dirty.views, r.poses)]
-        rows.append(("OpenCV fisheye + RECOMPUTE_EXTRINSIC (no outlier option)", clean_rms(pred),
-                     _field_error(lambda X: compute.project(X, q), p, tm, obs.image_size), 0, 0, n_bad))
-    except Exception as e:                    # noqa: BLE001
-        import re
-        m = re.search(r"\(-\d+:[^)]*\)[^\n]*", str(e))
-        msg = (m.group(0) if m else str(e).strip().splitlines()[-1])[:90]
-        rows.append((f"OpenCV fisheye + RECOMPUTE_EXTRINSIC: {type(e).__name__} {msg}", float("nan"), float("nan"),
+        rows.append((label, clean_rms(pred), _field_error(lambda X: compute.project(X, q), p, tm, obs.image_size),
                      0, 0, n_bad))
+    cv_row("OpenCV fisheye + RECOMPUTE_EXTRINSIC (no outlier option)")
+    # as the comparison does when OpenCV's own start fails: seeded with kbref's p9 on the same data
+    cv_row("OpenCV fisheye + RECOMPUTE_EXTRINSIC seeded by kbref p9 (CALIB_USE_INTRINSIC_GUESS; no outlier option)",
+           K0=p9_to_opencv_fisheye(calibration.calibrate(dirty, "p9", centroid_correction=False).camera)[0])
     # mrcal from kbref's p9 seed on the same data (mrcal has no initialisation of its own here),
     # with board observations: its outlier rejection works on those
     for label, data, rej in (("reference: mrcal SPLINED_STEREOGRAPHIC on the data without outliers", obs, False),
@@ -339,5 +345,6 @@ def markdown(irows, orows) -> str:
         "| tool | RMS over the clean points | largest error vs truth (within the data's θ range) | rejected (injected found / injected) |",
         "|---|---|---|---|"]
     for a, b, c, d, e, f in orows:
-        out.append(f"| {a} | {b:.4f} px | {c:.3f} px | {d} ({e}/{f}) |")
+        out.append(f"| {a} | — (no calibration) | — | — |" if not np.isfinite(b) else
+                   f"| {a} | {b:.4f} px | {c:.3f} px | {d} ({e}/{f}) |")
     return "\n".join(out) + "\n"
