@@ -282,7 +282,7 @@ def residual_patterns(path):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper left")
     fig.suptitle("Residuals of a model too lean for the lens (δ8) and of one that fits (p9): OpenCV JY left, "
-                 "the tutorial's 28 views", fontsize=10)
+                 f"the tutorial's {len(train.views)} views", fontsize=10)
     save_figure(fig, path)
 
 

@@ -206,9 +206,11 @@ def distortion_figure(path: Path, obs, cal, uv, suptitle: str, size=(18, 5.4)) -
 #: ``residual_figure``: the image is cut into cells of about this many pixels a side for the mean
 #: residual (enough points per cell that a systematic pattern shows through the noise).
 RESIDUAL_CELL_PX = 64
+#: ... and a cell's mean is drawn only when it holds at least this many points.
+RESIDUAL_CELL_MIN_POINTS = 3
 
 
-def binned_means(m, r, size, cell: float = RESIDUAL_CELL_PX, min_points: int = 3):
+def binned_means(m, r, size, cell: float = RESIDUAL_CELL_PX, min_points: int = RESIDUAL_CELL_MIN_POINTS):
     """Mean residual per image cell: (cell centres (K, 2), means (K, 2), counts (K,)) over the
     cells holding at least ``min_points`` of the points ``m`` (N, 2) with residuals ``r`` (N, 2)."""
     import numpy as np
@@ -244,7 +246,7 @@ def residual_figure(obs, cal, path, title: str, scale: float | None = None) -> N
     aspect = min(max(H / W, 0.25), 2.0)        # image-shaped panels, within bounds (an image may be 1 × 100000 px)
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5.2 * aspect + 2.0))
     at, mean, _ = binned_means(m, rr, (W, H))
-    why = "(a pattern here is model error)" if len(at) else "(no cell holds 3 points: too few to average, see (b))"
+    why = "(a pattern here is model error)" if len(at) else f"(no cell holds {RESIDUAL_CELL_MIN_POINTS} points: too few to average, see (b))"
     vector_panel(a1, at, mean, "px", f"(a) mean residual per {RESIDUAL_CELL_PX}-px cell\n{why}", (W, H), scale)
     mag = np.hypot(*rr.T)
     sc = a2.scatter(m[:, 0], m[:, 1], c=mag, s=4, cmap="viridis", vmin=0, vmax=float(np.percentile(mag, 99)))

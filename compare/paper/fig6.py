@@ -100,7 +100,11 @@ def _boundaries(p, pose, X):
     return forward.directions(Xb)[0], compute.project(Xb, p)
 
 
-def visible(p, pose, X, margin: float = 1.5):
+#: How far inside the image border a circle must lie to count as visible (px).
+VISIBLE_MARGIN_PX = 1.5
+
+
+def visible(p, pose, X, margin: float = VISIBLE_MARGIN_PX):
     """Circles wholly inside the image (``margin`` px from the border) and the field θ < 90°."""
     W, H = IMAGE_SIZE
     tb, mb = _boundaries(p, pose, X)
@@ -426,8 +430,9 @@ def markdown(summary, bias, samples, quick) -> str:
     nf = bias["noise_free_calibration"]
     rd = bias["rendering"]
     out = ["Truth: kbref's p23 calibration of OpenCV's JY left fisheye (`fixtures/synthetic/section53_truth.json`, "
-           "scaled to 640×480; the paper used its own fisheye camera). 12 views of 12 × 8 circles (r = 60 mm). "
-           f"Two counts, two quantities: {bias['n_circles']} circles lie wholly inside the images with a 1.5-px margin "
+           f"scaled to {IMAGE_SIZE[0]}×{IMAGE_SIZE[1]}; the paper used its own fisheye camera). {len(poses())} views of "
+           f"{GRID[0]} × {GRID[1]} circles (r = {1000 * RADIUS:g} mm). "
+           f"Two counts, two quantities: {bias['n_circles']} circles lie wholly inside the images with a {VISIBLE_MARGIN_PX:g}-px margin "
            "(`visible`: the set the centroid bias below is taken over); the detector, which drops only blobs that "
            f"touch the border, finds and identifies {summary[0]['n_points'][1]} control points in the noise-free "
            "images (column *control points* of the Fig. 6 table; the paper: 680 control points). Set-up and every "

@@ -161,6 +161,7 @@ def write(results: Path, log=print, quick=False) -> dict:
     diffs = [f"{'δ8' if m == 'delta8' else m} {rms[m]:.4f} vs {PAPER['Cosmicar'][m]} "
              f"({rms[m] - float(PAPER['Cosmicar'][m]):+.4f} px)" for m in MODELS]
     gap = {m: abs(cos[1][(m, True, "paper")].rms_px - rms[m]) for m in ("p9", "p23")}
+    Xc = np.concatenate([v.object_points for v in cos[0].views])      # Cosmicar's control points (mm)
     md += ["", "**Where we differ (Cosmicar, with the correction):** " + "; ".join(diffs) + ".", "",
            "The paper's claims, one by one (all of them, with the other sections', in REPORT.md's opening table): p23 "
            "has the smallest residual — " + ("holds" if rms["p23"] == min(rms.values()) else "does NOT hold")
@@ -182,8 +183,8 @@ def write(results: Path, log=print, quick=False) -> dict:
            f"{gap['p23']:.1e} px (with the gauge re-chosen during the run, errata E2, the single zero-start run reaches "
            "the staged minimum here; on the fisheyes of Table 3 it does not).", "",
            f"Control points: the paper's Cosmicar target has two planes of 256 circles (512); Heikkilä's data file "
-           f"has {sum(len(v.image_points) for v in cos[0].views)} observed circles (246 on the plane Z = 0, 245 on "
-           "X ≈ 0: the others were not measured in that image; fixtures/real/heikkila-cademo/PROVENANCE.md). "
+           f"has {len(Xc)} observed circles ({int(np.sum(Xc[:, 2] == 0))} on the plane Z = 0, "
+           f"{int(np.sum(Xc[:, 2] != 0))} on X ≈ 0: the others were not measured in that image; fixtures/real/heikkila-cademo/PROVENANCE.md). "
            "Whether the paper used all 512 or these cannot be told from its text."]
     md += ["", "p23 backward-model error (Section 5.1: back-project every pixel with Eq. (16), reproject):", ""]
     md += [f"- {cam}: max {e['max_px']:.2e} px over the {e['n_pixels']} pixels within the data's field of view "

@@ -41,6 +41,7 @@ VIEWS = (10, 20, 50, 100, 200, 500, 1000)
 QUICK_VIEWS = (10, 50, 200)
 TOOLS = ("kbref p9", "kbref p23", "mrcal OPENCV8", "cv2.fisheye.calibrate")
 FIELD_DEG, TILT, SIGMA_PX = 70.0, 0.6, 0.2          # TILT: covering_poses' default, stated
+GRID = (10, 7)                                       # the board's corners per view
 BUDGET_S = 150.0
 
 
@@ -52,7 +53,7 @@ def observations(n_views: int):
     p, _ = vectors.lens_params("fisheye180", "p9")
     nom = Nominal("equidistance", float(p.mu * p.k[0]), 90.0)
     return synthetic_observations(lambda X: compute.project(X, p), np.radians(FIELD_DEG), (1280, 960), nom,
-                                  n_views=n_views, grid=(10, 7), spacing=0.05, seed=3, noise_px=SIGMA_PX,
+                                  n_views=n_views, grid=GRID, spacing=0.05, seed=3, noise_px=SIGMA_PX,
                                   name=f"scaling-{n_views}")
 
 
@@ -135,7 +136,7 @@ def _plot(rows, path: Path) -> None:
             ax.loglog([r["views"] for r in mine], [r["wall_s"] for r in mine], marker=mark, label=tool)
     v = np.array([10.0, 1000.0])
     ax.loglog(v, 0.05 * v / 10, "k:", lw=0.8, label="slope 1 (linear)")
-    ax.set_xlabel("views (70 points each)")
+    ax.set_xlabel(f"views ({GRID[0] * GRID[1]} points each)")
     ax.set_ylabel("wall time of one calibration (s)")
     ax.set_title("Calibration time against views (make bench)")
     ax.grid(True, which="both", alpha=0.3)
