@@ -334,7 +334,8 @@ def markdown(irows, orows) -> str:
     pert = [r for r in irows if r[1] != "baseline"]
     out += ["", "Success rate over the perturbed starts (baselines excluded): " + "; ".join(
         f"{t} {100 * np.mean([r[5] for r in pert if r[2] == t]):.0f} % "
-        f"({sum(r[5] for r in pert if r[2] == t)}/{sum(1 for r in pert if r[2] == t)})" for t in tools),
+        f"({sum(r[5] for r in pert if r[2] == t)}/{sum(1 for r in pert if r[2] == t)})"
+        for t in tools if any(r[2] == t for r in pert)),
         "", "Verdicts that flip when the image points move by at most " f"{JITTER_PX:g} px (all rows): " + "; ".join(
         f"{t} {sum(r[5] != r[7] for r in irows if r[2] == t)}/{sum(1 for r in irows if r[2] == t)}" for t in tools), "",
         f"Outliers: {100 * OUTLIER_FRACTION:.0f} % of the synthetic fisheye's points moved by 5–30 px "
