@@ -536,30 +536,22 @@ def restart(model, what):
     ("same"), their largest distance from it ("spread"), how many stopped
     higher ("higher") and the lowest of those ("higher_rms"); none may go lower."""
     def f(results):
+        import numpy as np
         s = rjson("table2_restarts.json", model)(results)
-        tol = mod("kbref.compare.common.experiments").SAME_MINIMUM_PX
-        d = [x - s["result_rms_px"] for x in s["rms_px"]]
-        assert min(d) >= -tol, f"a {model} restart went below its fit"
-        same = [abs(x) for x in d if abs(x) <= tol]
-        higher = [x for x in s["rms_px"] if x - s["result_rms_px"] > tol]
-        return {"same": len(same), "spread": max(same),
-                "higher": len(higher), "higher_rms": min(higher) if higher else float("nan")}[what]
+        d, same, lower, higher = mod("kbref.compare.common.experiments").restart_classes(s)
+        assert not lower.any(), f"a {model} restart went below its fit"
+        rms = np.array(s["rms_px"])
+        return {"same": int(same.sum()), "spread": float(np.abs(d[same]).max()), "higher": int(higher.sum()),
+                "higher_rms": float(rms[higher].min()) if higher.any() else float("nan")}[what]
     return f
-
-
-def under_r(f, limit):
-    """``under`` for a source that reads the results folder."""
-    def g(results):
-        v = f(results)
-        return format(limit, "g") if v < limit else format(v, ".3g")
-    return g
 
 
 def under(f, limit):
     """A bound the page states ("by less than X"): renders as X while the measured value is below
-    it, and as the measured value (which then differs from the page) when it is not."""
-    def g():
-        v = f()
+    it, and as the measured value (which then differs from the page) when it is not. ``f`` takes
+    what its source passes (nothing for ``study``, the results folder for ``result``)."""
+    def g(*args):
+        v = f(*args)
         return format(limit, "g") if v < limit else format(v, ".3g")
     return g
 
@@ -600,7 +592,7 @@ QUOTES += [
     q(S5, "all {} p6 and all {} p9 restarts return\n  their fit's RMS (p9 {} px) to better than {} px; {} of {} p23 restarts return {} px,\n"
           "  {} stop at a higher minimum ({} px); none goes below its fit.",
       result(restart("p6", "same")), result(restart("p9", "same")), result(table2("p9"), ".6f"),
-      result(under_r(lambda r: max(restart(m, "spread")(r) for m in ("p6", "p9", "p23")), 1e-9)),
+      result(under(lambda r: max(restart(m, "spread")(r) for m in ("p6", "p9", "p23")), 1e-9)),
       result(restart("p23", "same")), code(attr(T2, "RESTARTS")), result(table2("p23"), ".6f"), result(restart("p23", "higher")),
       result(restart("p23", "higher_rms"), ".6f")),
     q(S5, "exactly X = 0 instead of {} mm changes nothing;", given("history: plane B's offset in Heikkilä's file, tried 2026-12-13")),

@@ -172,6 +172,20 @@ def test_the_restart_outcome_says_what_each_restart_reached(tmp_path):
     assert "not tested in this run" in numbers._notes(tmp_path)[("Table 2", "RMS residual, Cosmicar, p9 (px)")]
 
 
+def test_restarts_return_to_the_truth_on_exact_data():
+    """compare/paper/table2.restarts on noise-free synthetic views: mathematics — the truth has RMS 0, so
+    every perturbed restart of p9 and of p23 (its regauged stage) must come back to a zero-cost fit."""
+    from kbref import calibration
+    from kbref.compare.paper import table2
+    for model in ("p9", "p23"):
+        p, tm = vectors.lens_params("fisheye180", model)
+        obs = synthetic_observations(lambda X: compute.project(X, p), np.radians(70), (1280, 960),
+                                     Nominal("equidistance", 330.0, 90.0), n_views=6, seed=5)
+        cal = calibration.calibrate(obs, model)
+        study = table2.restarts(obs, cal, n=2)
+        assert cal.rms_px < 1e-8 and max(study["rms_px"]) < 1e-8, (model, cal.rms_px, study["rms_px"])
+
+
 def test_figure_legibility_check_finds_what_a_reader_trips_over():
     """compare/common/plotting.legibility on figures made here to have each fault, and one without."""
     import matplotlib

@@ -128,14 +128,20 @@ def process_pool(n_jobs: int | None = None):
 SAME_MINIMUM_PX = 1e-9
 
 
+def restart_classes(s: dict):
+    """One model's restarts ({"rms_px", "result_rms_px"}): (RMS − the fit's RMS (n,), masks of those at
+    the fit's minimum, below it and above it by SAME_MINIMUM_PX)."""
+    d = np.array(s["rms_px"]) - s["result_rms_px"]
+    return d, np.abs(d) <= SAME_MINIMUM_PX, d < -SAME_MINIMUM_PX, d > SAME_MINIMUM_PX
+
+
 def restart_outcome(study: dict) -> tuple[bool, str]:
     """Of Step 4's restarts (compare/paper/table2.restarts: {model: {"n", "result_rms_px", "rms_px",
     "lowest_px"}}): (no restart went below its fit, one clause for Table 2 and REPORT.md's opening
     table saying how each model's restarts ended). NOT IN PAPER."""
     parts, any_lower = [], False
     for m, s in study.items():
-        d = np.array(s["rms_px"]) - s["result_rms_px"]
-        same, lower, higher = np.abs(d) <= SAME_MINIMUM_PX, d < -SAME_MINIMUM_PX, d > SAME_MINIMUM_PX
+        d, same, lower, higher = restart_classes(s)
         part = f"{m} {int(same.sum())} of {s['n']} at the fit's RMS"
         if same.any():
             part += f" (within {np.abs(d[same]).max():.0e} px)"

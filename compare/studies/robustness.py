@@ -240,7 +240,8 @@ def outlier_rows(log=print):
                      len(cal.outliers), found, n_bad))
     kb_row("reference: kbref p9 on the data without outliers",
            calibration.calibrate(obs, "p9", centroid_correction=False))
-    kb_row("kbref p9 (all points, the paper's fit)", calibration.calibrate(dirty, "p9", centroid_correction=False))
+    dirty_p9 = calibration.calibrate(dirty, "p9", centroid_correction=False)
+    kb_row("kbref p9 (all points, the paper's fit)", dirty_p9)
     kb_row("kbref p9 + reject_outliers 5σ", calibration.calibrate_robust(dirty, "p9", 5.0, centroid_correction=False))
     def cv_row(label, K0=None):
         try:
@@ -259,7 +260,7 @@ def outlier_rows(log=print):
     cv_row("OpenCV fisheye + RECOMPUTE_EXTRINSIC (no outlier option)")
     # as the comparison does when OpenCV's own start fails: seeded with kbref's p9 on the same data
     cv_row("OpenCV fisheye + RECOMPUTE_EXTRINSIC seeded by kbref p9 (CALIB_USE_INTRINSIC_GUESS; no outlier option)",
-           K0=p9_to_opencv_fisheye(calibration.calibrate(dirty, "p9", centroid_correction=False).camera)[0])
+           K0=p9_to_opencv_fisheye(dirty_p9.camera)[0])
     # mrcal from kbref's p9 seed on the same data (mrcal has no initialisation of its own here),
     # with board observations: its outlier rejection works on those
     for label, data, rej in (("reference: mrcal SPLINED_STEREOGRAPHIC on the data without outliers", obs, False),
@@ -276,8 +277,8 @@ def outlier_rows(log=print):
         except Exception as e:                # noqa: BLE001
             rows.append((f"{label}: {type(e).__name__}", float("nan"), float("nan"), 0, 0, n_bad))
     for r in rows:
-        log(f"    outliers: {r[0][:60]:60s} clean RMS {r[1]:.4f} px, field error {r[2]:.3f} px, "
-            f"rejected {r[3]} ({r[4]} of {r[5]} injected)")
+        log(f"    outliers: {r[0][:60]:60s} " + ("no calibration" if not np.isfinite(r[1]) else
+            f"clean RMS {r[1]:.4f} px, field error {r[2]:.3f} px, rejected {r[3]} ({r[4]} of {r[5]} injected)"))
     return rows
 
 
